@@ -2,6 +2,7 @@
 
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/pgmspace.h>
 #include <dwt/link.h>
 #include <string.h>
 
@@ -92,9 +93,23 @@ __attribute__((noinline)) dwt::Status run_manual(dwt::ControlLoop& loop, float v
                                                  uint8_t mode, float rho) {
   return loop.manual({v5, w5}, dwt::ControllerMode(mode), rho);
 }
+// The five reference inputs of Appendix B, configured by the compiler (no trajectory
+// arithmetic in the firmware): index kind - 1.
+using dwt::Trajectory;
+using dwt::TrajectoryKind;
+const Trajectory kTrajectories[5] PROGMEM = {
+    Trajectory(dwt::default_spec(TrajectoryKind::Step)),
+    Trajectory(dwt::default_spec(TrajectoryKind::Straight)),
+    Trajectory(dwt::default_spec(TrajectoryKind::Rotation)),
+    Trajectory(dwt::default_spec(TrajectoryKind::Circle)),
+    Trajectory(dwt::default_spec(TrajectoryKind::Parking)),
+};
+
 __attribute__((noinline)) dwt::Status run_start(dwt::ControlLoop& loop, uint8_t kind,
                                                 uint8_t mode, float rho) {
-  return loop.start(dwt::TrajectoryKind(kind), dwt::ControllerMode(mode), rho);
+  Trajectory t;  // kind None unless kind is one of the five
+  if (kind >= 1 && kind <= 5) memcpy_P(&t, &kTrajectories[kind - 1], sizeof t);
+  return loop.start(t, dwt::ControllerMode(mode), rho);
 }
 
 // The staged host command, in the step.

@@ -4,6 +4,7 @@
 #include <avr/io.h>
 #include <dwt/control_loop.h>
 #include <dwt/link.h>
+#include <dwt/validate.h>
 #include <stddef.h>
 #include <string.h>
 
@@ -34,7 +35,12 @@ static_assert(offsetof(dwt::Pose, y5) == 4 && offsetof(dwt::Pose, th5) == 8 &&
                   offsetof(dwt::Pose, alpha) == 12 && sizeof(dwt::Vec2) == 8,
               "Pose and Vec2 layouts");
 
-dwt::ControlLoop g_loop;
+// The report's defaults (params.h), checked by the compiler; the loop is constant-
+// initialized from them, so the firmware carries no code that validates or derives them.
+// Battery: there is no sense pin, so the nominal 22.2 V is used.
+constexpr dwt::Params kParams{};
+static_assert(dwt::validate(kParams) == dwt::Status::Ok, "the default Params are valid");
+dwt::ControlLoop g_loop(kParams);
 bool g_ok = false;                // configure() accepted the parameters
 uint8_t g_status = 0;             // its Status if not
 volatile uint32_t g_steps = 0;
@@ -50,23 +56,24 @@ uint16_t g_cycles = 0;             // of the previous step
 // Limits derived from the Params and the period, computed at configure time so the step
 // compares integers and precomputed floats only.
 int16_t g_count_limit = 0;   // implausible |dcount| per step
-int16_t g_sat_pwm = 0;       // |compare value| at the voltage or duty limit
-float g_sat_tau = 0;         // |wheel torque| at the torque limit
 
 // A count jump is implausible beyond 3x the counts of the wheel-rate limit: the motor
 // speed is at most |thd| + |alpha_dot| (eqs. 41, 72, 103), about 1.6x the wheel rate.
 // Saturation: the voltage law limits V to min(limits.voltage, pwm x battery), i.e. the
 // duty to min(voltage / battery, pwm); at that duty the compare value is the limit's.
-void set_limits(const dwt::Params& p, uint16_t period_us) {
-  const float counts = p.limits.wheel_rate * p.gears.gearhead *
-                       float(p.encoder.counts_per_turn * p.encoder.ls7184_mode) *
-                       float(period_us) * (3e-6f / dwt::kTwoPi);
-  g_count_limit = counts >= 32767.0f ? 32767 : int16_t(counts);
-  const float v_duty = p.limits.voltage / p.motor.battery;
-  const float duty = v_duty < p.limits.pwm ? v_duty : p.limits.pwm;
-  g_sat_pwm = int16_t(duty * float(pins::kPwmTop) + 0.5f);
-  g_sat_tau = 0.999f * p.limits.wheel_torque;  // at the limit, allowing for rounding
-}
+constexpr float kCountsPerUs = kParams.limits.wheel_rate * kParams.gears.gearhead *
+                               float(kParams.encoder.counts_per_turn *
+                                     kParams.encoder.ls7184_mode) *
+                               (3e-6f / dwt::kTwoPi);
+static_assert(kCountsPerUs * float(time_base::kMaxPeriodUs) < 32767.0f,
+              "the count limit of the longest period fits in int16");
+constexpr float kDutyLimit = kParams.limits.voltage / kParams.motor.battery < kParams.limits.pwm
+                                 ? kParams.limits.voltage / kParams.motor.battery
+                                 : kParams.limits.pwm;
+const int16_t kSatPwm = int16_t(kDutyLimit * float(pins::kPwmTop) + 0.5f);
+const float kSatTau = 0.999f * kParams.limits.wheel_torque;  // at the limit, allowing for rounding
+
+void set_limits(uint16_t period_us) { g_count_limit = int16_t(kCountsPerUs * float(period_us)); }
 
 bool implausible(int16_t d) { return d > g_count_limit || d < -g_count_limit; }
 
@@ -85,8 +92,8 @@ int16_t to_milli(float x) {
 int16_t magnitude(int16_t x) { return x < 0 ? int16_t(-x) : x; }
 
 bool saturated(const dwt::LoopOutput& o) {
-  return magnitude(motor::pwm1()) >= g_sat_pwm || magnitude(motor::pwm2()) >= g_sat_pwm ||
-         dwt::abs_of(o.cmd.tau.a) >= g_sat_tau || dwt::abs_of(o.cmd.tau.b) >= g_sat_tau;
+  return magnitude(motor::pwm1()) >= kSatPwm || magnitude(motor::pwm2()) >= kSatPwm ||
+         !dwt::abs_below(o.cmd.tau.a, kSatTau) || !dwt::abs_below(o.cmd.tau.b, kSatTau);
 }
 
 void fill(Telemetry& f, const dwt::LoopOutput& o, const joystick::State& js,
@@ -155,12 +162,10 @@ joystick::State snapshot_joystick() {
 }  // namespace
 
 bool init(uint16_t period_us, uint16_t boot_faults) {
-  // The report's defaults (params.h), which the ControlLoop's constructor already holds:
-  // configure again to check the Status. Battery: no sense pin, nominal 22.2 V is used.
-  const dwt::Status s = g_loop.configure(g_loop.params(), float(period_us) * 1e-6f);
+  const dwt::Status s = g_loop.set_period(float(period_us) * 1e-6f);
   g_ok = s == dwt::Status::Ok;
   g_status = uint8_t(s);
-  set_limits(g_loop.params(), period_us);
+  set_limits(period_us);
   g_latched = boot_faults;
   encoders::snapshot(g_last1, g_last2);
   return g_ok;
@@ -205,10 +210,10 @@ void step() {
   if (a.started) g_latched = 0;
   if (a.faults & kFaultCommandTimeout) g_latched |= kFaultCommandTimeout;
   if (a.new_period_us && g_ok) {
-    const dwt::Status s = g_loop.configure(g_loop.params(), float(a.new_period_us) * 1e-6f);
+    const dwt::Status s = g_loop.set_period(float(a.new_period_us) * 1e-6f);
     if (s == dwt::Status::Ok) {
       time_base::set_period(a.new_period_us);
-      set_limits(g_loop.params(), a.new_period_us);
+      set_limits(a.new_period_us);
     } else {
       commands::reject();
       g_ok = false;  // configure() failed: the loop is in an unknown state; stay safe
@@ -223,8 +228,7 @@ void step() {
   }
   if (!g_ok) g_loop.stop();
 
-  const float battery = g_loop.params().motor.battery;
-  const dwt::LoopOutput out = g_loop.step(d1, d2, battery);
+  const dwt::LoopOutput out = g_loop.step(d1, d2, kParams.motor.battery);
   const bool run = g_ok && g_loop.state() != dwt::LoopState::Idle;
   if (run) {
     motor::drive(out.duty.a, out.duty.b);

@@ -16,6 +16,7 @@
 #include <cstring>
 #include <memory>
 #include <string>
+#include <vector>
 
 extern "C" {
 #include <sim_avr.h>
@@ -23,7 +24,7 @@ extern "C" {
 }
 
 #include "board.h"
-#include "dwt/params.h"
+#include "dwt/validate.h"
 #include "elf_info.h"
 #include "faults.h"
 #include "ls7184.h"
@@ -34,11 +35,12 @@ extern "C" {
 #include "tick_test.h"
 #include "usb_device.h"
 #include "watchdog.h"
+#include "avr_regs.h"  // last: it defines short register macros
 
 namespace {
 
 struct Options {
-  std::string elf, pty_link, summary, trace_csv;
+  std::string elf, pty_link, summary, trace_csv, profile;
   double duration = 5.0;
   bool realtime = false;
   int ls7184_mode = 1;
@@ -67,7 +69,7 @@ void usage() {
       "  [--no-usb-chip] [--joystick-descriptor FILE] [--joystick-script FILE]\n"
       "  [--joystick-low-speed] [--joystick-plug S] [--joystick-unplug S]\n"
       "  [--joystick-replug S] [--joystick-nak-rate F] [--joystick-stall-set-idle]\n"
-      "  [--joystick-chipres-clears-pinctl]\n");
+      "  [--joystick-chipres-clears-pinctl] [--profile FILE]\n");
 }
 
 bool parse(int argc, char** argv, Options& o) {
@@ -89,6 +91,7 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--ls7184-mode") o.ls7184_mode = int(num());
     else if (a == "--plant-hz") o.plant_hz = num();
     else if (a == "--trace-csv") o.trace_csv = val();
+    else if (a == "--profile") o.profile = val();
     else if (a == "--trace-hz") o.trace_hz = num();
     else if (a == "--stall-wheel") o.faults.stall_wheel = int(num());
     else if (a == "--stall-at") o.faults.stall_at = num();
@@ -285,8 +288,16 @@ int main(int argc, char** argv) {
   pacer.wall0 = wall0;
   const uint64_t end = b.cycles_of(o.duration);
   int state = cpu_Running;
+  // --profile: cycles spent at each program address while the control-step marker is
+  // set (interrupts that nest in the step included), for tools/profile-step.
+  std::vector<uint64_t> hist, hits;
+  if (!o.profile.empty()) hist.assign(32768 / 2, 0), hits.assign(32768 / 2, 0);
   while (!g_stop) {
+    const avr_flashaddr_t pc = avr->pc;
+    const avr_cycle_count_t c0 = avr->cycle;
     state = avr_run(avr);
+    if (!hist.empty() && (avr->data[reg::kGpior0] & pins::kMarkerStep) && pc < 32768)
+      hist[pc / 2] += avr->cycle - c0, hits[pc / 2]++;
     if (state == cpu_Done || state == cpu_Crashed) break;
     if (probes.reset_pending) {
       if (avr->cycle < probes.cycle_at_reset) b.base += probes.cycle_at_reset;
@@ -297,6 +308,14 @@ int main(int argc, char** argv) {
     if (b.cycle() >= end) break;
   }
   const double wall = wall_now() - wall0;
+  if (!hist.empty()) {
+    if (FILE* f = std::fopen(o.profile.c_str(), "w")) {
+      for (size_t i = 0; i < hist.size(); i++)
+        if (hist[i]) std::fprintf(f, "%zx %llu %llu\n", i * 2, (unsigned long long)hist[i],
+                          (unsigned long long)hits[i]);
+      std::fclose(f);
+    }
+  }
 
   sim::RunInfo r;
   r.elf = o.elf;

@@ -13,6 +13,7 @@
 #include "dwt/control.h"
 #include "dwt/dynamics.h"
 #include "dwt/kinematics.h"
+#include "dwt/validate.h"
 #include "dwt/link.h"
 #include "dwt/params.h"
 #include "dwt/trajectory.h"

@@ -5,6 +5,7 @@
 #include <random>
 
 #include "dwt/kinematics.h"
+#include "dwt/validate.h"
 
 using namespace dwt;
 

@@ -390,3 +390,38 @@ TEST_CASE("V_f does not wind up while the torque is saturated: no overshoot on t
   // overshot to 1.19 m/s (the simulated robot to 1.3); the PI tail after it leaves ~1.07.
   CHECK(max_v5 < 1.1);
 }
+
+// The firmware's loop is constant-initialized from its Params (LoopConstants folded by the
+// compiler) and only given its period at run time; it must run exactly like a loop that
+// configure() set up at run time.
+constexpr Params kParams{};
+constexpr LoopConstants kConstants(kParams);
+static_assert(kConstants.rad_per_count > 0 && kConstants.rotor_map.det0 != 0,
+              "LoopConstants fold at compile time");
+
+TEST_CASE("a constant-initialized loop with set_period() equals a configured one") {
+  static ControlLoop fixed(kParams);  // static: constant initialization, as in the firmware
+  ControlLoop runtime;
+  CHECK(fixed.start(TrajectoryKind::Circle, ControllerMode::Paper, 10) == Status::BadPeriod);
+  REQUIRE(fixed.set_period(0.05) == Status::Ok);
+  REQUIRE(runtime.configure(kParams, 0.05) == Status::Ok);
+  for (int mode = 0; mode < 3; ++mode) {
+    for (int kind = 1; kind <= 5; ++kind) {
+      CAPTURE(mode);
+      CAPTURE(kind);
+      REQUIRE(fixed.start(TrajectoryKind(kind), ControllerMode(mode), 10) == Status::Ok);
+      REQUIRE(runtime.start(TrajectoryKind(kind), ControllerMode(mode), 10) == Status::Ok);
+      for (int i = 0; i < 60; ++i) {
+        const int16_t c1 = int16_t(40 * i % 700 - 300), c2 = int16_t(25 * i % 500 - 200);
+        const LoopOutput a = fixed.step(c1, c2, 22.2), b = runtime.step(c1, c2, 22.2);
+        CHECK(a.duty.a == b.duty.a);
+        CHECK(a.duty.b == b.duty.b);
+        CHECK(a.volts.v_emf.a == b.volts.v_emf.a);
+        CHECK(a.pose.x5 == b.pose.x5);
+      }
+    }
+  }
+  CHECK(fixed.set_period(0.5) == Status::BadPeriod);
+  ControlLoop unset;
+  CHECK(unset.set_period(0.05) == Status::BadPeriod);  // no Params: nothing to run
+}

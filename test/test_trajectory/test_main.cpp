@@ -1,6 +1,8 @@
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <doctest/doctest.h>
 
+#include <cstring>
+
 #include <cmath>
 
 #include "dwt/kinematics.h"
@@ -212,6 +214,41 @@ TEST_CASE("configure refuses non-positive parameters and unknown kinds") {
   CHECK(t.configure(s) == Status::BadTrajectory);
   s.kind = static_cast<TrajectoryKind>(9);
   CHECK(t.configure(s) == Status::BadTrajectory);
+  // An infinite parameter would give NaN references (inf * 0): refused like a bad one.
+  s = default_spec(TrajectoryKind::Straight);
+  s.amplitude = INFINITY;
+  CHECK(t.configure(s) == Status::BadTrajectory);
+  s = default_spec(TrajectoryKind::Circle);
+  s.v_max = INFINITY;
+  CHECK(t.configure(s) == Status::BadTrajectory);
+  s = default_spec(TrajectoryKind::Parking);
+  s.dx = -INFINITY;
+  CHECK(t.configure(s) == Status::BadTrajectory);
+  s = default_spec(TrajectoryKind::Parking);
+  s.dx = -1;  // to the left: finite, of either sign
+  CHECK(t.configure(s) == Status::Ok);
   CHECK(t.configure(default_spec(TrajectoryKind::None)) == Status::Ok);
   CHECK(t.duration() == 0);
+}
+
+// The firmware keeps its trajectories configured by the compiler: the constexpr constructor
+// must give what configure() gives at run time, member for member, for all five.
+constexpr Trajectory kCompiled[5] = {
+    Trajectory(default_spec(TrajectoryKind::Step)), Trajectory(default_spec(TrajectoryKind::Straight)),
+    Trajectory(default_spec(TrajectoryKind::Rotation)), Trajectory(default_spec(TrajectoryKind::Circle)),
+    Trajectory(default_spec(TrajectoryKind::Parking))};
+static_assert(kCompiled[1].duration() == 35.0 / 16 * 2.0, "B.2: the velocity limit binds");
+
+TEST_CASE("a trajectory configured at compile time equals the run-time one") {
+  for (int k = 1; k <= 5; ++k) {
+    CAPTURE(k);
+    Trajectory t;
+    REQUIRE(t.configure(default_spec(TrajectoryKind(k))) == Status::Ok);
+    CHECK(std::memcmp(&t, &kCompiled[k - 1], sizeof t) == 0);
+    for (double time = 0; time <= t.duration(); time += 0.037) {
+      const Reference a = t.at(time), b = kCompiled[k - 1].at(time);
+      CHECK(a.yd.a == b.yd.a);
+      CHECK(a.yd_dot.b == b.yd_dot.b);
+    }
+  }
 }

@@ -113,18 +113,6 @@ __attribute__((noinline)) real voltage_one(const VoltageCoeffs& m, bool hold, re
 
 }  // namespace
 
-__attribute__((noinline)) VoltageCoeffs voltage_coeffs(const Params& p, real dt, real battery) {
-  const real by_battery = battery > 0 ? p.limits.pwm * battery : real(0);
-  return {p.motor.resistance,
-          p.motor.k_emf,
-          p.motor.k_i,
-          1 / p.motor.k_tau,  // validate() refuses K_tau <= 0
-          p.motor.k_i > 0 ? 1 / p.motor.k_i : 0,
-          by_battery < p.limits.voltage ? by_battery : p.limits.voltage,
-          p.limits.current,
-          dt};
-}
-
 VoltageTerms VoltageLaw::step(const VoltageCoeffs& k, Vec2 tau_rotor, Vec2 phid_emf, Vec2 phid,
                               Vec2 phid_desired, bool hold_integral) {
   VoltageTerms o;

@@ -1,27 +1,33 @@
 // One firmware control step as a pure function of encoder counts (report §4).
 #include "dwt/control_loop.h"
 
+#include "dwt/validate.h"
+
 namespace dwt {
+namespace {
+bool period_ok(real period_s) { return period_s >= real(0.001) && period_s <= real(0.1); }
+}  // namespace
 
 Status ControlLoop::configure(const Params& p, real period_s) {
   const Status s = validate(p);
   if (s != Status::Ok) return s;
-  if (!(period_s >= real(0.001) && period_s <= real(0.1))) return Status::BadPeriod;
-  params_ = p;
+  if (!period_ok(period_s)) return Status::BadPeriod;
+  k_ = LoopConstants(p);
+  k_.volt.v_limit = v_limit_of(p.limits, battery_);  // step() sets it when the battery changes
+  return set_period(period_s);
+}
+
+Status ControlLoop::set_period(real period_s) {
+  if (!period_ok(period_s) || k_.rad_per_count == 0) return Status::BadPeriod;
   period_ = period_s;
-  rad_per_count_ = kTwoPi / (real(p.encoder.counts_per_turn) * real(p.encoder.ls7184_mode));
-  phid_per_count_ = rad_per_count_ / period_s;
-  ratios_ = GeometryRatios(p.geometry);
-  rotor_map_.configure(p, p.gears.gearhead);
-  rotor_per_wheel_torque_ = {-1 / (p.gears.n1() * p.gears.gearhead),
-                             1 / (p.gears.n2() * p.gears.gearhead)};
+  phid_per_count_ = k_.rad_per_count / period_s;
   quarter_period_ = real(0.25) * period_s;
-  hs_per_sum_ = ratios_.half_r * real(0.5) * period_s;
-  h_per_diff_ = ratios_.r_over_l5 * real(0.5) * period_s;
+  hs_per_sum_ = k_.ratios.half_r * real(0.5) * period_s;
+  h_per_diff_ = k_.ratios.r_over_l5 * real(0.5) * period_s;
   // Rounded to whole steps; at least one.
   still_min_steps_ = uint16_t(kHoldStillTime / period_s + real(0.5));
   hold_max_steps_ = uint16_t(kHoldMaxTime / period_s + real(0.5));
-  volt_coeffs_ = voltage_coeffs(p, period_s, battery_);  // again when the battery changes
+  k_.volt.dt = period_s;
   stop();
   return Status::Ok;
 }
@@ -51,16 +57,20 @@ void ControlLoop::begin_run(ControllerMode mode, real rho, LoopState state) {
   volt_.reset();
 }
 
-Status ControlLoop::start(const TrajectorySpec& spec, ControllerMode mode, real rho) {
-  Status s = check_gain(mode, rho);
+Status ControlLoop::start(const Trajectory& t, ControllerMode mode, real rho) {
+  const Status s = check_gain(mode, rho);
   if (s != Status::Ok) return s;
-  if (spec.kind == TrajectoryKind::None) return Status::BadTrajectory;
-  Trajectory t;
-  s = t.configure(spec);
-  if (s != Status::Ok) return s;
+  if (t.kind() == TrajectoryKind::None) return Status::BadTrajectory;
   traj_ = t;
   begin_run(mode, rho, LoopState::Trajectory);
   return Status::Ok;
+}
+
+Status ControlLoop::start(const TrajectorySpec& spec, ControllerMode mode, real rho) {
+  const Status s = check_gain(mode, rho);
+  if (s != Status::Ok) return s;
+  if (!Trajectory::valid(spec)) return Status::BadTrajectory;
+  return start(Trajectory(spec), mode, rho);
 }
 
 Status ControlLoop::start(TrajectoryKind kind, ControllerMode mode, real rho) {
@@ -70,11 +80,7 @@ Status ControlLoop::start(TrajectoryKind kind, ControllerMode mode, real rho) {
 Status ControlLoop::manual(Vec2 yd, ControllerMode mode, real rho) {
   const Status s = check_gain(mode, rho);
   if (s != Status::Ok) return s;
-  const Geometry& g = params_.geometry;
-  // The limits themselves are accepted (1.0 m/s, 10 rad/s), also after float rounding.
-  const real v_max = g.r * params_.limits.wheel_rate * real(1.000001);
-  const real w_max = 2 * v_max / g.l5;
-  if (!(abs_of(yd.a) <= v_max) || !(abs_of(yd.b) <= w_max)) return Status::BadReference;
+  if (!(abs_of(yd.a) <= k_.v_max) || !(abs_of(yd.b) <= k_.w_max)) return Status::BadReference;
   if (state_ != LoopState::Manual) begin_run(mode, rho, LoopState::Manual);
   else if (mode != mode_ || rho != rho_) set_law(mode, rho);
   manual_yd_ = yd;
@@ -96,13 +102,13 @@ void ControlLoop::reset_pose(const Pose& p) {
 }
 
 LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
-  const Params& p = params_;
+  const Params& p = k_.params;
   LoopOutput o = {};
 
   // Measurement: counts -> rotor speeds -> wheel rates at the alpha the interval started
   // with (eqs. 41, 72 solved together, model-facts.md; the gearhead is in rotor_map_).
   o.phid = {phid_per_count_ * dcount1, phid_per_count_ * dcount2};
-  o.thd = rotor_map_.wheel_rates(sin_cos_alpha_.s, o.phid);
+  o.thd = k_.rotor_map.wheel_rates(sin_cos_alpha_.s, o.phid);
 
   // Dead reckoning (eqs. 9, 103) over the interval just measured, with dt / 2 folded into
   // the output map: hs = v5 dt / 2, h = w5 dt / 2. advance_alpha's second-order step
@@ -111,7 +117,7 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   {
     const real hs = hs_per_sum_ * (o.thd.a + o.thd.b);
     const real h = h_per_diff_ * (o.thd.b - o.thd.a);
-    const real hq = ratios_.inv_l0 * hs;
+    const real hq = k_.ratios.inv_l0 * hs;
     const real g = h - hq * sin_cos_alpha_.s;
     pose_.alpha += (g + g) * (1 - hq * sin_cos_alpha_.c);
     sin_cos_alpha_ = sincos_fast(pose_.alpha);
@@ -153,8 +159,8 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
 
   // Torque law -> motor shaft torques (eqs. 91-92) -> rotor torques (gearhead).
   const bool torque_saturated =
-      torque_law(p.limits, ratios_, mode_, gain_, rho_, sin_cos_alpha_, o.thd, o.ref, o.cmd);
-  o.tau_rotor = {rotor_per_wheel_torque_.a * o.cmd.tau.a, rotor_per_wheel_torque_.b * o.cmd.tau.b};
+      torque_law(p.limits, k_.ratios, mode_, gain_, rho_, sin_cos_alpha_, o.thd, o.ref, o.cmd);
+  o.tau_rotor = {k_.rotor_per_wheel_torque.a * o.cmd.tau.a, k_.rotor_per_wheel_torque.b * o.cmd.tau.b};
 
   // Voltage law (eqs. 133-136) against the rotor speeds the desired wheel rates need; V_f
   // holds while the torque is saturated (no wind-up on the step input).
@@ -163,9 +169,9 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   if (battery != battery_) {
     battery_ = battery;
     per_battery_ = battery > 0 ? 1 / battery : 0;
-    volt_coeffs_ = voltage_coeffs(p, period_, battery);
+    k_.volt.v_limit = v_limit_of(p.limits, battery);
   }
-  const Vec2 phid_desired = rotor_map_.motor_speeds(sin_cos_alpha_.s, o.cmd.xd);
+  const Vec2 phid_desired = k_.rotor_map.motor_speeds(sin_cos_alpha_.s, o.cmd.xd);
   // V_emf for the coming period: the measured rotor speeds are the mean of the period just
   // past, half a period old, and the voltage applies over the next one, so the speed is
   // carried one period ahead with the acceleration the law commands. Without it the
@@ -173,9 +179,9 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   // like an extra inertia of K^2 G^2 T / R per wheel (about 4e-4 kg m^2 at 50 ms, more
   // than the planet-carrier's own turning inertia).
   const Vec2 phid_next =
-      rotor_map_.motor_speeds(sin_cos_alpha_.s, o.thd + period_ * o.cmd.thdd);
+      k_.rotor_map.motor_speeds(sin_cos_alpha_.s, o.thd + period_ * o.cmd.thdd);
   o.volts =
-      volt_.step(volt_coeffs_, o.tau_rotor, phid_next, o.phid, phid_desired, torque_saturated);
+      volt_.step(k_.volt, o.tau_rotor, phid_next, o.phid, phid_desired, torque_saturated);
   o.duty = {clamp_abs(per_battery_ * o.volts.v.a, p.limits.pwm),
             clamp_abs(per_battery_ * o.volts.v.b, p.limits.pwm)};
   t_ += period_;

@@ -28,13 +28,6 @@ ChassisPose chassis_pose(const Geometry& g, const Pose& p) {
   return {p.x5 - g.l0 * real(cos(th6)), p.y5 - g.l0 * real(sin(th6)), th6};
 }
 
-GeometryRatios::GeometryRatios(const Geometry& g)
-    : half_r(g.r / 2),
-      r_over_l5(g.r / g.l5),
-      inv_r(1 / g.r),
-      l5_over_2r(g.l5 / (2 * g.r)),
-      inv_l0(1 / g.l0) {}
-
 // With (v5, w5) held the carrier runs on an arc; its chord points along the mid-step
 // heading and has length v dt sin(h)/h, h = w dt / 2. Since (old + new heading) =
 // 2 cos(h) mid, the chord is (v dt / 2) (tan h / h) (old + new): only the new heading's
@@ -89,29 +82,8 @@ void integrate_pose(const Geometry& g, Pose& p, Vec2 thd, real dt) {
   integrate_carrier(p, y, dt);
 }
 
-// eqs. 41 and 72 with alpha_dot from eq. 103 substituted:
-//   w_m1 = -thd1/N1 - alpha_dot/N911,  w_m2 = thd2/N2 - alpha_dot/N1012,
-//   alpha_dot = -(p + q s) thd1 + (p - q s) thd2,  p = r/l5, q = r/(2 l0), s = sin(alpha),
-// so M(s) = M0 + s [q/N911; q/N1012] [1 1].
-void MotorMap::configure(const Params& prm, real scale) {
-  const Gears& n = prm.gears;
-  const real pr = prm.geometry.r / prm.geometry.l5;
-  const real q = prm.geometry.r / (2 * prm.geometry.l0);
-  const real a = scale / n.n911, b = scale / n.n1012;
-  m0 = {pr * a - scale / n.n1(), -pr * a, pr * b, scale / n.n2() - pr * b};
-  m1 = {q * a, q * b};
-  det0 = det(m0);  // validate() refuses gears that make it (or det M(s)) vanish
-  const real k = 1 / det0;
-  n0 = {k * m0.m22, -k * m0.m12, -k * m0.m21, k * m0.m11};
-  n1 = {k * m1.b, -k * m1.a};
-  // det(M0 + s m1 [1 1]) = det M0 + s [1 1] adj(M0) m1 (rank-one update).
-  det_ratio = (n0.m11 + n0.m21) * m1.a + (n0.m12 + n0.m22) * m1.b;
-}
-
 Mat2 motor_speed_matrix(const Params& p, real sin_alpha) {
-  MotorMap m;
-  m.configure(p, 1);
-  return m.matrix(sin_alpha);
+  return MotorMap(p, 1).matrix(sin_alpha);
 }
 
 Vec2 MotorMap::motor_speeds(real sin_alpha, Vec2 thd) const {
@@ -128,17 +100,13 @@ Vec2 MotorMap::wheel_rates(real sin_alpha, Vec2 w) const {
 }
 
 Vec2 motor_speeds(const Params& p, real sin_alpha, Vec2 thd) {
-  MotorMap m;
-  m.configure(p, 1);
-  return m.motor_speeds(sin_alpha, thd);
+  return MotorMap(p, 1).motor_speeds(sin_alpha, thd);
 }
 
 // det M is affine in sin(alpha) (the q^2 s^2 terms cancel); with the 1:1 DWT it is the
 // constant 2 r/l5 - 1 = -0.6. validate() refuses gears for which it could vanish.
 Vec2 wheel_rates(const Params& p, real sin_alpha, Vec2 w_motor) {
-  MotorMap m;
-  m.configure(p, 1);
-  return m.wheel_rates(sin_alpha, w_motor);
+  return MotorMap(p, 1).wheel_rates(sin_alpha, w_motor);
 }
 
 Vec2 motor_torques(const Gears& gears, Vec2 tau_wheel) {

@@ -18,97 +18,9 @@ real poly4567_d2(real u) {
   return 420 * w * w * (1 - 2 * u);
 }
 
-real poly4567_duration(real amplitude, real v_max, real a_max) {
-  const real by_velocity = real(35.0 / 16.0) * amplitude / v_max;
-  const real by_accel = real(sqrt(real(84.0 * 2.2360679774997897 / 25.0) * amplitude / a_max));
-  return by_velocity > by_accel ? by_velocity : by_accel;
-}
-
-TrajectorySpec default_spec(TrajectoryKind kind) {
-  TrajectorySpec s;
-  s.kind = kind;
-  switch (kind) {
-    case TrajectoryKind::Step:  // App. B.1
-      s.amplitude = 2;
-      s.v_max = 1;
-      break;
-    case TrajectoryKind::Straight:  // B.2
-      s.amplitude = 2;
-      s.v_max = 1;
-      s.a_max = 3;
-      break;
-    case TrajectoryKind::Rotation:  // B.3
-      s.amplitude = kTwoPi;
-      s.v_max = 5;
-      s.a_max = 10;
-      break;
-    case TrajectoryKind::Circle:  // B.4
-      s.amplitude = kTwoPi;
-      s.v_max = real(0.8);
-      s.a_max = 3;
-      s.radius = real(0.5);
-      break;
-    case TrajectoryKind::Parking:  // B.5
-      s.duration = 4;
-      s.dx = 1;
-      s.dy = 1;
-      break;
-    default:
-      s.kind = TrajectoryKind::None;
-      break;
-  }
-  return s;
-}
-
 Status Trajectory::configure(const TrajectorySpec& spec) {
-  real t = 0, amplitude = spec.amplitude;
-  bool ok = true;
-  switch (spec.kind) {
-    case TrajectoryKind::None:
-      break;
-    case TrajectoryKind::Step:
-      ok = positive(spec.amplitude) && positive(spec.v_max);
-      if (ok) t = spec.amplitude / spec.v_max;
-      break;
-    case TrajectoryKind::Straight:
-    case TrajectoryKind::Rotation:
-      ok = positive(spec.amplitude) && positive(spec.v_max) && positive(spec.a_max);
-      if (ok) t = poly4567_duration(spec.amplitude, spec.v_max, spec.a_max);
-      break;
-    case TrajectoryKind::Circle:
-      // The limits are linear (m/s, m/s^2, tangential); the polynomial runs on the angle.
-      ok = positive(spec.amplitude) && positive(spec.v_max) && positive(spec.a_max) &&
-           positive(spec.radius);
-      if (ok) t = poly4567_duration(spec.amplitude * spec.radius, spec.v_max, spec.a_max);
-      break;
-    case TrajectoryKind::Parking:
-      ok = positive(spec.duration) && positive(spec.dy) && spec.dx == spec.dx;
-      t = spec.duration;
-      amplitude = 1;
-      break;
-    default:
-      ok = false;
-  }
-  if (!ok) {
-    spec_ = TrajectorySpec();
-    duration_ = inv_duration_ = rate_scale_ = accel_scale_ = dy2_ = dx2_2_ = neg_dxdy_ = 0;
-    return Status::BadTrajectory;
-  }
-  spec_ = spec;
-  if (spec.kind == TrajectoryKind::Rotation) spec_.radius = 0;  // on the spot: v5 = 0
-  duration_ = t;
-  inv_duration_ = t > 0 ? 1 / t : 0;
-  const real rate = spec.kind == TrajectoryKind::Step ? spec.v_max : amplitude * inv_duration_;
-  rate_scale_ = spec.kind == TrajectoryKind::Step ? rate : 140 * rate;
-  accel_scale_ = 420 * rate * inv_duration_;
-  if (spec.kind == TrajectoryKind::Parking) {
-    rate_scale_ = 2 * inv_duration_;
-    accel_scale_ = 4 * kPi * inv_duration_ * inv_duration_;
-    dy2_ = spec.dy * spec.dy;
-    dx2_2_ = 2 * spec.dx * spec.dx;
-    neg_dxdy_ = -spec.dx * spec.dy;
-  }
-  return Status::Ok;
+  *this = Trajectory(spec);
+  return valid(spec) ? Status::Ok : Status::BadTrajectory;
 }
 
 // Cycloidal S path of B.5: y = dy c(u), x = dx c(y/dy), c(u) = u - sin(2 pi u)/(2 pi),

@@ -66,7 +66,23 @@ struct VoltageTerms {
 struct VoltageCoeffs {
   real resistance, k_emf, k_i, per_k_tau, per_k_i, v_limit, i_limit, dt;
 };
-VoltageCoeffs voltage_coeffs(const Params& p, real dt, real battery);
+// min(limits.voltage, pwm x battery); 0 for a battery <= 0 (or NaN).
+constexpr real by_battery(const Limits& l, real battery) {
+  return battery > 0 ? l.pwm * battery : real(0);
+}
+constexpr real v_limit_of(const Limits& l, real battery) {
+  return by_battery(l, battery) < l.voltage ? by_battery(l, battery) : l.voltage;
+}
+constexpr VoltageCoeffs voltage_coeffs(const Params& p, real dt, real battery) {
+  return {p.motor.resistance,
+          p.motor.k_emf,
+          p.motor.k_i,
+          1 / p.motor.k_tau,  // validate() refuses K_tau <= 0
+          p.motor.k_i > 0 ? 1 / p.motor.k_i : 0,
+          v_limit_of(p.limits, battery),
+          p.limits.current,
+          dt};
+}
 
 class VoltageLaw {
  public:

@@ -38,18 +38,51 @@ const real kHoldStillRate = real(0.2);  // [rad/s] per wheel
 const real kHoldStillTime = real(0.5);  // [s]
 const real kHoldMaxTime = real(2.0);    // [s]
 
-// Call configure() first: until then start() and manual() refuse (BadPeriod) and step()
-// measures nothing. (No constructor code: a global ControlLoop costs no flash to set up.)
+// What the loop derives from the Params alone (neither the period nor the battery voltage):
+// constexpr, so that the firmware, whose Params are fixed, has the compiler fold it all.
+struct LoopConstants {
+  Params params;
+  real rad_per_count = 0;  // 2 pi / (counts_per_turn * ls7184_mode)
+  GeometryRatios ratios;
+  MotorMap rotor_map;      // wheel rates <-> rotor speeds (gearhead folded in)
+  Vec2 rotor_per_wheel_torque = {0, 0};  // eqs. 91-92 and the gearhead: -1/(N1 G), 1/(N2 G)
+  VoltageCoeffs volt = {0, 0, 0, 0, 0, 0, 0, 0};  // its dt and v_limit are set at run time
+  real v_max = 0, w_max = 0;  // manual reference limits: r wheel_rate, 2 r wheel_rate / l5
+  LoopConstants() = default;
+  constexpr explicit LoopConstants(const Params& p)
+      : params(p),
+        rad_per_count(kTwoPi / (real(p.encoder.counts_per_turn) * real(p.encoder.ls7184_mode))),
+        ratios(p.geometry),
+        rotor_map(p, p.gears.gearhead),
+        rotor_per_wheel_torque{-1 / (p.gears.n1() * p.gears.gearhead),
+                               1 / (p.gears.n2() * p.gears.gearhead)},
+        volt(voltage_coeffs(p, 0, 0)),
+        // The limits themselves are accepted (1.0 m/s, 10 rad/s), also after float rounding.
+        v_max(p.geometry.r * p.limits.wheel_rate * real(1.000001)),
+        w_max(2 * v_max / p.geometry.l5) {}
+};
+
+// Call configure() (or, constructed from valid Params, set_period()) first: until then
+// start() and manual() refuse (BadPeriod) and step() measures nothing. Constructed from
+// constant Params, a global ControlLoop is constant-initialized: no code sets it up.
 class ControlLoop {
  public:
+  ControlLoop() = default;
+  // The caller guarantees validate(p) == Status::Ok (the firmware: a static_assert).
+  constexpr explicit ControlLoop(const Params& p) : k_(p) {}
   // Refuses bad parameters (see validate) and periods outside [1, 100] ms. On success the
   // loop is Idle (pose kept); on failure nothing changes.
   Status configure(const Params& p, real period_s);
+  // The same for a new period with the Params kept.
+  Status set_period(real period_s);
   // Starts a reference input from the current pose; refuses rho with rho*period >= 1
   // (BadGain), kind None or unknown (BadTrajectory), an unknown mode (BadMode).
   Status start(TrajectoryKind kind, ControllerMode mode, real rho);
   // Same with a non-default trajectory (e.g. from the host's Config).
   Status start(const TrajectorySpec& spec, ControllerMode mode, real rho);
+  // Same with the trajectory already configured (the firmware keeps its five in flash);
+  // kind None is refused (BadTrajectory).
+  Status start(const Trajectory& t, ControllerMode mode, real rho);
   // Manual reference (v5 [m/s], w5 [rad/s]); refuses |v5| > r * wheel_rate and
   // |w5| > 2 r wheel_rate / l5 (BadReference). Repeated calls while Manual only update the
   // reference (the joystick refreshes it); entering Manual restarts t, pose ref, integrator.
@@ -67,12 +100,11 @@ class ControlLoop {
   TrajectoryKind kind() const { return traj_.kind(); }
   real rho() const { return rho_; }
   real period() const { return period_; }
-  const Params& params() const { return params_; }
+  const Params& params() const { return k_.params; }
 
  private:
-  Params params_;
+  LoopConstants k_;
   real period_ = real(0.05);
-  real rad_per_count_ = 0;  // 2 pi / (counts_per_turn * ls7184_mode)
   LoopState state_ = LoopState::Idle;
   ControllerMode mode_ = ControllerMode::Paper;
   real rho_ = real(10.0);
@@ -86,11 +118,7 @@ class ControlLoop {
   Vec2 last_yd_ = {0, 0};    // y_d of the previous step (trapezoid for the reference pose)
   // Constants of the step, computed in configure() so that step() does not divide.
   real phid_per_count_ = 0;  // 2 pi / (counts_per_turn * ls7184_mode * period) [rad/s]
-  GeometryRatios ratios_;
-  MotorMap rotor_map_;       // wheel rates <-> rotor speeds (gearhead folded in)
-  Vec2 rotor_per_wheel_torque_ = {0, 0};  // eqs. 91-92 and the gearhead: -1/(N1 G), 1/(N2 G)
   real battery_ = 0, per_battery_ = 0;    // last battery voltage seen by step() and 1/it
-  VoltageCoeffs volt_coeffs_ = {0, 0, 0, 0, 0, 0, 0, 0};  // for battery_
   real hs_per_sum_ = 0, h_per_diff_ = 0;  // r dt / 4, r dt / (2 l5): (v5, w5) dt / 2 from thd
   real quarter_period_ = 0;
   InertiaForm gain_;                        // rho I(alpha) (Paper) or I(alpha), per run

@@ -39,7 +39,9 @@ struct GeometryRatios {
   real inv_r = 0, l5_over_2r = 0;                  // H^-1 = [[1/r, -l5/2r], [1/r, l5/2r]]
   real inv_l0 = 0;                                 // eq. 103 as alpha_dot = w5 - (v5/l0) sin a
   GeometryRatios() = default;
-  explicit GeometryRatios(const Geometry& g);
+  constexpr explicit GeometryRatios(const Geometry& g)
+      : half_r(g.r / 2), r_over_l5(g.r / g.l5), inv_r(1 / g.r), l5_over_2r(g.l5 / (2 * g.r)),
+        inv_l0(1 / g.l0) {}
   Vec2 output(Vec2 thd) const { return {half_r * (thd.a + thd.b), r_over_l5 * (thd.b - thd.a)}; }
   Vec2 wheel_rates(Vec2 y) const {
     const real v = inv_r * y.a, w = l5_over_2r * y.b;
@@ -67,6 +69,12 @@ Vec2 wheel_rates(const Params& p, real sin_alpha, Vec2 w_motor);
 // enters both motors through (thd1 + thd2) sin alpha), so adj M(s) and det M(s) are affine in
 // s = sin(alpha) and a solve costs no division when the determinant is constant (1:1 DWT).
 // `scale` multiplies the motor side: scale = gearhead maps wheel rates to rotor speeds.
+//
+// eqs. 41 and 72 with alpha_dot from eq. 103 substituted:
+//   w_m1 = -thd1/N1 - alpha_dot/N911,  w_m2 = thd2/N2 - alpha_dot/N1012,
+//   alpha_dot = -(p + q s) thd1 + (p - q s) thd2,  p = r/l5, q = r/(2 l0), s = sin(alpha),
+// so M(s) = M0 + s [q/N911; q/N1012] [1 1], and det(M0 + s m1 [1 1]) = det M0 + s [1 1]
+// adj(M0) m1 (a rank-one update). validate() refuses gears that make det M(s) vanish.
 struct MotorMap {
   Mat2 m0 = {0, 0, 0, 0};
   Vec2 m1 = {0, 0};
@@ -74,13 +82,29 @@ struct MotorMap {
   Vec2 n1 = {0, 0};        // (m1.b, -m1.a) / det M0: adj M(s) = adj M0 + s [1; -1] n1^T det M0
   real det0 = 0;           // det M0
   real det_ratio = 0;      // det M(s) = det M0 (1 + s det_ratio); 0 for the 1:1 DWT
+  MotorMap() = default;
+  constexpr MotorMap(const Params& p, real scale)
+      : m0(m0_of(p.geometry.r / p.geometry.l5, scale / p.gears.n911, scale / p.gears.n1012,
+                 scale / p.gears.n1(), scale / p.gears.n2())),
+        m1{p.geometry.r / (2 * p.geometry.l0) * (scale / p.gears.n911),
+           p.geometry.r / (2 * p.geometry.l0) * (scale / p.gears.n1012)},
+        n0(scaled_adjugate(m0, 1 / det(m0))),
+        n1{(1 / det(m0)) * m1.b, -(1 / det(m0)) * m1.a},
+        det0(det(m0)),
+        det_ratio((n0.m11 + n0.m21) * m1.a + (n0.m12 + n0.m22) * m1.b) {}
   Mat2 matrix(real sin_alpha) const {  // M(s) itself
     return {m0.m11 + sin_alpha * m1.a, m0.m12 + sin_alpha * m1.a, m0.m21 + sin_alpha * m1.b,
             m0.m22 + sin_alpha * m1.b};
   }
-  void configure(const Params& p, real scale);
+  void configure(const Params& p, real scale) { *this = MotorMap(p, scale); }
   Vec2 motor_speeds(real sin_alpha, Vec2 thd) const;
   Vec2 wheel_rates(real sin_alpha, Vec2 w_motor) const;
+
+ private:
+  // pr = r/l5, a = scale/N911, b = scale/N1012, s1 = scale/N1, s2 = scale/N2.
+  static constexpr Mat2 m0_of(real pr, real a, real b, real s1, real s2) {
+    return {pr * a - s1, -pr * a, pr * b, s2 - pr * b};
+  }
 };
 
 // Wheel torques to motor shaft torques, eqs. 91-92 (tau1 = -N1 tau'1, tau2 = N2 tau'2).

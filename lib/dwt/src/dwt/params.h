@@ -32,8 +32,8 @@ struct Gears {
   real n17 = 1, n79 = 1, n911 = 1;    // train 1: wheel 1 -> gear 7 -> sun 9 -> gear 11 (motor 1)
   real n28 = 1, n810 = 1, n1012 = 1;  // train 2: wheel 2 -> gear 8 -> sun 10 -> gear 12 (motor 2)
   real gearhead = real(3249.0 / 169.0);  // GP22A planetary, rotor turns per shaft turn, §3.6
-  real n1() const { return n17 * n79 * n911; }    // N_{1,m1}, eq. 91
-  real n2() const { return n28 * n810 * n1012; }  // N_{2,m2}, eq. 92
+  constexpr real n1() const { return n17 * n79 * n911; }    // N_{1,m1}, eq. 91
+  constexpr real n2() const { return n28 * n810 * n1012; }  // N_{2,m2}, eq. 92
 };
 
 struct Limits {
@@ -73,10 +73,8 @@ struct Params {
   Encoder encoder;
 };
 
-// Checks every field; returns the first problem found. NaN counts as bad (the tests are
-// written as !(x > 0) so that NaN fails them). Limits are magnitudes: pwm in (0, 1].
-// Motor friction, rotor_inertia and k_i must be >= 0; everything else > 0.
-Status validate(const Params& p);
+// validate(const Params&), which checks every field, is in dwt/validate.h: it needs the
+// motor-speed map of dwt/kinematics.h.
 
 #if !defined(__AVR__)
 // A short name for a Status ("ok", "bad geometry", ...) for logs and error messages.

@@ -39,26 +39,31 @@ SinCos sincos_fast(real angle);
 // The table method itself, on every platform (so that its accuracy is tested natively).
 SinCos sincos_table(real angle);
 
-inline Vec2 operator+(Vec2 x, Vec2 y) { return {x.a + y.a, x.b + y.b}; }
-inline Vec2 operator-(Vec2 x, Vec2 y) { return {x.a - y.a, x.b - y.b}; }
-inline Vec2 operator*(real s, Vec2 x) { return {s * x.a, s * x.b}; }
-inline Vec2 operator*(const Mat2& m, Vec2 x) {
+constexpr Vec2 operator+(Vec2 x, Vec2 y) { return {x.a + y.a, x.b + y.b}; }
+constexpr Vec2 operator-(Vec2 x, Vec2 y) { return {x.a - y.a, x.b - y.b}; }
+constexpr Vec2 operator*(real s, Vec2 x) { return {s * x.a, s * x.b}; }
+constexpr Vec2 operator*(const Mat2& m, Vec2 x) {
   return {m.m11 * x.a + m.m12 * x.b, m.m21 * x.a + m.m22 * x.b};
 }
-inline Mat2 operator*(real s, const Mat2& m) {
+constexpr Mat2 operator*(real s, const Mat2& m) {
   return {s * m.m11, s * m.m12, s * m.m21, s * m.m22};
 }
-inline Mat2 operator*(const Mat2& p, const Mat2& q) {
+constexpr Mat2 operator*(const Mat2& p, const Mat2& q) {
   return {p.m11 * q.m11 + p.m12 * q.m21, p.m11 * q.m12 + p.m12 * q.m22,
           p.m21 * q.m11 + p.m22 * q.m21, p.m21 * q.m12 + p.m22 * q.m22};
 }
-inline real det(const Mat2& m) { return m.m11 * m.m22 - m.m12 * m.m21; }
-// Caller guarantees det(m) != 0 (I(alpha) and the motor-speed map never are singular).
-inline Mat2 inverse(const Mat2& m) {
-  const real k = real(1) / det(m);
+constexpr real det(const Mat2& m) { return m.m11 * m.m22 - m.m12 * m.m21; }
+// k adj(m): with k = 1 / det(m) the inverse.
+constexpr Mat2 scaled_adjugate(const Mat2& m, real k) {
   return {k * m.m22, -k * m.m12, -k * m.m21, k * m.m11};
 }
-inline real dot(Vec2 x, Vec2 y) { return x.a * y.a + x.b * y.b; }
+// Caller guarantees det(m) != 0 (I(alpha) and the motor-speed map never are singular).
+constexpr Mat2 inverse(const Mat2& m) { return scaled_adjugate(m, real(1) / det(m)); }
+constexpr real dot(Vec2 x, Vec2 y) { return x.a * y.a + x.b * y.b; }
+
+// Everything below that is constexpr is there so that the firmware, whose parameters are
+// fixed, gets the configuration-time arithmetic done by the compiler (no code, no flash),
+// while the host and the tests run the same functions at run time.
 
 // x > 0, false for NaN. Out of line: on the AVR a float compare inline costs more flash
 // than a call.
@@ -66,7 +71,7 @@ bool positive(real x);
 
 // Sign-bit operations (inline bit masks on the AVR, no float compare call). abs_of(NaN)
 // is NaN.
-inline real abs_of(real x) { return __builtin_fabs(x); }
+constexpr real abs_of(real x) { return __builtin_fabs(x); }
 
 // Magnitude compares against a limit >= 0 (not NaN), false for a NaN x like the float
 // compares they stand for. On the AVR they compare the bit patterns as integers (IEEE

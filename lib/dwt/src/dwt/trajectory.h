@@ -20,6 +20,10 @@ const uint8_t kTrajectoryCount = 6;
 
 // Parameters of one trajectory; `defaults(kind)` gives the Appendix B values.
 struct TrajectorySpec {
+  TrajectorySpec() = default;
+  constexpr TrajectorySpec(TrajectoryKind k, real amp, real v, real a, real r, real dur,
+                           real x, real y)
+      : kind(k), amplitude(amp), v_max(v), a_max(a), radius(r), duration(dur), dx(x), dy(y) {}
   TrajectoryKind kind = TrajectoryKind::None;
   real amplitude = 0;  // m (step, straight), rad (rotation, circle angle)
   real v_max = 0;      // m/s or rad/s (rotation)
@@ -29,7 +33,15 @@ struct TrajectorySpec {
   real dx = 0, dy = 0; // m, parking only: displacement across (to the right of) and along
                        // the initial heading; dy > 0, dx of either sign (negative: to the left)
 };
-TrajectorySpec default_spec(TrajectoryKind kind);
+constexpr TrajectorySpec default_spec(TrajectoryKind kind) {
+  return kind == TrajectoryKind::Step       ? TrajectorySpec(kind, 2, 1, 0, 0, 0, 0, 0)  // B.1
+         : kind == TrajectoryKind::Straight ? TrajectorySpec(kind, 2, 1, 3, 0, 0, 0, 0)  // B.2
+         : kind == TrajectoryKind::Rotation ? TrajectorySpec(kind, kTwoPi, 5, 10, 0, 0, 0, 0)
+         : kind == TrajectoryKind::Circle
+             ? TrajectorySpec(kind, kTwoPi, real(0.8), 3, real(0.5), 0, 0, 0)  // B.4
+         : kind == TrajectoryKind::Parking ? TrajectorySpec(kind, 0, 0, 0, 0, 4, 1, 1)  // B.5
+                                           : TrajectorySpec();  // B.3 above; else None
+}
 
 struct Reference {
   Vec2 yd;      // (v5_d [m/s], w5_d [rad/s])
@@ -41,18 +53,53 @@ struct Reference {
 real poly4567(real u);
 real poly4567_d1(real u);
 real poly4567_d2(real u);
-real poly4567_duration(real amplitude, real v_max, real a_max);
+constexpr real poly4567_duration(real amplitude, real v_max, real a_max) {
+  return real(35.0 / 16.0) * amplitude / v_max >
+                 real(__builtin_sqrt(real(84.0 * 2.2360679774997897 / 25.0) * amplitude / a_max))
+             ? real(35.0 / 16.0) * amplitude / v_max
+             : real(__builtin_sqrt(real(84.0 * 2.2360679774997897 / 25.0) * amplitude / a_max));
+}
 
 class Trajectory {
  public:
+  Trajectory() = default;
+  // A spec that valid() refuses gives kind None (y_d = 0). constexpr: the firmware keeps
+  // its five trajectories configured in flash.
+  constexpr explicit Trajectory(const TrajectorySpec& spec)
+      : spec_(valid(spec) ? on_spot(spec) : TrajectorySpec()),
+        duration_(valid(spec) ? duration_of(spec) : 0),
+        inv_duration_(duration_ > 0 ? 1 / duration_ : 0),
+        rate_scale_(spec_.kind == TrajectoryKind::Step      ? spec_.v_max
+                    : spec_.kind == TrajectoryKind::Parking ? 2 * inv_duration_
+                                                            : 140 * (amplitude_of(spec_) * inv_duration_)),
+        accel_scale_(spec_.kind == TrajectoryKind::Parking
+                         ? 4 * kPi * inv_duration_ * inv_duration_
+                         : 420 * (spec_.kind == TrajectoryKind::Step
+                                      ? spec_.v_max
+                                      : amplitude_of(spec_) * inv_duration_) * inv_duration_),
+        dy2_(spec_.kind == TrajectoryKind::Parking ? spec_.dy * spec_.dy : 0),
+        dx2_2_(spec_.kind == TrajectoryKind::Parking ? 2 * spec_.dx * spec_.dx : 0),
+        neg_dxdy_(spec_.kind == TrajectoryKind::Parking ? -spec_.dx * spec_.dy : 0) {}
   // Refuses non-positive parameters (parking: dx may be negative) with BadTrajectory and
   // then holds kind None.
   Status configure(const TrajectorySpec& spec);
+  // The parameters are positive and finite where they must be (parking: dx finite, of
+  // either sign); NaN fails every test. An infinite one would give NaN references.
+  static constexpr bool valid(const TrajectorySpec& s) {
+    return s.kind == TrajectoryKind::None ||
+           (s.kind == TrajectoryKind::Step && ok(s.amplitude) && ok(s.v_max)) ||
+           ((s.kind == TrajectoryKind::Straight || s.kind == TrajectoryKind::Rotation) &&
+            ok(s.amplitude) && ok(s.v_max) && ok(s.a_max)) ||
+           (s.kind == TrajectoryKind::Circle && ok(s.amplitude) && ok(s.v_max) &&
+            ok(s.a_max) && ok(s.radius)) ||
+           (s.kind == TrajectoryKind::Parking && ok(s.duration) && ok(s.dy) &&
+            __builtin_isfinite(s.dx));
+  }
   Reference at(real t) const { return at(t, true); }  // zero before 0 and after duration()
   // The same; with derivative false yd_dot is left 0 (the paper law does not use it).
   Reference at(real t, bool derivative) const;
-  real duration() const { return duration_; }
-  TrajectoryKind kind() const { return spec_.kind; }
+  constexpr real duration() const { return duration_; }
+  constexpr TrajectoryKind kind() const { return spec_.kind; }
 
  private:
   TrajectorySpec spec_;
@@ -64,6 +111,28 @@ class Trajectory {
   real dy2_ = 0, dx2_2_ = 0, neg_dxdy_ = 0;  // parking: dy^2, 2 dx^2, -dx dy
 
   Reference parking(real u, bool derivative) const;
+  // T of a valid spec: the step runs amplitude / v_max; the 4-5-6-7 laws their shortest T;
+  // the circle's limits are linear (m/s, m/s^2, tangential) while its polynomial runs on
+  // the angle; parking is given its T.
+  static constexpr real duration_of(const TrajectorySpec& s) {
+    return s.kind == TrajectoryKind::Step ? s.amplitude / s.v_max
+           : s.kind == TrajectoryKind::Straight || s.kind == TrajectoryKind::Rotation
+               ? poly4567_duration(s.amplitude, s.v_max, s.a_max)
+           : s.kind == TrajectoryKind::Circle
+               ? poly4567_duration(s.amplitude * s.radius, s.v_max, s.a_max)
+           : s.kind == TrajectoryKind::Parking ? s.duration
+                                               : 0;
+  }
+  static constexpr bool ok(real x) { return x > 0 && __builtin_isfinite(x); }
+  static constexpr real amplitude_of(const TrajectorySpec& s) {
+    return s.kind == TrajectoryKind::Parking ? 1 : s.amplitude;
+  }
+  // The rotation turns on the spot: v5 = 0 (its radius is not used as given).
+  static constexpr TrajectorySpec on_spot(const TrajectorySpec& s) {
+    return s.kind == TrajectoryKind::Rotation
+               ? TrajectorySpec(s.kind, s.amplitude, s.v_max, s.a_max, 0, s.duration, s.dx, s.dy)
+               : s;
+  }
 };
 
 }  // namespace dwt
