@@ -86,7 +86,7 @@ Mat2 motor_speed_matrix(const Params& p, real sin_alpha) {
   return MotorMap(p, 1).matrix(sin_alpha);
 }
 
-Vec2 MotorMap::motor_speeds(real sin_alpha, Vec2 thd) const {
+DWT_OUTLINE Vec2 MotorMap::motor_speeds(real sin_alpha, Vec2 thd) const {
   const real e = sin_alpha * (thd.a + thd.b);
   return {m0.m11 * thd.a + m0.m12 * thd.b + e * m1.a, m0.m21 * thd.a + m0.m22 * thd.b + e * m1.b};
 }

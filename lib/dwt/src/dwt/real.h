@@ -12,6 +12,10 @@ typedef float real;
 typedef double real;
 #endif
 
+// Marks a helper that the step calls from several places: one out-of-line copy costs the
+// AVR a call per use instead of a float-call sequence per use (flash is the scarce resource).
+#define DWT_OUTLINE __attribute__((noinline))
+
 constexpr real kPi = real(3.14159265358979323846);
 constexpr real kTwoPi = real(6.28318530717958647692);
 constexpr real kHalfPi = real(1.57079632679489661923);
