@@ -41,7 +41,7 @@ static_assert(offsetof(dwt::Pose, y5) == 4 && offsetof(dwt::Pose, th5) == 8 &&
 constexpr dwt::Params kParams{};
 static_assert(dwt::validate(kParams) == dwt::Status::Ok, "the default Params are valid");
 dwt::ControlLoop g_loop(kParams);
-bool g_ok = false;                // configure() accepted the parameters
+bool g_ok = false;                // set_period() accepted the period
 uint8_t g_status = 0;             // its Status if not
 volatile uint32_t g_steps = 0;
 volatile bool g_idle = true;
@@ -53,8 +53,8 @@ uint16_t g_pending = 0;            // raised but not yet in a queued frame
 uint16_t g_prev_overruns = 0;
 uint16_t g_cycles = 0;             // of the previous step
 
-// Limits derived from the Params and the period, computed at configure time so the step
-// compares integers and precomputed floats only.
+// Limits derived from the Params (by the compiler) and the period (when it is set), so the
+// step compares integers and precomputed floats only.
 int16_t g_count_limit = 0;   // implausible |dcount| per step
 
 // A count jump is implausible beyond 3x the counts of the wheel-rate limit: the motor
@@ -67,9 +67,8 @@ constexpr float kCountsPerUs = kParams.limits.wheel_rate * kParams.gears.gearhea
                                (3e-6f / dwt::kTwoPi);
 static_assert(kCountsPerUs * float(time_base::kMaxPeriodUs) < 32767.0f,
               "the count limit of the longest period fits in int16");
-constexpr float kDutyLimit = kParams.limits.voltage / kParams.motor.battery < kParams.limits.pwm
-                                 ? kParams.limits.voltage / kParams.motor.battery
-                                 : kParams.limits.pwm;
+constexpr float kDutyLimit =
+    dwt::v_limit_of(kParams.limits, kParams.motor.battery) / kParams.motor.battery;
 const int16_t kSatPwm = int16_t(kDutyLimit * float(pins::kPwmTop) + 0.5f);
 const float kSatTau = 0.999f * kParams.limits.wheel_torque;  // at the limit, allowing for rounding
 
@@ -216,7 +215,7 @@ void step() {
       set_limits(a.new_period_us);
     } else {
       commands::reject();
-      g_ok = false;  // configure() failed: the loop is in an unknown state; stay safe
+      g_ok = false;  // set_period() failed: the loop is in an unknown state; stay safe
       g_status = uint8_t(s);
     }
   }

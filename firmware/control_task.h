@@ -5,8 +5,9 @@
 
 namespace control_task {
 
-// ControlLoop::configure with the default Params and period. False: refused, the robot
-// stays in the safe state for good (telemetry still runs and reports the Status).
+// Gives the ControlLoop (constant-initialized from the default Params, which a
+// static_assert validates) its period. False: refused, the robot stays in the safe state
+// for good (telemetry still runs and reports the Status).
 bool init(uint16_t period_us, uint16_t boot_faults);
 
 void step();          // from the Timer1 ISR only

@@ -37,8 +37,8 @@ void setup() {
   encoders::init();
   telemetry::init();
   motor::sense_init();
-  // The ControlLoop refuses bad parameters; then the motors stay off for good and every
-  // telemetry frame carries the Status (Telemetry::reserved).
+  // The ControlLoop refuses a bad period; then the motors stay off for good and every
+  // telemetry frame carries the Status (Telemetry::reserved). Bad Params do not compile.
   control_task::init(time_base::kDefaultPeriodUs, boot_faults);
   usb::init();
   // The time base last (interrupts are off until the end anyway): the first tick, 50 ms

@@ -66,10 +66,8 @@ Status ControlLoop::start(const Trajectory& t, ControllerMode mode, real rho) {
   return Status::Ok;
 }
 
+// A spec that Trajectory refuses gives kind None, which start() refuses (after the gain).
 Status ControlLoop::start(const TrajectorySpec& spec, ControllerMode mode, real rho) {
-  const Status s = check_gain(mode, rho);
-  if (s != Status::Ok) return s;
-  if (!Trajectory::valid(spec)) return Status::BadTrajectory;
   return start(Trajectory(spec), mode, rho);
 }
 
