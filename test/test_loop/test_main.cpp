@@ -425,3 +425,38 @@ TEST_CASE("a constant-initialized loop with set_period() equals a configured one
   ControlLoop unset;
   CHECK(unset.set_period(0.05) == Status::BadPeriod);  // no Params: nothing to run
 }
+
+// The loop integrates th5 in [-pi, pi) and counts turns apart (float resolution on the
+// AVR); what it reports must still be the continuous heading: each step's change equals
+// the turn the measured wheel rates give, r/l5 (thd2 - thd1) T, with no 2 pi jump, over
+// many turns either way.
+TEST_CASE("spinning on the spot for many turns: th5 reported continuous") {
+  for (const double w5 : {5.0, -5.0}) {
+    CAPTURE(w5);
+    const Params p;
+    ControlLoop loop = configured();
+    REQUIRE(loop.manual({0, w5}, ControllerMode::Paper, 10) == Status::Ok);
+    const double k = p.geometry.l5 / (2 * p.geometry.r);
+    const Vec2 c = exact_counts(p, 0, {-k * w5, k * w5}, 0.05);
+    double prev = M_PI / 2, worst = 0;
+    for (int i = 0; i < 2000; ++i) {
+      if (i % 4 == 0) loop.manual({0, w5}, ControllerMode::Paper, 10);  // keep it alive
+      const LoopOutput o = loop.step(int16_t(std::lround(c.a)), int16_t(std::lround(c.b)), 22.2);
+      const double turn = p.geometry.r / p.geometry.l5 * (o.thd.b - o.thd.a) * 0.05;
+      worst = std::fmax(worst, std::fabs(o.pose.th5 - prev - turn));
+      prev = o.pose.th5;
+    }
+    CHECK(worst < 1e-9);
+    CHECK(std::fabs(prev - M_PI / 2) > 400);  // more than 60 turns
+    CHECK(std::fabs(prev - M_PI / 2) < 600);
+  }
+}
+
+TEST_CASE("reset_pose keeps a heading of many turns") {
+  ControlLoop loop = configured();
+  Pose start;
+  start.th5 = 100.0;
+  loop.reset_pose(start);
+  const LoopOutput o = loop.step(0, 0, 22.2);
+  CHECK(o.pose.th5 == doctest::Approx(100.0).epsilon(1e-12));
+}

@@ -6,6 +6,27 @@
 namespace dwt {
 namespace {
 bool period_ok(real period_s) { return period_s >= real(0.001) && period_s <= real(0.1); }
+
+// th5 is integrated in (-pi, pi) with the whole turns counted apart: a float angle that
+// grows without bound loses resolution (6e-5 rad at 1,000 rad, 5e-4 rad after 1,000
+// turns), and each step adds to it. One correction per step is enough: a step turns the
+// carrier by less than pi (|w5| T <= 10 rad/s x 0.1 s). The magnitude test is on the bits
+// (abs_below), without a float compare call.
+DWT_OUTLINE void wrap_heading(real& th, int16_t& turns) {
+  if (abs_below(th, kPi)) return;
+  if (__builtin_signbit(th)) {
+    th += kTwoPi;
+    --turns;
+  } else {
+    th -= kTwoPi;
+    ++turns;
+  }
+}
+// The pose as reported: th5 with its turns (continuous, as the host plots it).
+DWT_OUTLINE void report(Pose& out, const Pose& p, int16_t turns) {
+  out = p;
+  if (turns) out.th5 += kTwoPi * real(turns);
+}
 }  // namespace
 
 Status ControlLoop::configure(const Params& p, real period_s) {
@@ -52,6 +73,7 @@ void ControlLoop::begin_run(ControllerMode mode, real rho, LoopState state) {
   hold_steps_ = 0;
   t_ = 0;
   ref_pose_ = pose_;
+  ref_turns_ = turns_;
   ref_heading_ = heading_;
   last_yd_ = {0, 0};
   volt_.reset();
@@ -95,6 +117,12 @@ void ControlLoop::stop() {
 
 void ControlLoop::reset_pose(const Pose& p) {
   pose_ = ref_pose_ = p;
+  turns_ = 0;
+  // Bounded: an infinite th5 stays as it is (and a NaN one fails abs_below at once).
+  for (int16_t i = 0; i < 32767 && pose_.th5 == pose_.th5 && !abs_below(pose_.th5, kPi); ++i)
+    wrap_heading(pose_.th5, turns_);
+  ref_pose_.th5 = pose_.th5;
+  ref_turns_ = turns_;
   sin_cos_alpha_ = sincos_fast(p.alpha);
   heading_ = ref_heading_ = sincos_fast(p.th5);
 }
@@ -120,9 +148,10 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
     pose_.alpha += (g + g) * (1 - hq * sin_cos_alpha_.c);
     sin_cos_alpha_ = sincos_fast(pose_.alpha);
     carrier_step(pose_, heading_, hs, h, true);
+    wrap_heading(pose_.th5, turns_);
   }
-  o.pose = pose_;
-  o.ref_pose = ref_pose_;
+  report(o.pose, pose_, turns_);
+  report(o.ref_pose, ref_pose_, ref_turns_);
   o.t = t_;
   if (state_ == LoopState::Idle) return o;  // motors off: no reference, torques, volts, duty
 
@@ -152,8 +181,9 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   if (nonzero(yd_sum.a) || nonzero(yd_sum.b))
     carrier_step(ref_pose_, ref_heading_, quarter_period_ * yd_sum.a,
                  quarter_period_ * yd_sum.b, false);
+  wrap_heading(ref_pose_.th5, ref_turns_);
   last_yd_ = o.ref.yd;
-  o.ref_pose = ref_pose_;
+  report(o.ref_pose, ref_pose_, ref_turns_);
 
   // Torque law -> motor shaft torques (eqs. 91-92) -> rotor torques (gearhead).
   const bool torque_saturated =

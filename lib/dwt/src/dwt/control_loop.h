@@ -111,7 +111,8 @@ class ControlLoop {
   Trajectory traj_;
   Vec2 manual_yd_ = {0, 0};
   real t_ = 0;
-  Pose pose_, ref_pose_;
+  Pose pose_, ref_pose_;             // th5 in [-pi, pi): the whole turns are counted apart
+  int16_t turns_ = 0, ref_turns_ = 0;  // (wraps after 32,767 turns: 11 h at 5 rad/s)
   VoltageLaw volt_;
   // Kept so that a step needs no sin()/cos() for the pose (see advance_carrier).
   SinCos sin_cos_alpha_ = {0, 1}, heading_ = {1, 0}, ref_heading_ = {1, 0};
