@@ -71,7 +71,7 @@ constexpr real by_battery(const Limits& l, real battery) {
   return battery > 0 ? l.pwm * battery : real(0);
 }
 constexpr real v_limit_of(const Limits& l, real battery) {
-  return by_battery(l, battery) < l.voltage ? by_battery(l, battery) : l.voltage;
+  return min_of(by_battery(l, battery), l.voltage);
 }
 constexpr VoltageCoeffs voltage_coeffs(const Params& p, real dt, real battery) {
   return {p.motor.resistance,

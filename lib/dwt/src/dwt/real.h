@@ -64,6 +64,9 @@ constexpr Mat2 scaled_adjugate(const Mat2& m, real k) {
 // Caller guarantees det(m) != 0 (I(alpha) and the motor-speed map never are singular).
 constexpr Mat2 inverse(const Mat2& m) { return scaled_adjugate(m, real(1) / det(m)); }
 constexpr real dot(Vec2 x, Vec2 y) { return x.a * y.a + x.b * y.b; }
+// The smaller / larger of two (y when the compare fails, e.g. for a NaN x).
+constexpr real min_of(real x, real y) { return x < y ? x : y; }
+constexpr real max_of(real x, real y) { return x > y ? x : y; }
 
 // Everything below that is constexpr is there so that the firmware, whose parameters are
 // fixed, gets the configuration-time arithmetic done by the compiler (no code, no flash),

@@ -54,10 +54,8 @@ real poly4567(real u);
 real poly4567_d1(real u);
 real poly4567_d2(real u);
 constexpr real poly4567_duration(real amplitude, real v_max, real a_max) {
-  return real(35.0 / 16.0) * amplitude / v_max >
-                 real(__builtin_sqrt(real(84.0 * 2.2360679774997897 / 25.0) * amplitude / a_max))
-             ? real(35.0 / 16.0) * amplitude / v_max
-             : real(__builtin_sqrt(real(84.0 * 2.2360679774997897 / 25.0) * amplitude / a_max));
+  return max_of(real(35.0 / 16.0) * amplitude / v_max,
+                real(__builtin_sqrt(real(84.0 * 2.2360679774997897 / 25.0) * amplitude / a_max)));
 }
 
 class Trajectory {
@@ -67,16 +65,14 @@ class Trajectory {
   // its five trajectories configured in flash.
   constexpr explicit Trajectory(const TrajectorySpec& spec)
       : spec_(valid(spec) ? on_spot(spec) : TrajectorySpec()),
-        duration_(valid(spec) ? duration_of(spec) : 0),
+        duration_(duration_of(spec_)),  // 0 for kind None
         inv_duration_(duration_ > 0 ? 1 / duration_ : 0),
-        rate_scale_(spec_.kind == TrajectoryKind::Step      ? spec_.v_max
+        rate_scale_(spec_.kind == TrajectoryKind::Step      ? rate_of(spec_, inv_duration_)
                     : spec_.kind == TrajectoryKind::Parking ? 2 * inv_duration_
-                                                            : 140 * (amplitude_of(spec_) * inv_duration_)),
+                                                            : 140 * rate_of(spec_, inv_duration_)),
         accel_scale_(spec_.kind == TrajectoryKind::Parking
                          ? 4 * kPi * inv_duration_ * inv_duration_
-                         : 420 * (spec_.kind == TrajectoryKind::Step
-                                      ? spec_.v_max
-                                      : amplitude_of(spec_) * inv_duration_) * inv_duration_),
+                         : 420 * rate_of(spec_, inv_duration_) * inv_duration_),
         dy2_(spec_.kind == TrajectoryKind::Parking ? spec_.dy * spec_.dy : 0),
         dx2_2_(spec_.kind == TrajectoryKind::Parking ? 2 * spec_.dx * spec_.dx : 0),
         neg_dxdy_(spec_.kind == TrajectoryKind::Parking ? -spec_.dx * spec_.dy : 0) {}
@@ -124,8 +120,11 @@ class Trajectory {
                                                : 0;
   }
   static constexpr bool ok(real x) { return x > 0 && __builtin_isfinite(x); }
-  static constexpr real amplitude_of(const TrajectorySpec& s) {
-    return s.kind == TrajectoryKind::Parking ? 1 : s.amplitude;
+  // The step's speed, or the amplitude per T of the others (1 for parking).
+  static constexpr real rate_of(const TrajectorySpec& s, real inv_duration) {
+    return s.kind == TrajectoryKind::Step      ? s.v_max
+           : s.kind == TrajectoryKind::Parking ? inv_duration
+                                               : s.amplitude * inv_duration;
   }
   // The rotation turns on the spot: v5 = 0 (its radius is not used as given).
   static constexpr TrajectorySpec on_spot(const TrajectorySpec& s) {
