@@ -2,9 +2,10 @@
 // gearhead, 512 counts per rotor turn) each LS7184 clocks ~39,000 times a second at x1
 // and 4x that at x4, so every cycle here is CPU taken from the control step.
 //
-// Cycles from the vector (its 3-cycle JMP) to the end of RETI: 3 + 27 (up) or 28 (down)
-// + 4 = 34/35, plus the 4-cycle interrupt response. A C ISR compiled by avr-gcc would
-// also save r0/r1 and clear r1 (~8 cycles more). The counter update is branch-free:
+// Cycles, counted from the instruction set manual: the 4-cycle interrupt response, the
+// vector's 3-cycle JMP, 26 (up) or 27 (down) in the body, 4 for RETI: 37/38. `make bench`
+// measures 38 in simavr, which charges the response too. A C ISR compiled by avr-gcc
+// would also save r0/r1 and clear r1 (~8 cycles more). The counter update is branch-free:
 // add 1, then subtract 2 if the UP/DN pin reads low (SBIS skips the SBIW when high).
 #include <avr/interrupt.h>
 #include <avr/io.h>

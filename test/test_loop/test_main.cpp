@@ -259,20 +259,64 @@ TEST_CASE("manual reference: runs until stop; repeated calls only update y_d") {
   CHECK(o.volts.v_f.a == 0);
 }
 
-TEST_CASE("every trajectory and mode runs to its end") {
-  for (uint8_t k = 1; k < kTrajectoryCount; ++k)
-    for (uint8_t m = 0; m < kControllerModeCount; ++m) {
-      ControlLoop loop = configured();
-      const double rho = k == 1 ? 2.78 : 10;
-      REQUIRE(loop.start(static_cast<TrajectoryKind>(k), static_cast<ControllerMode>(m), rho) == Status::Ok);
-      int n = 0;
-      LoopOutput o;
-      do o = loop.step(0, 0, 22.2); while (!o.finished && ++n < 1000);
-      CAPTURE(int(k));
-      CAPTURE(int(m));
-      CHECK(o.finished);
-      CHECK(std::isfinite(o.ref_pose.x5));
-    }
+// Each input's reference pose at its end against the displacement Appendix B states for it,
+// from Fig. 22's pose (the origin, heading +y): the step and straight 2.0 m along the
+// heading; rotation and circle a whole turn (2 pi more heading, back to the start); parking
+// dy = 1.0 m along and dx = 1.0 m to the right of the heading (+x), which ends as it
+// started. With no counts the robot itself stays put, so every run ends in the Hold phase
+// (its time-out). Tolerances, at 50 ms and at 5 ms:
+// - the step input's rate jumps, so its end is known to one sample, v T;
+// - the 4-5-6-7 laws' rate and acceleration vanish at both ends, so the trapezoid of the
+//   samples integrates them to far below 0.1 mm (0.1 mrad);
+// - parking turns while it accelerates, so the arc steps of the reference pose make an
+//   error of second order in T: from 50 ms to 5 ms it must fall at least 50-fold (a first-
+//   order error would fall 10-fold) to below 0.1 mm.
+TEST_CASE("every trajectory and mode runs to its end, where Appendix B puts it") {
+  struct End {
+    TrajectoryKind kind;
+    double dx, dy, dth;
+  };
+  const End ends[] = {{TrajectoryKind::Step, 0, 2, 0},
+                      {TrajectoryKind::Straight, 0, 2, 0},
+                      {TrajectoryKind::Rotation, 0, 0, 2 * M_PI},
+                      {TrajectoryKind::Circle, 0, 0, 2 * M_PI},
+                      {TrajectoryKind::Parking, 1, 1, 0}};
+  static_assert(sizeof(ends) / sizeof(ends[0]) == kTrajectoryCount - 1, "one end per input");
+  const double periods[] = {0.05, 0.005};
+  double parking_error[2][kControllerModeCount] = {};
+  for (int pi = 0; pi < 2; ++pi)
+    for (const End& e : ends)
+      for (uint8_t m = 0; m < kControllerModeCount; ++m) {
+        const double T = periods[pi];
+        ControlLoop loop;
+        REQUIRE(loop.configure(Params(), T) == Status::Ok);
+        const double rho = e.kind == TrajectoryKind::Step ? 2.78 : 10;
+        REQUIRE(loop.start(e.kind, static_cast<ControllerMode>(m), rho) == Status::Ok);
+        int n = 0;
+        LoopOutput o;
+        do o = loop.step(0, 0, 22.2); while (!o.finished && ++n < 10000);
+        CAPTURE(int(e.kind));
+        CAPTURE(int(m));
+        CAPTURE(T);
+        CHECK(o.finished);
+        CHECK(loop.state() == LoopState::Idle);
+        CHECK(o.pose.x5 == 0);  // no counts: the robot did not move
+        CHECK(o.pose.y5 == 0);
+        const double err = std::fmax(std::fabs(o.ref_pose.x5 - e.dx),
+                                     std::fmax(std::fabs(o.ref_pose.y5 - e.dy),
+                                               std::fabs(o.ref_pose.th5 - (M_PI / 2 + e.dth))));
+        if (e.kind == TrajectoryKind::Step) {
+          CHECK(err <= default_spec(e.kind).v_max * T + 1e-9);
+        } else if (e.kind == TrajectoryKind::Parking) {
+          parking_error[pi][m] = err;
+          if (pi == 1) {
+            CHECK(err <= 1e-4);
+            CHECK(err * 50 <= parking_error[0][m]);
+          }
+        } else {
+          CHECK(err <= 1e-4);
+        }
+      }
 }
 
 TEST_CASE("reset_pose puts the loop back to Fig. 22 or any pose") {
