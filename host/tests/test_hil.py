@@ -10,7 +10,9 @@ from pathlib import Path
 import pytest
 
 from conftest import HOST, run_dwt
-from dwt import csvlog, hil
+import numpy as np
+
+from dwt import csvlog, hil, model
 
 REPO = HOST.parent
 
@@ -31,6 +33,7 @@ def test_hil_with_a_stand_in_simulator(tmp_path: Path, extra: tuple,
     elf.write_bytes(b"\x7fELF")
     out, png = tmp_path / "h.csv", tmp_path / "h.png"
     r = run_dwt(["hil", "--trajectory", "rotation", "--period-ms", "20", "--out", str(out),
+                 "--controller", "computed-torque",
                  "--plot", str(png), "--simulator", str(fake_sim(tmp_path, *extra)),
                  "--elf", str(elf), "--timeout", "30"], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -43,6 +46,10 @@ def test_hil_with_a_stand_in_simulator(tmp_path: Path, extra: tuple,
     idle_rows = int((state == 0).sum())
     assert abs(idle_rows * period - 1.0) <= 2 * period  # plus 1 s of robot time
     assert (run["t_s"][state == 1] >= 0).all()
+    # The stand-in echoes what it was sent: the Start's input and mode, the Config's period.
+    assert (run["kind"][state == 1] == model.TRAJECTORIES["rotation"]).all()
+    assert (run["mode"][state == 1] == model.CONTROLLERS["computed-torque"]).all()
+    assert np.diff(run["t_s"][state == 1]) == pytest.approx(period, abs=1e-6)  # float32 t
     assert run["th5_rad"][-1] == pytest.approx(1.5707963 + 6.2831853, abs=0.05)
     assert png.read_bytes()[:4] == b"\x89PNG"
 
