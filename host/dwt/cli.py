@@ -21,8 +21,9 @@ subcommands:
          continuous controller) and write a CSV (docs/design.md) and optionally a figure
   plot   draw an Appendix-B-style figure of any run CSV (simulated or logged)
   log    log the robot's telemetry from a serial port into a CSV
-  hil    run a reference input on the simulated robot (build/dwt-robot-sim running the
-         firmware ELF), log it and summarize it like `sim`
+  run    run a reference input on the robot over its serial port, log it and summarize
+         it like `sim`
+  hil    the same on the simulated robot (build/dwt-robot-sim running the firmware ELF)
   info   print the model parameters and where the native binding is
   fit    fit each motor's R and K_emf (= K_tau) from firmware logs (V = R i + K_emf phid)
 
@@ -69,6 +70,14 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                         "feedback + C x (default: paper)")
     p.add_argument("--out", required=True, type=Path, help="output CSV")
     p.add_argument("--plot", type=Path, default=None, help="also write a figure (PNG)")
+
+
+def _add_robot_run_options(p: argparse.ArgumentParser) -> None:
+    """What a run of the firmware takes beyond _add_run_options (`dwt run`, `dwt hil`)."""
+    p.add_argument("--period-ms", type=int, default=50,
+                   help="control period [ms], 5..50 (default 50)")
+    p.add_argument("--timeout", type=_positive(float), default=None,
+                   help="wall-clock limit [s] (default: 3 x trajectory duration + 30)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -126,6 +135,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after this many seconds (default: until Ctrl-C)")
 
     p = sub.add_parser(
+        "run", help="run a reference input on the robot over its serial port",
+        description="Command the robot at --port (its Uno's USB serial port; the Uno resets "
+                    "when the port opens, so the first telemetry frame is awaited): Config "
+                    "(the period) and Start (input, controller, rho), log until the run is "
+                    "over (Idle again) plus 1 s, send Stop, then write the CSV/figure and "
+                    "the summary line of `dwt sim`. Stop is sent however the run ends, "
+                    "Ctrl-C and SIGTERM included; if the link itself is lost the input "
+                    "still ends by itself (Hold, then Idle). The joystick's button 1 does "
+                    "not gate a run from the host, so stay by the robot. Exit 0 when the run finished, 1 when it did "
+                    "not (missing or busy port, lost port, command refused, time-out), 2 on "
+                    "bad arguments, 130 when interrupted (the CSV holds what was logged).")
+    p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
+    _add_run_options(p)
+    _add_robot_run_options(p)
+    p.add_argument("--baud", type=_positive(int), default=500000,
+                   help="baud rate (default 500000, the firmware's rate)")
+
+    p = sub.add_parser(
         "hil", help="run a reference input on the simulated robot",
         description="Build the firmware and the simulator if missing (make firmware sim), "
                     "start build/dwt-robot-sim on the firmware ELF, send Config and Start "
@@ -135,8 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "command refused, timeout), 2 on bad arguments, 130 when interrupted "
                     "(Ctrl-C or SIGTERM; the CSV holds what was logged).")
     _add_run_options(p)
-    p.add_argument("--period-ms", type=int, default=50,
-                   help="control period [ms], 5..50 (default 50)")
+    _add_robot_run_options(p)
     p.add_argument("--repo", type=Path, default=None,
                    help="repository root (default: found from the working directory)")
     p.add_argument("--simulator", type=Path, default=None,
@@ -146,8 +172,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
                    help="extra argument for the simulator, repeatable; write options as "
                         "--sim-arg=--realtime")
-    p.add_argument("--timeout", type=_positive(float), default=None,
-                   help="wall-clock limit [s] (default: 3 x trajectory duration + 30)")
 
     p = sub.add_parser(
         "fit", help="fit the motor constants R and K_emf from firmware logs",
@@ -177,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _sigterm_as_interrupt(signum: int, frame: object) -> None:
-    """SIGTERM ends `dwt log`/`dwt hil` like Ctrl-C: the CSV is flushed and closed, the
+    """SIGTERM ends `dwt log`/`dwt run`/`dwt hil` like Ctrl-C: the CSV is flushed and closed, the
     port closed and the simulator stopped, instead of dying with them left behind."""
     raise KeyboardInterrupt
 
@@ -248,11 +272,24 @@ def cmd_log(args: argparse.Namespace) -> int:
     return EXIT_ERROR if res.reason == logger.REASON_PORT_LOST else EXIT_OK
 
 
-def cmd_hil(args: argparse.Namespace) -> int:
-    from . import hil
+def _check_robot_run(args: argparse.Namespace) -> None:
+    from .runner import rho_of
     if not 5 <= args.period_ms <= 50:
         raise UsageError("--period-ms must be 5..50 (the firmware refuses others)")
+    if rho_of(args) * args.period_ms / 1000.0 >= 1:
+        raise UsageError("rho x period must be < 1 (the firmware refuses others)")
     _check_figure(args.plot)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from . import runner
+    _check_robot_run(args)
+    return runner.run_cli(args)
+
+
+def cmd_hil(args: argparse.Namespace) -> int:
+    from . import hil
+    _check_robot_run(args)
     try:
         return hil.run_cli(args)
     except hil.HilError as e:
@@ -277,7 +314,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 COMMANDS: Dict[str, Callable[[argparse.Namespace], int]] = {
-    "sim": cmd_sim, "plot": cmd_plot, "log": cmd_log, "hil": cmd_hil, "info": cmd_info,
+    "sim": cmd_sim, "plot": cmd_plot, "log": cmd_log, "run": cmd_run, "hil": cmd_hil,
+    "info": cmd_info,
     "fit": cmd_fit,
 }
 
@@ -295,7 +333,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     from ._native import NativeLibraryError
     from .csvlog import CsvFormatError
     from .logger import PortError
-    if args.command in ("log", "hil"):
+    if args.command in ("log", "run", "hil"):
         signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         return COMMANDS[args.command](args)

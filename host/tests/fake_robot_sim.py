@@ -1,6 +1,7 @@
 """A stand-in for build/dwt-robot-sim in the `dwt hil` tests: same command line and `pty:`
 line; answers Config/Start/Stop over the pty like the firmware's control loop would, with a
-robot that follows its reference exactly. Runs 10x faster than real time."""
+robot that follows its reference exactly. Runs 10x faster than real time (--speed). With
+--record FILE it appends the name of each command it receives to FILE, one per line."""
 from __future__ import annotations
 
 import argparse
@@ -29,6 +30,8 @@ def main() -> int:
     ap.add_argument("--pty-link", required=True)
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--ignore-first-start", action="store_true")
+    ap.add_argument("--speed", type=float, default=10.0, help="simulated / wall time")
+    ap.add_argument("--record", default=None, help="append received command names here")
     a = ap.parse_args()
     signal.signal(signal.SIGTERM, on_term)
     master, slave = os.openpty()
@@ -55,6 +58,11 @@ def main() -> int:
                 p = link.decode_frame(chunk)
             except link.FrameError:
                 continue
+            if a.record is not None:
+                name = {link.TYPE_CONFIG: "config", link.TYPE_START: "start",
+                        link.TYPE_STOP: "stop"}.get(p[0], f"type{p[0]}")
+                with open(a.record, "a") as f:
+                    f.write(name + "\n")
             if p[0] == link.TYPE_CONFIG and state == 0:
                 period_us = struct.unpack("<BH", p)[1] * 1000
             elif p[0] == link.TYPE_START:
@@ -90,7 +98,7 @@ def main() -> int:
         seq += 1
         step += 1
         sim_t += dt
-        time.sleep(dt / 10)
+        time.sleep(dt / a.speed)
     print('{"fake": true}', flush=True)
     return 0
 

@@ -71,6 +71,17 @@ class SimRobot:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def release(self) -> None:
+        """Closes our end of the pty, so that another program (`dwt run`) can be its only
+        reader; reopen() takes it back."""
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+    def reopen(self) -> None:
+        self.fd = os.open(self.pty, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        self.decoder = link.StreamDecoder()
+
     def send(self, payload: bytes) -> None:
         os.write(self.fd, link.encode_frame(payload))
 

@@ -1,0 +1,160 @@
+"""A reference input commanded over a serial link and logged: what `dwt run` (the real
+robot on its USB serial port) and `dwt hil` (the simulated robot on its pty) share.
+
+Sequence: wait for the first telemetry frame (the firmware is up; opening an Uno's port
+resets it, and its bootloader is silent) -> Config(period) until the telemetry shows that
+period -> Start(kind, mode, rho) until the state is Trajectory -> log until the state is
+Idle again plus 1 s of robot time -> Stop. Stop is also sent however the run ends early
+(Ctrl-C, SIGTERM, the time-out, an error), so an aborted run never leaves the robot
+driving its reference input."""
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import List, Optional
+
+from . import link, logger, model
+
+RESEND_FRAMES = 20      # re-send a command not acknowledged within this many frames
+LINGER_S = 1.0          # robot time logged after the run went back to Idle
+
+
+@dataclass
+class RunDriver:
+    """Sends the commands from the telemetry it sees (Logger.on_frame) and says when to
+    keep a frame (the run has started) and when to stop (Idle again + LINGER_S)."""
+    reader: link.Reader
+    kind: int
+    mode: int
+    rho: float
+    period_ms: int
+    phase: str = "boot"
+    frames_in_phase: int = 0
+    end_step: Optional[int] = None
+    refusals: int = 0
+    log: List[str] = field(default_factory=list)
+
+    def _send(self, payload: bytes, what: str) -> None:
+        self.reader.write_command(payload)
+        self.log.append(what)
+
+    def on_frame(self, t: link.Telemetry) -> None:
+        self.frames_in_phase += 1
+        if self.phase in ("config", "start") and t.faults & link.FAULT_BAD_FRAME:
+            self.refusals += 1
+            if self.refusals >= 3:
+                self.phase = "refused"
+                return
+        if self.phase == "boot":
+            if t.state != link.STATE_IDLE:
+                self._send(link.stop_command(), "stop")
+                return
+            self._send(link.config_command(self.period_ms), "config")
+            self.phase, self.frames_in_phase = "config", 0
+        elif self.phase == "config":
+            if t.period_us == self.period_ms * 1000 and t.state == link.STATE_IDLE:
+                self._send(link.start_command(self.kind, self.mode, self.rho), "start")
+                self.phase, self.frames_in_phase = "start", 0
+            elif self.frames_in_phase >= RESEND_FRAMES:
+                self._send(link.config_command(self.period_ms), "config")
+                self.frames_in_phase = 0
+        elif self.phase == "start":
+            if t.state == link.STATE_TRAJECTORY:
+                self.phase, self.frames_in_phase = "running", 0
+            elif self.frames_in_phase >= RESEND_FRAMES:
+                self._send(link.start_command(self.kind, self.mode, self.rho), "start")
+                self.frames_in_phase = 0
+        elif self.phase == "running":
+            if t.state == link.STATE_IDLE:
+                self.phase, self.end_step = "linger", t.step
+
+    def keep(self, t: link.Telemetry) -> bool:
+        return self.phase in ("running", "linger")
+
+    def until(self, t: link.Telemetry) -> bool:
+        if self.phase == "refused":
+            return True
+        if self.phase != "linger" or self.end_step is None:
+            return False
+        return (t.step - self.end_step) * self.period_ms / 1000.0 >= LINGER_S
+
+
+def rho_of(args: argparse.Namespace) -> float:
+    from .sim import DEFAULT_RHO
+    return DEFAULT_RHO[args.trajectory] if args.rho is None else args.rho
+
+
+def timeout_of(args: argparse.Namespace) -> float:
+    """--timeout, else 3 x the input's duration + 30 s (boot, Config, Start, Hold)."""
+    return args.timeout or (3 * model.trajectory_duration(args.trajectory) + 30)
+
+
+def drive(port_path: str, args: argparse.Namespace, baud: int = 500000) -> "Outcome":
+    """Opens the port (PortError if it cannot), runs the input of `args` on whatever answers
+    there, and closes it; Stop is sent on the way out whatever happened."""
+    port = logger.open_port(port_path, baud)
+    reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
+    drv = RunDriver(reader, model.TRAJECTORIES[args.trajectory],
+                    model.CONTROLLERS[args.controller], rho_of(args), args.period_ms)
+    try:
+        res = logger.Logger(reader, args.out, duration=timeout_of(args), on_frame=drv.on_frame,
+                            keep=drv.keep, until=drv.until).run()
+    finally:
+        try:
+            reader.write_command(link.stop_command())
+        except Exception:  # the port is gone: nothing can be sent to it any more
+            pass
+        try:
+            port.close()
+        except Exception:
+            pass
+    return Outcome(res, drv)
+
+
+@dataclass
+class Outcome:
+    log: logger.LogResult
+    driver: RunDriver
+
+
+def report(tool: str, args: argparse.Namespace, o: Outcome, where: str) -> int:
+    """Prints how the run ended, writes the figure and the summary line of `dwt sim`; the
+    exit code: 0 finished, 1 refused / not finished, 130 interrupted."""
+    from .csvlog import read_run
+    from .sim import summarize
+
+    res, drv = o.log, o.driver
+    print(res.message(), file=sys.stderr)
+    if res.reason == logger.REASON_INTERRUPTED:
+        return 130  # like any interrupted command; the CSV holds what was logged
+    if drv.phase == "refused":
+        print(f"dwt {tool}: error: the firmware refused {drv.log[-1] if drv.log else 'a command'} "
+              "(kFaultBadFrame)", file=sys.stderr)
+        return 1
+    if res.reason == logger.REASON_DURATION and drv.phase == "boot":
+        print(f"dwt {tool}: error: no telemetry frame within {timeout_of(args):g} s (is it "
+              "the robot's port, the firmware flashed, the baud rate right?)", file=sys.stderr)
+        return 1
+    if res.reason != logger.REASON_FINISHED:
+        print(f"dwt {tool}: error: the run did not finish (phase {drv.phase}{where}, commands "
+              f"sent: {' '.join(drv.log) or 'none'})", file=sys.stderr)
+        return 1
+    run = read_run(args.out)
+    rho = rho_of(args)
+    label = f"{args.trajectory} {args.controller} {tool} rho={rho:g} {args.period_ms} ms"
+    if args.plot is not None:
+        from . import plot
+        plot.plot_run(run, args.plot, title=f"{tool}: {args.trajectory} {args.controller} "
+                                            f"rho={rho:g} {args.period_ms} ms")
+        print(f"figure: {args.plot}", file=sys.stderr)
+    s = summarize(run["t_s"], run["tau1_Nm"], run["tau2_Nm"], run["x5_m"], run["y5_m"],
+                  run["x5_ref_m"], run["y5_ref_m"])
+    print(s.line(label))
+    return 0
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """`dwt run`: the input on the robot at --port."""
+    return report("run", args, drive(args.port, args, args.baud), "")

@@ -1,0 +1,151 @@
+"""`dwt run` on a serial port, against the stand-in robot (fake_robot_sim.py), which speaks
+the firmware's protocol on a pty and records the commands it receives; the run on the real
+firmware in simavr is in tests_hil/test_run_real.py."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Iterator, List
+
+import numpy as np
+import pytest
+
+from conftest import HOST, run_dwt
+from dwt import csvlog, model
+
+
+class StandIn:
+    """fake_robot_sim.py on a pty linked at `link`; `commands()` is what it received."""
+
+    def __init__(self, tmp: Path, speed: float) -> None:
+        self.link = tmp / "robot-pty"
+        self.record = tmp / "received.txt"
+        env = dict(os.environ, PYTHONPATH=str(HOST))
+        self.proc = subprocess.Popen(
+            [sys.executable, str(HOST / "tests" / "fake_robot_sim.py"), "--elf", "-",
+             "--pty-link", str(self.link), "--duration", "120", "--speed", str(speed),
+             "--record", str(self.record)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+        end = time.monotonic() + 20
+        while not self.link.exists():
+            assert self.proc.poll() is None and time.monotonic() < end, self.proc.communicate()
+            time.sleep(0.02)
+
+    def commands(self) -> List[str]:
+        return self.record.read_text().split() if self.record.exists() else []
+
+    def last_command(self, wait: float = 3.0) -> str:
+        """The last command received, once it is a Stop or `wait` s have passed (the stand-in
+        reads its pty every period, possibly after `dwt run` has exited)."""
+        end = time.monotonic() + wait
+        while (not self.commands() or self.commands()[-1] != "stop") and time.monotonic() < end:
+            time.sleep(0.02)
+        return self.commands()[-1] if self.commands() else ""
+
+    def close(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+@pytest.fixture
+def robot(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[StandIn]:
+    r = StandIn(tmp_path, getattr(request, "param", 10.0))
+    yield r
+    r.close()
+
+
+def dwt_run(robot: StandIn, out: Path, *extra: str) -> List[str]:
+    return ["run", "--port", str(robot.link), "--out", str(out), *extra]
+
+
+def test_run_commands_the_input_and_logs_it(robot: StandIn, tmp_path: Path) -> None:
+    out, png = tmp_path / "r.csv", tmp_path / "r.png"
+    r = run_dwt(dwt_run(robot, out, "--trajectory", "circle", "--controller", "feedforward",
+                        "--period-ms", "20", "--plot", str(png)), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    line = r.stdout.strip()
+    assert "\n" not in line and line.startswith("circle feedforward run rho=10 20 ms")
+    assert robot.last_command() == "stop"
+    assert robot.commands()[:2] == ["config", "start"]
+    run = csvlog.read_run(out)
+    state = run["state"]
+    assert state[0] == 1 and state[-1] == 0       # from the start until Idle again (+1 s)
+    assert (run["kind"][state == 1] == model.TRAJECTORIES["circle"]).all()
+    assert (run["mode"][state == 1] == model.CONTROLLERS["feedforward"]).all()
+    assert np.diff(run["t_s"][state == 1]) == pytest.approx(0.02, abs=1e-6)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("robot", [1.0], indirect=True)   # real time: the run lasts seconds
+def test_an_interrupted_run_sends_stop(robot: StandIn, tmp_path: Path) -> None:
+    """Ctrl-C (SIGINT) or SIGTERM in the middle of the input: Stop reaches the robot, the
+    CSV keeps what was logged, exit 130."""
+    out = tmp_path / "i.csv"
+    env = dict(os.environ, PYTHONPATH=str(HOST))
+    proc = subprocess.Popen([sys.executable, "-m", "dwt", *dwt_run(robot, out, "--trajectory",
+                             "parking")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env, cwd=tmp_path)
+    try:
+        end = time.monotonic() + 20
+        while "start" not in robot.commands():
+            assert proc.poll() is None and time.monotonic() < end, proc.communicate()
+            time.sleep(0.02)
+        time.sleep(0.5)   # well inside the 4 s input
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130 and "Traceback" not in stderr, stderr
+    assert robot.last_command() == "stop"
+    run = csvlog.read_run(out)
+    assert len(run["t_s"]) > 0 and (run["state"] == 1).all()   # interrupted mid-input
+
+
+def test_run_on_a_missing_port_is_a_one_line_error(tmp_path: Path) -> None:
+    r = run_dwt(["run", "--port", str(tmp_path / "no-such-tty"), "--trajectory", "step",
+                 "--out", str(tmp_path / "x.csv")], cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "no such device" in r.stderr
+    assert not (tmp_path / "x.csv").exists()
+
+
+@pytest.mark.parametrize("args, what", [
+    (["--period-ms", "60"], "--period-ms must be 5..50"),
+    (["--rho", "30"], "rho x period"),          # 30 x 0.05 >= 1
+    (["--plot", "x.xyz"], "x.xyz"),
+])
+def test_run_refuses_bad_arguments_before_opening_the_port(robot: StandIn, tmp_path: Path,
+                                                           args: List[str], what: str) -> None:
+    r = run_dwt(dwt_run(robot, tmp_path / "x.csv", "--trajectory", "straight", *args),
+                cwd=tmp_path)
+    assert r.returncode == 2 and what in r.stderr and "Traceback" not in r.stderr
+    assert robot.commands() == []
+
+
+def test_run_on_a_silent_port_says_no_telemetry(tmp_path: Path) -> None:
+    """A port with nothing behind it that speaks (a pty nobody writes to): exit 1 after
+    --timeout, saying no frame came, and the Stop is still written."""
+    import pty as ptymod
+    master, slave = ptymod.openpty()
+    try:
+        r = run_dwt(["run", "--port", os.ttyname(slave), "--trajectory", "step", "--out",
+                     str(tmp_path / "x.csv"), "--timeout", "1"], cwd=tmp_path)
+        os.set_blocking(master, False)
+        sent = os.read(master, 4096)
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert r.returncode == 1 and "no telemetry frame within 1 s" in r.stderr
+    assert "Traceback" not in r.stderr
+    from dwt import link
+    assert link.encode_frame(link.stop_command()) in sent
