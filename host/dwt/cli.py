@@ -24,6 +24,7 @@ subcommands:
   run    run a reference input on the robot over its serial port, log it and summarize
          it like `sim`
   hil    the same on the simulated robot (build/dwt-robot-sim running the firmware ELF)
+  drive  drive the robot from the keyboard or a script of (v5, w5) set-points, and log it
   info   print the model parameters and where the native binding is
   fit    fit each motor's R and K_emf (= K_tau) from firmware logs (V = R i + K_emf phid)
 
@@ -59,15 +60,19 @@ def _finite(s: str) -> float:
     return _number(float, s)
 
 
+def _add_controller_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", choices=CONTROLLER_NAMES, default="paper",
+                   help="paper: tau = rho I (H^-1 y_d - x) (eq. 132); feedforward: "
+                        "I H^-1 y_d' (§4 open loop); computed-torque: feed-forward + "
+                        "feedback + C x (default: paper)")
+
+
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trajectory", required=True, choices=TRAJECTORY_NAMES,
                    help="reference input of Appendix B")
     p.add_argument("--rho", type=_positive(float), default=None,
                    help="closed-loop pole -rho [1/s] (default 2.78 for step, 10 otherwise)")
-    p.add_argument("--controller", choices=CONTROLLER_NAMES, default="paper",
-                   help="paper: tau = rho I (H^-1 y_d - x) (eq. 132); feedforward: "
-                        "I H^-1 y_d' (§4 open loop); computed-torque: feed-forward + "
-                        "feedback + C x (default: paper)")
+    _add_controller_option(p)
     p.add_argument("--out", required=True, type=Path, help="output CSV")
     p.add_argument("--plot", type=Path, default=None, help="also write a figure (PNG)")
 
@@ -149,6 +154,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
     _add_run_options(p)
     _add_robot_run_options(p)
+    p.add_argument("--baud", type=_positive(int), default=500000,
+                   help="baud rate (default 500000, the firmware's rate)")
+
+    p = sub.add_parser(
+        "drive", help="drive the robot from the keyboard or a script over its serial port",
+        description="Drive the robot at --port with Manual (v5, w5) references and log it "
+                    "like `dwt log`. From the keyboard (stdin a terminal): up/w faster, "
+                    "down/s slower then backwards, left/a and right/d turn, space/x stop, q "
+                    "quit; each press is 0.1 m/s or 0.5 rad/s. Or from --script FILE: lines "
+                    "`T V5 W5` (s, m/s, rad/s) hold from robot time T on, and a last line "
+                    "`T stop` ends the drive. The reference is re-sent every 0.1 s: the "
+                    "firmware stops the robot 200 ms after the last one, so a PC that dies "
+                    "stops it too. Stop is sent however the drive ends (q, the script's end, "
+                    "Ctrl-C, SIGTERM, an error). Exit 0 after q or the script, 1 on a "
+                    "missing, silent or lost port or refused commands, 2 on bad arguments or "
+                    "a bad script, 130 when interrupted.")
+    p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
+    p.add_argument("--out", required=True, type=Path, help="output CSV")
+    p.add_argument("--script", type=Path, default=None,
+                   help="timed set-points instead of the keyboard (see above)")
+    _add_controller_option(p)
+    p.add_argument("--rho", type=_positive(float), default=10.0,
+                   help="closed-loop pole -rho [1/s] (default 10, as the joystick's)")
+    p.add_argument("--v-max", type=_positive(float), default=0.5,
+                   help="largest |v5| [m/s] (default 0.5; the firmware's limit is 1.0)")
+    p.add_argument("--w-max", type=_positive(float), default=2.5,
+                   help="largest |w5| [rad/s] (default 2.5; the firmware's limit is 10)")
+    p.add_argument("--period-ms", type=int, default=50,
+                   help="control period [ms], 5..50 (default 50)")
+    p.add_argument("--timeout", type=_positive(float), default=15.0,
+                   help="wait at most this long [s] for the robot's first frame (default 15)")
     p.add_argument("--baud", type=_positive(int), default=500000,
                    help="baud rate (default 500000, the firmware's rate)")
 
@@ -287,6 +323,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     return runner.run_cli(args)
 
 
+def cmd_drive(args: argparse.Namespace) -> int:
+    from . import drive
+    if not 5 <= args.period_ms <= 50:
+        raise UsageError("--period-ms must be 5..50 (the firmware refuses others)")
+    if args.rho * args.period_ms / 1000.0 >= 1:
+        raise UsageError("rho x period must be < 1 (the firmware refuses others)")
+    v_lim, w_lim = drive.firmware_limits()
+    if args.v_max > v_lim or args.w_max > w_lim:
+        raise UsageError(f"--v-max <= {v_lim:g} m/s and --w-max <= {w_lim:g} rad/s (the "
+                         "firmware refuses more)")
+    return drive.run_cli(args)
+
+
 def cmd_hil(args: argparse.Namespace) -> int:
     from . import hil
     _check_robot_run(args)
@@ -314,8 +363,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 COMMANDS: Dict[str, Callable[[argparse.Namespace], int]] = {
-    "sim": cmd_sim, "plot": cmd_plot, "log": cmd_log, "run": cmd_run, "hil": cmd_hil,
-    "info": cmd_info,
+    "sim": cmd_sim, "plot": cmd_plot, "log": cmd_log, "run": cmd_run, "drive": cmd_drive,
+    "hil": cmd_hil, "info": cmd_info,
     "fit": cmd_fit,
 }
 
@@ -333,7 +382,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     from ._native import NativeLibraryError
     from .csvlog import CsvFormatError
     from .logger import PortError
-    if args.command in ("log", "run", "hil"):
+    if args.command in ("log", "run", "drive", "hil"):
         signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         return COMMANDS[args.command](args)

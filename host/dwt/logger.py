@@ -184,14 +184,18 @@ def _first_line(e: BaseException) -> str:
 class Logger:
     """Logs telemetry from `reader` into the CSV at `out` until the duration, Ctrl-C, a
     lost port or `until(telemetry)` returning True. `on_frame` sees every good frame first
-    (it may send commands); `keep` decides which frames become rows (default: all)."""
+    (it may send commands); `keep` decides which frames become rows (default: all).
+    `on_poll`, if given, runs after every read, frames or not (at least every port
+    timeout): it may send commands too, and ends the log (REASON_FINISHED) by returning
+    True."""
 
     def __init__(self, reader: Reader, out: Union[str, Path], duration: Optional[float] = None,
                  status: Optional[TextIO] = sys.stderr,
                  until: Optional[Callable[[Telemetry], bool]] = None,
                  on_frame: Optional[Callable[[Telemetry], None]] = None,
                  keep: Optional[Callable[[Telemetry], bool]] = None,
-                 status_interval: float = 1.0) -> None:
+                 status_interval: float = 1.0,
+                 on_poll: Optional[Callable[[], bool]] = None) -> None:
         self.reader = reader
         self.out = Path(out)
         self.duration = duration
@@ -199,6 +203,7 @@ class Logger:
         self.until = until
         self.on_frame = on_frame
         self.keep = keep
+        self.on_poll = on_poll
         self.rows = RowMaker()
 
     def run(self) -> LogResult:
@@ -208,8 +213,10 @@ class Logger:
         start = time.monotonic()
         error: Optional[str] = None
         try:
-            with CsvWriter(self.out, LOG_COLUMNS, flush_every=20) as w, \
-                    _StopOnSignal() as stop:
+            # The signal guard first: a signal while the CSV is being created must not leave
+            # it without its header.
+            with _StopOnSignal() as stop, \
+                    CsvWriter(self.out, LOG_COLUMNS, flush_every=20) as w:
                 try:
                     reason, error = self._loop(w, stop, start, serial.SerialException)
                 except KeyboardInterrupt:
@@ -249,6 +256,12 @@ class Logger:
                 if error is None and self.until is not None and self.until(t):
                     reason = REASON_FINISHED
                     break
+            if reason is None and self.on_poll is not None:
+                try:
+                    if self.on_poll():
+                        reason = REASON_FINISHED
+                except (port_error, OSError) as e:
+                    reason, error = REASON_PORT_LOST, _first_line(e)
             self.status.update(self.reader.counters, time.monotonic())
             if reason is not None:
                 return reason, error

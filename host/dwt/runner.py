@@ -13,7 +13,7 @@ import argparse
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
 from . import link, logger, model
 
@@ -22,49 +22,70 @@ LINGER_S = 1.0          # robot time logged after the run went back to Idle
 
 
 @dataclass
-class RunDriver:
-    """Sends the commands from the telemetry it sees (Logger.on_frame) and says when to
-    keep a frame (the run has started) and when to stop (Idle again + LINGER_S)."""
+class SessionDriver:
+    """How every host session with the firmware begins, from the telemetry it sees
+    (Logger.on_frame): at the first frame, Stop the robot if it is driving; then Config
+    (the period) until the telemetry shows that period. `setup()` returns True at the frame
+    where that is done (phase "ready"); subclasses go on from there. Three refusals
+    (kFaultBadFrame) while a command of theirs is awaited (`acked_phases`) end the session
+    (phase "refused")."""
     reader: link.Reader
-    kind: int
-    mode: int
-    rho: float
     period_ms: int
     phase: str = "boot"
     frames_in_phase: int = 0
-    end_step: Optional[int] = None
     refusals: int = 0
     log: List[str] = field(default_factory=list)
+    acked_phases: Tuple[str, ...] = ("config",)
 
-    def _send(self, payload: bytes, what: str) -> None:
+    def send(self, payload: bytes, what: str) -> None:
         self.reader.write_command(payload)
         self.log.append(what)
 
-    def on_frame(self, t: link.Telemetry) -> None:
+    def enter(self, phase: str) -> None:
+        self.phase, self.frames_in_phase = phase, 0
+
+    def setup(self, t: link.Telemetry) -> bool:
         self.frames_in_phase += 1
-        if self.phase in ("config", "start") and t.faults & link.FAULT_BAD_FRAME:
+        if self.phase in self.acked_phases and t.faults & link.FAULT_BAD_FRAME:
             self.refusals += 1
             if self.refusals >= 3:
                 self.phase = "refused"
-                return
+                return False
         if self.phase == "boot":
             if t.state != link.STATE_IDLE:
-                self._send(link.stop_command(), "stop")
-                return
-            self._send(link.config_command(self.period_ms), "config")
-            self.phase, self.frames_in_phase = "config", 0
+                self.send(link.stop_command(), "stop")
+                return False
+            self.send(link.config_command(self.period_ms), "config")
+            self.enter("config")
         elif self.phase == "config":
             if t.period_us == self.period_ms * 1000 and t.state == link.STATE_IDLE:
-                self._send(link.start_command(self.kind, self.mode, self.rho), "start")
-                self.phase, self.frames_in_phase = "start", 0
-            elif self.frames_in_phase >= RESEND_FRAMES:
-                self._send(link.config_command(self.period_ms), "config")
+                self.enter("ready")
+                return True
+            if self.frames_in_phase >= RESEND_FRAMES:
+                self.send(link.config_command(self.period_ms), "config")
                 self.frames_in_phase = 0
+        return False
+
+
+@dataclass
+class RunDriver(SessionDriver):
+    """A reference input: Start (re-sent until the state is Trajectory), then says when to
+    keep a frame (the run has started) and when to stop (Idle again + LINGER_S)."""
+    kind: int = 0
+    mode: int = 0
+    rho: float = 0.0
+    end_step: Optional[int] = None
+    acked_phases: Tuple[str, ...] = ("config", "start")
+
+    def on_frame(self, t: link.Telemetry) -> None:
+        if self.setup(t):
+            self.send(link.start_command(self.kind, self.mode, self.rho), "start")
+            self.enter("start")
         elif self.phase == "start":
             if t.state == link.STATE_TRAJECTORY:
-                self.phase, self.frames_in_phase = "running", 0
+                self.enter("running")
             elif self.frames_in_phase >= RESEND_FRAMES:
-                self._send(link.start_command(self.kind, self.mode, self.rho), "start")
+                self.send(link.start_command(self.kind, self.mode, self.rho), "start")
                 self.frames_in_phase = 0
         elif self.phase == "running":
             if t.state == link.STATE_IDLE:
@@ -96,8 +117,8 @@ def drive(port_path: str, args: argparse.Namespace, baud: int = 500000) -> "Outc
     there, and closes it; Stop is sent on the way out whatever happened."""
     port = logger.open_port(port_path, baud)
     reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
-    drv = RunDriver(reader, model.TRAJECTORIES[args.trajectory],
-                    model.CONTROLLERS[args.controller], rho_of(args), args.period_ms)
+    drv = RunDriver(reader, args.period_ms, kind=model.TRAJECTORIES[args.trajectory],
+                    mode=model.CONTROLLERS[args.controller], rho=rho_of(args))
     try:
         res = logger.Logger(reader, args.out, duration=timeout_of(args), on_frame=drv.on_frame,
                             keep=drv.keep, until=drv.until).run()

@@ -1,5 +1,5 @@
 """A stand-in for build/dwt-robot-sim in the `dwt hil` tests: same command line and `pty:`
-line; answers Config/Start/Stop over the pty like the firmware's control loop would, with a
+line; answers Config/Start/Manual/Stop over the pty like the firmware's control loop would, with a
 robot that follows its reference exactly. Runs 10x faster than real time (--speed). With
 --record FILE it appends the name of each command it receives to FILE, one per line."""
 from __future__ import annotations
@@ -44,6 +44,7 @@ def main() -> int:
     t_run = 0.0
     pose = np.array(model.INITIAL_POSE)
     starts = 0
+    manual, manual_at = (0.0, 0.0), 0.0
     buf = bytearray()
     sim_t = 0.0
     while not stop and sim_t < a.duration:
@@ -60,7 +61,10 @@ def main() -> int:
                 continue
             if a.record is not None:
                 name = {link.TYPE_CONFIG: "config", link.TYPE_START: "start",
-                        link.TYPE_STOP: "stop"}.get(p[0], f"type{p[0]}")
+                        link.TYPE_STOP: "stop", link.TYPE_MANUAL: "manual"}.get(p[0],
+                                                                             f"type{p[0]}")
+                if p[0] == link.TYPE_MANUAL:
+                    name += " %.3f %.3f" % struct.unpack("<BBfff", p)[3:]
                 with open(a.record, "a") as f:
                     f.write(name + "\n")
             if p[0] == link.TYPE_CONFIG and state == 0:
@@ -72,14 +76,24 @@ def main() -> int:
                 _, kind, mode, rho = struct.unpack("<BBBf", p)
                 state, t_run = 1, 0.0
                 pose = np.array(model.INITIAL_POSE)
+            elif p[0] == link.TYPE_MANUAL:
+                _, mode, rho, v5, w5 = struct.unpack("<BBfff", p)
+                if state != 2:
+                    t_run = 0.0
+                state, kind, manual, manual_at = 2, 0, (v5, w5), sim_t
             elif p[0] == link.TYPE_STOP:
                 state = 0
         dt = period_us / 1e6
+        faults = 0
+        if state == 2 and sim_t - manual_at > 0.2:   # the firmware's Manual time-out
+            state, faults = 0, 1                      # kFaultCommandTimeout
         ref = model.trajectory_reference(kind, [t_run])[0] if state == 1 else np.zeros(4)
+        if state == 2:
+            ref[:2] = manual
         xd = model.output_matrix_inverse() @ ref[:2]
         tel = link.Telemetry(
             type=1, version=1, seq=seq & 0xFFFF, step=step, period_us=period_us, state=state,
-            mode=mode, kind=kind, rx_rejects=0, faults=0, overruns=0, step_cycles=20000,
+            mode=mode, kind=kind, rx_rejects=0, faults=faults, overruns=0, step_cycles=20000,
             t=t_run, count1=0, count2=0, v5_ref=ref[0], w5_ref=ref[1], thd1_ref=xd[0],
             thd2_ref=xd[1], thd1=xd[0], thd2=xd[1], x5_ref=pose[0], y5_ref=pose[1],
             x5=pose[0], y5=pose[1], th5=pose[2], alpha=0.0, tau1=0.001 * ref[2],
@@ -90,10 +104,10 @@ def main() -> int:
             os.write(master, link.encode_frame(tel.pack()))
         except OSError:
             pass
-        if state == 1:
+        if state in (1, 2):
             pose = model.integrate_carrier(pose, ref[:2], dt)
             t_run += dt
-            if t_run > model.trajectory_duration(kind):
+            if state == 1 and t_run > model.trajectory_duration(kind):
                 state = 0
         seq += 1
         step += 1

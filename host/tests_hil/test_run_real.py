@@ -73,3 +73,28 @@ def test_an_interrupted_run_leaves_the_firmware_stopped(elf: Path, tmp_path: Pat
     assert last.state == link.STATE_IDLE and last.pwm1 == 0 and last.pwm2 == 0
     # Stopped by the Stop, not by the input's end (4 s after its first step).
     assert (last.step - first_step) * period < 4.0 - 1.0
+
+
+def test_drive_script_moves_the_firmware_and_stops_it(elf: Path, tmp_path: Path) -> None:
+    """`dwt drive --script`: 0.3 m/s straight ahead for 2 s, simulated in real time (the
+    keep-alive is in wall time, the firmware's 200 ms time-out in robot time). The carrier
+    covers 0.3 x 2 m less the lag of the wheel-rate loop, v / rho = 0.03 m (a first-order
+    response with pole -rho, rho = 10); 0.05 m allows for the 50 ms period and the torque
+    limit at the start. No command time-out on the way, Idle with PWM 0 after the Stop."""
+    script = tmp_path / "s.txt"
+    script.write_text("0 0.3 0\n2.0 stop\n")
+    out = tmp_path / "d.csv"
+    with SimRobot(elf, ["--realtime"], duration=600) as robot:
+        robot.release()
+        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(script)])
+        _, stderr = p.communicate(timeout=60)
+        robot.reopen()
+        frames = list(robot.frames(wall_timeout=0.5))
+    assert p.returncode == 0, stderr
+    run = csvlog.read_run(out)
+    manual = run["state"] == link.STATE_MANUAL
+    assert manual.sum() * 0.05 == pytest.approx(2.0, abs=0.1)
+    assert run["y5_m"][manual][-1] == pytest.approx(0.6 - 0.3 / 10, abs=0.05)
+    assert not (run["faults"].astype(int) & 1).any()          # kFaultCommandTimeout
+    assert frames and frames[-1].state == link.STATE_IDLE
+    assert frames[-1].pwm1 == 0 and frames[-1].pwm2 == 0

@@ -1,0 +1,351 @@
+"""`dwt drive`: the robot driven from the PC with Manual (v5, w5) references, from the
+keyboard or from a script of timed set-points, and logged like `dwt log`.
+
+The firmware stops the robot 200 ms after the last Manual it received
+(kFaultCommandTimeout), so the set-point is re-sent every KEEPALIVE_S. Whatever ends the
+session sends Stop: q, the script's end, Ctrl-C, SIGTERM, a lost port or an error. If the
+PC itself dies, that time-out stops the robot."""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import select
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, List, Optional, TextIO, Tuple
+
+from . import link, logger, model
+from .runner import SessionDriver
+
+KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware waits 200 ms)
+V_STEP, W_STEP = 0.1, 0.5   # one key press [m/s], [rad/s]
+
+
+def firmware_limits() -> Tuple[float, float]:
+    """The largest |v5| and |w5| a Manual may carry (ControlLoop::manual refuses more): the
+    wheel-rate limit at both wheels, r x 25 rad/s, and 2 v / l5 turning on the spot."""
+    p = model.params()
+    v = p.r * p.wheel_rate_limit
+    return v, 2 * v / p.l5
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    v5: float = 0.0   # m/s, forward > 0
+    w5: float = 0.0   # rad/s, left (counter-clockwise) > 0
+
+
+class ScriptError(ValueError):
+    """A drive script that cannot be run; the message names the line."""
+
+
+@dataclass(frozen=True)
+class Script:
+    """Timed set-points, one line each: `T V5 W5` (s, m/s, rad/s) holds from robot time T
+    until the next line; the last line is `T stop`, where the drive ends. Times start at
+    0 or later (zero before the first line) and increase; '#' starts a comment."""
+    times: Tuple[float, ...]
+    points: Tuple[Setpoint, ...]
+    end: float
+
+    @classmethod
+    def parse(cls, text: str, v_max: float, w_max: float) -> "Script":
+        times: List[float] = []
+        points: List[Setpoint] = []
+        end: Optional[float] = None
+        for n, raw in enumerate(text.splitlines(), 1):
+            words = raw.split("#", 1)[0].split()
+            if not words:
+                continue
+            if end is not None:
+                raise ScriptError(f"line {n}: after the `stop` line")
+            try:
+                t = float(words[0])
+                if words[1:] == ["stop"]:
+                    values: Tuple[float, ...] = ()
+                elif len(words) == 3:
+                    values = (float(words[1]), float(words[2]))
+                else:
+                    raise ValueError
+            except ValueError:
+                raise ScriptError(f"line {n}: expected `T V5 W5` or `T stop`: {raw.strip()!r}") \
+                    from None
+            if not all(math.isfinite(x) for x in (t, *values)):
+                raise ScriptError(f"line {n}: not a finite number: {raw.strip()!r}")
+            if t < 0 or (times and t <= times[-1]):
+                raise ScriptError(f"line {n}: times must start at 0 or later and increase")
+            if not values:
+                end = t
+                continue
+            v5, w5 = values
+            if abs(v5) > v_max or abs(w5) > w_max:
+                raise ScriptError(f"line {n}: |v5| <= {v_max:g} m/s and |w5| <= {w_max:g} "
+                                  f"rad/s (--v-max, --w-max): {raw.strip()!r}")
+            times.append(t)
+            points.append(Setpoint(v5, w5))
+        if end is None:
+            raise ScriptError("no `T stop` line: a script must say when it ends")
+        return cls(tuple(times), tuple(points), end)
+
+    def at(self, t: float) -> Optional[Setpoint]:
+        """The set-point at robot time t; None from the end on."""
+        if t >= self.end:
+            return None
+        held = Setpoint()
+        for ti, p in zip(self.times, self.points):
+            if ti > t:
+                break
+            held = p
+        return held
+
+
+class Keys:
+    """Bytes from a terminal in cbreak mode -> actions: arrow up / w faster, down / s
+    slower (then backwards), left / a and right / d turn, space / x stop (both 0), q quit.
+    Escape sequences may arrive split across reads."""
+    LETTERS = {b"w": "up", b"s": "down", b"a": "left", b"d": "right", b" ": "zero",
+               b"x": "zero", b"q": "quit"}
+    ARROWS = {b"A": "up", b"B": "down", b"C": "right", b"D": "left"}
+
+    def __init__(self) -> None:
+        self._pending = b""
+
+    def feed(self, data: bytes) -> List[str]:
+        buf, out = self._pending + data, []
+        i = 0
+        while i < len(buf):
+            if buf[i:i + 1] == b"\x1b":
+                if len(buf) - i < 3 and buf[i + 1:i + 2] in (b"", b"[", b"O"):
+                    break  # the rest of the sequence is still coming
+                if buf[i + 1:i + 2] not in (b"[", b"O"):
+                    i += 1  # a lone Esc: ignored
+                    continue
+                if buf[i + 2:i + 3] in self.ARROWS:
+                    out.append(self.ARROWS[buf[i + 2:i + 3]])
+                i += 3  # other sequences (function keys ...) are ignored
+                continue
+            action = self.LETTERS.get(buf[i:i + 1].lower())
+            if action is not None:
+                out.append(action)
+            i += 1
+        self._pending = buf[i:]
+        return out
+
+
+def apply_key(sp: Setpoint, action: str, v_max: float, w_max: float) -> Setpoint:
+    """One key's effect, within the caps; values are rounded to the step's grid so that
+    pressing up then down comes back to exactly 0."""
+    def step(x: float, d: float, cap: float) -> float:
+        return max(-cap, min(cap, round((x + d) / abs(d)) * abs(d)))
+    if action == "up":
+        return Setpoint(step(sp.v5, V_STEP, v_max), sp.w5)
+    if action == "down":
+        return Setpoint(step(sp.v5, -V_STEP, v_max), sp.w5)
+    if action == "left":
+        return Setpoint(sp.v5, step(sp.w5, W_STEP, w_max))
+    if action == "right":
+        return Setpoint(sp.v5, step(sp.w5, -W_STEP, w_max))
+    if action == "zero":
+        return Setpoint()
+    return sp
+
+
+@dataclass
+class ManualDriver(SessionDriver):
+    """After the session set-up: Manual(mode, rho, v5, w5) on every change of the set-point
+    and at least every KEEPALIVE_S of wall time, until the source says quit (phase
+    "done"). The set-point comes from `keys` (a function returning the terminal's new
+    bytes) or from `script` (at the robot time since driving began)."""
+    mode: int = 0
+    rho: float = 10.0
+    v_max: float = 0.5
+    w_max: float = 2.5
+    script: Optional[Script] = None
+    keys: Optional[Callable[[], bytes]] = None
+    boot_timeout: float = 15.0
+    clock: Callable[[], float] = time.monotonic
+    setpoint: Setpoint = Setpoint()
+    last: Optional[link.Telemetry] = None
+    acked_phases: Tuple[str, ...] = ("config", "driving")
+    _decoder: Keys = field(default_factory=Keys)
+    _sent: Optional[Setpoint] = None
+    _sent_at: float = -math.inf
+    _step0: int = 0
+    _began: Optional[float] = None
+
+    def on_frame(self, t: link.Telemetry) -> None:
+        self.last = t
+        if self.setup(t):
+            self.enter("driving")
+            self._step0 = t.step
+        if self.phase == "driving" and self.script is not None:
+            sp = self.script.at((t.step - self._step0) * t.period_us * 1e-6)
+            if sp is None:
+                self.phase = "done"
+            else:
+                self.setpoint = sp
+
+    def on_poll(self) -> bool:
+        now = self.clock()
+        if self._began is None:
+            self._began = now
+        if self.keys is not None:
+            for action in self._decoder.feed(self.keys()):
+                if action == "quit":
+                    self.phase = "done"
+                else:
+                    self.setpoint = apply_key(self.setpoint, action, self.v_max, self.w_max)
+        if self.phase in ("boot", "config") and now - self._began > self.boot_timeout:
+            self.phase = "no-robot"
+        if self.phase == "driving" and (self.setpoint != self._sent or
+                                        now - self._sent_at >= KEEPALIVE_S):
+            sp = self.setpoint
+            self.send(link.manual_command(self.mode, self.rho, sp.v5, sp.w5), "manual")
+            self._sent, self._sent_at = sp, now
+        return self.phase in ("done", "refused", "no-robot")
+
+    def keep(self, t: link.Telemetry) -> bool:
+        return self.phase in ("driving", "done")
+
+    def until(self, t: link.Telemetry) -> bool:
+        return self.phase in ("done", "refused")
+
+
+class DriveStatus:
+    """The set-point against the measured (v5, w5), the state and faults: one line,
+    rewritten in place on a terminal, else a line a second."""
+
+    def __init__(self, stream: Optional[TextIO]) -> None:
+        self.stream = stream
+        self.tty = bool(stream is not None and stream.isatty())
+        self._h = model.output_matrix()
+        self._last = 0.0
+
+    def show(self, drv: ManualDriver, counters: link.LinkCounters, now: float) -> None:
+        if self.stream is None or now - self._last < (0.2 if self.tty else 1.0):
+            return
+        self._last = now
+        t, sp = drv.last, drv.setpoint
+        if t is None:
+            text = "waiting for the robot's telemetry ..."
+        else:
+            v5, w5 = self._h @ [t.thd1, t.thd2]
+            state = {link.STATE_IDLE: "idle", link.STATE_TRAJECTORY: "trajectory",
+                     link.STATE_MANUAL: "manual"}.get(t.state, str(t.state))
+            faults = ",".join(link.fault_names(t.faults)) or "none"
+            text = (f"v5 {sp.v5:+.2f} m/s (robot {v5:+.2f})  w5 {sp.w5:+.2f} rad/s (robot "
+                    f"{w5:+.2f})  {state}  faults {faults}  frames {counters.good}, dropped "
+                    f"{counters.dropped}, corrupt {counters.corrupt}")
+        try:
+            self.stream.write("\r" + text + "\x1b[K" if self.tty else text + "\n")
+            self.stream.flush()
+        except (OSError, ValueError):
+            self.stream = None
+
+    def end(self) -> None:
+        if self.stream is not None and self.tty:
+            try:
+                self.stream.write("\n")
+            except (OSError, ValueError):
+                pass
+
+
+HELP_KEYS = ("keys: up/w faster, down/s slower or back, left/a right/d turn, space/x stop, "
+             "q quit")
+
+
+class Terminal:
+    """stdin in cbreak mode (keys one at a time, no echo; Ctrl-C still a signal) while in
+    use, restored on exit; `read()` returns the bytes typed since the last call."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self._saved: Optional[list] = None
+
+    def __enter__(self) -> "Terminal":
+        import termios
+        import tty
+        self._saved = termios.tcgetattr(self.fd)
+        tty.setcbreak(self.fd)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import termios
+        if self._saved is not None:
+            termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
+
+    def read(self) -> bytes:
+        data = b""
+        while select.select([self.fd], [], [], 0)[0]:
+            chunk = os.read(self.fd, 64)
+            if not chunk:   # end of input: as if q
+                return data + b"q"
+            data += chunk
+        return data
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    script = None
+    if args.script is not None:
+        try:
+            text = Path(args.script).read_text()
+        except OSError as e:
+            print(f"dwt drive: error: cannot read {args.script}: {e.strerror or e}",
+                  file=sys.stderr)
+            return 2
+        try:
+            script = Script.parse(text, args.v_max, args.w_max)
+        except ScriptError as e:
+            print(f"dwt drive: error: {args.script}: {e}", file=sys.stderr)
+            return 2
+    elif not sys.stdin.isatty():
+        print("dwt drive: error: the keyboard needs a terminal on stdin (or give --script)",
+              file=sys.stderr)
+        return 2
+    port = logger.open_port(args.port, args.baud)
+    reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
+    drv = ManualDriver(reader, args.period_ms, mode=model.CONTROLLERS[args.controller],
+                       rho=args.rho, v_max=args.v_max, w_max=args.w_max, script=script,
+                       boot_timeout=args.timeout)
+    status = DriveStatus(sys.stderr)
+
+    def on_poll() -> bool:
+        done = drv.on_poll()
+        status.show(drv, reader.counters, time.monotonic())
+        return done
+
+    log = logger.Logger(reader, args.out, status=None, on_frame=drv.on_frame, keep=drv.keep,
+                        until=drv.until, on_poll=on_poll)
+    try:
+        if script is None:
+            print(HELP_KEYS, file=sys.stderr)
+            with Terminal(sys.stdin.fileno()) as term:
+                drv.keys = term.read
+                res = log.run()
+        else:
+            res = log.run()
+    finally:
+        try:
+            reader.write_command(link.stop_command())
+        except Exception:  # the port is gone: nothing can be sent to it any more
+            pass
+        try:
+            port.close()
+        except Exception:
+            pass
+        status.end()
+    print(res.message(), file=sys.stderr)
+    if res.reason == logger.REASON_INTERRUPTED:
+        return 130
+    if drv.phase == "no-robot":
+        print(f"dwt drive: error: no telemetry frame within {args.timeout:g} s (is it the "
+              "robot's port, the firmware flashed, the baud rate right?)", file=sys.stderr)
+        return 1
+    if drv.phase == "refused":
+        print("dwt drive: error: the firmware refused the commands (kFaultBadFrame)",
+              file=sys.stderr)
+        return 1
+    return 1 if res.reason == logger.REASON_PORT_LOST else 0

@@ -1,0 +1,195 @@
+"""`dwt drive`: its script and key parsing, the keep-alive, and whole drives against the
+stand-in robot (fake_robot_sim.py, real time) from a script and from a terminal."""
+from __future__ import annotations
+
+import os
+import pty
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import List
+
+import numpy as np
+import pytest
+
+from conftest import HOST, StandIn, run_dwt
+from dwt import csvlog, link
+from dwt.drive import (KEEPALIVE_S, V_STEP, W_STEP, Keys, ManualDriver, Script, ScriptError,
+                       Setpoint, apply_key)
+
+
+def test_script_holds_each_line_until_the_next_and_ends_at_stop() -> None:
+    s = Script.parse("# a comment\n0.5 0.3 0\n\n1.0 0.2 -1.5  # turn right\n2 stop\n", 0.5, 2.5)
+    assert s.at(0.0) == Setpoint()                 # before the first line: standing
+    assert s.at(0.5) == s.at(0.99) == Setpoint(0.3, 0.0)
+    assert s.at(1.0) == s.at(1.999) == Setpoint(0.2, -1.5)
+    assert s.at(2.0) is None and s.at(5.0) is None
+
+
+@pytest.mark.parametrize("text, where", [
+    ("0 0.1 0\n", "no `T stop` line"),
+    ("0 0.1\n1 stop\n", "line 1"),
+    ("0 0.1 0\n0 0.2 0\n1 stop\n", "line 2: times"),
+    ("-1 0 0\n1 stop\n", "line 1: times"),
+    ("0 0.6 0\n1 stop\n", "line 1: |v5| <= 0.5"),
+    ("0 0 3\n1 stop\n", "line 1: |v5| <= 0.5 m/s and |w5| <= 2.5"),
+    ("0 nan 0\n1 stop\n", "line 1: not a finite"),
+    ("1 stop\n2 0 0\n", "line 2: after the `stop` line"),
+    ("0 go 0\n1 stop\n", "line 1: expected"),
+])
+def test_script_errors_name_the_line(text: str, where: str) -> None:
+    with pytest.raises(ScriptError, match=None) as e:
+        Script.parse(text, 0.5, 2.5)
+    assert where in str(e.value)
+
+
+def test_keys_arrows_letters_and_split_sequences() -> None:
+    k = Keys()
+    assert k.feed(b"w\x1b[A\x1b[B") == ["up", "up", "down"]
+    assert k.feed(b"\x1b[") == [] and k.feed(b"D") == ["left"]   # split across reads
+    assert k.feed(b"\x1bOC") == ["right"]                        # application cursor mode
+    assert k.feed(b"\x1bq") == ["quit"]                          # a lone Esc is ignored
+    assert k.feed(b"A S d x Q") == ["left", "zero", "down", "zero", "right", "zero", "zero",
+                                    "zero", "quit"]
+
+
+def test_apply_key_steps_on_a_grid_within_the_caps() -> None:
+    sp = Setpoint()
+    for _ in range(3):
+        sp = apply_key(sp, "up", 0.25, 2.5)
+    assert sp.v5 == 0.25                               # capped at --v-max
+    sp = apply_key(apply_key(Setpoint(0.1, 0), "up", 1, 10), "down", 1, 10)
+    assert sp.v5 == V_STEP                             # back exactly, no float drift
+    sp = apply_key(Setpoint(), "right", 1, 10)
+    assert sp.w5 == -W_STEP                            # right turns clockwise (w5 < 0)
+    assert apply_key(Setpoint(0.3, 1.0), "zero", 1, 10) == Setpoint()
+
+
+class FakeReader:
+    def __init__(self) -> None:
+        self.sent: List[bytes] = []
+
+    def write_command(self, payload: bytes) -> None:
+        self.sent.append(payload)
+
+
+def frame(step: int, state: int = link.STATE_IDLE, period_us: int = 50000,
+          faults: int = 0) -> link.Telemetry:
+    fields = {name: 0 for name in link.Telemetry.__dataclass_fields__}
+    fields.update(type=1, version=1, step=step, period_us=period_us, state=state,
+                  faults=faults, t=0.0)
+    return link.Telemetry(**fields)
+
+
+def test_the_set_point_is_sent_on_change_and_kept_alive() -> None:
+    """Manual goes out at once on a key, and again whenever KEEPALIVE_S has passed, never
+    before the period is configured."""
+    now = [0.0]
+    typed: List[bytes] = []
+    r = FakeReader()
+    d = ManualDriver(r, 50, keys=lambda: typed.pop(0) if typed else b"",  # type: ignore[arg-type]
+                     clock=lambda: now[0])
+    d.on_poll()
+    d.on_frame(frame(0))                     # the firmware is up: Config
+    assert [p[0] for p in r.sent] == [link.TYPE_CONFIG] and d.on_poll() is False
+    d.on_frame(frame(1))                     # the period shows: driving
+    assert d.phase == "driving"
+    sent_at = []
+    for i in range(100):                     # 1 s in 10 ms polls, a key at 0.33 s
+        now[0] = 0.01 * i
+        if i == 33:
+            typed.append(b"w")
+        n = len(r.sent)
+        d.on_poll()
+        if len(r.sent) > n:
+            sent_at.append(now[0])
+    manuals = [p for p in r.sent if p[0] == link.TYPE_MANUAL]
+    assert len(manuals) == len(sent_at)
+    assert max(np.diff(sent_at)) <= KEEPALIVE_S + 0.01 + 1e-9   # one poll late at most
+    assert min(np.diff(sent_at)) >= 0.01 - 1e-9
+    assert pytest.approx(0.33) in sent_at                        # the key: sent at once
+    v5 = [link.struct.unpack("<BBfff", p)[3] for p in manuals]
+    assert v5[0] == 0 and v5[-1] == pytest.approx(V_STEP)
+
+
+def test_three_refusals_end_the_drive() -> None:
+    d = ManualDriver(FakeReader(), 50, keys=lambda: b"")  # type: ignore[arg-type]
+    d.on_frame(frame(0))
+    d.on_frame(frame(1))
+    for k in range(3):
+        d.on_frame(frame(2 + k, link.STATE_MANUAL, faults=link.FAULT_BAD_FRAME))
+    assert d.phase == "refused" and d.until(frame(9))
+
+
+@pytest.mark.parametrize("robot", [1.0], indirect=True)
+def test_drive_from_a_script(robot: StandIn, tmp_path: Path) -> None:
+    script = tmp_path / "s.txt"
+    script.write_text("0 0.3 0\n0.5 0 1.0\n1.0 stop\n")
+    out = tmp_path / "d.csv"
+    r = run_dwt(["drive", "--port", str(robot.link), "--out", str(out), "--script",
+                 str(script)], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert robot.last_command() == "stop"
+    got = robot.commands()
+    assert got[0] == "config"
+    manuals = [g for g in " ".join(got).split("manual")[1:]]
+    values = {tuple(m.split()[:2]) for m in manuals}
+    assert values == {("0.300", "0.000"), ("0.000", "1.000")}
+    run = csvlog.read_run(out)
+    manual = run["state"] == link.STATE_MANUAL
+    assert manual.sum() >= 15                       # about 1 s of 50 ms frames
+    assert set(np.round(run["v5_ref_mps"][manual], 3)) == {0.3, 0.0}
+    assert set(np.round(run["w5_ref_radps"][manual], 3)) == {0.0, 1.0}
+    assert not (run["faults"].astype(int) & 1).any()   # never a command time-out
+
+
+@pytest.mark.parametrize("robot", [1.0], indirect=True)
+def test_drive_from_the_keyboard(robot: StandIn, tmp_path: Path) -> None:
+    """A terminal on stdin: two presses of up (a letter and an arrow), one left, then q."""
+    master, slave = pty.openpty()
+    out = tmp_path / "k.csv"
+    env = dict(os.environ, PYTHONPATH=str(HOST))
+    proc = subprocess.Popen([sys.executable, "-m", "dwt", "drive", "--port", str(robot.link),
+                             "--out", str(out)], stdin=slave, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+    os.close(slave)
+    try:
+        def wait_for(pred: object, what: str) -> None:
+            end = time.monotonic() + 20
+            while not pred():  # type: ignore[operator]
+                assert proc.poll() is None and time.monotonic() < end, what
+                time.sleep(0.02)
+        wait_for(lambda: any(c == "manual" for c in robot.commands()), "no Manual sent")
+        os.write(master, b"w\x1b[A")
+        wait_for(lambda: "0.200" in robot.commands(), "up twice not sent")
+        os.write(master, b"a")
+        wait_for(lambda: "0.500" in robot.commands(), "left not sent")
+        os.write(master, b"q")
+        _, stderr = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        os.close(master)
+    assert proc.returncode == 0, stderr
+    assert robot.last_command() == "stop"
+    run = csvlog.read_run(out)
+    last = run["state"] == link.STATE_MANUAL
+    assert run["v5_ref_mps"][last][-1] == pytest.approx(0.2, abs=1e-6)
+    assert run["w5_ref_radps"][last][-1] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_drive_refuses_a_bad_script_and_a_missing_terminal(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.txt"
+    bad.write_text("0 0.3 0\n")
+    r = run_dwt(["drive", "--port", "/dev/null", "--out", str(tmp_path / "x.csv"),
+                 "--script", str(bad)], cwd=tmp_path)
+    assert r.returncode == 2 and "no `T stop` line" in r.stderr
+    r = run_dwt(["drive", "--port", "/dev/null", "--out", str(tmp_path / "x.csv")],
+                cwd=tmp_path, stdin=subprocess.DEVNULL)
+    assert r.returncode == 2 and "needs a terminal" in r.stderr
+    r = run_dwt(["drive", "--port", "/dev/null", "--out", str(tmp_path / "x.csv"),
+                 "--v-max", "1.5"], cwd=tmp_path)
+    assert r.returncode == 2 and "--v-max <= 1 m/s" in r.stderr
+    assert not (tmp_path / "x.csv").exists()
