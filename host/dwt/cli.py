@@ -77,6 +77,15 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", type=Path, default=None, help="also write a figure (PNG)")
 
 
+def _add_port_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
+
+
+def _add_baud_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--baud", type=_positive(int), default=500000,
+                   help="baud rate (default 500000, the firmware's rate)")
+
+
 def _add_robot_run_options(p: argparse.ArgumentParser) -> None:
     """What a run of the firmware takes beyond _add_run_options (`dwt run`, `dwt hil`)."""
     p.add_argument("--period-ms", type=int, default=50,
@@ -132,10 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "and corrupt (CRC/length) frames. Ends at --duration or Ctrl-C (exit 0) "
                     "or when the port vanishes (exit 1); the CSV then holds every good "
                     "frame. SIGTERM is handled like Ctrl-C. A missing or busy port is exit 1.")
-    p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
+    _add_port_option(p)
     p.add_argument("--out", required=True, type=Path, help="output CSV")
-    p.add_argument("--baud", type=_positive(int), default=500000,
-                   help="baud rate (default 500000, the firmware's rate)")
+    _add_baud_option(p)
     p.add_argument("--duration", type=_positive(float), default=None,
                    help="stop after this many seconds (default: until Ctrl-C)")
 
@@ -148,14 +156,14 @@ def build_parser() -> argparse.ArgumentParser:
                     "the summary line of `dwt sim`. Stop is sent however the run ends, "
                     "Ctrl-C and SIGTERM included; if the link itself is lost the input "
                     "still ends by itself (Hold, then Idle). The joystick's button 1 does "
-                    "not gate a run from the host, so stay by the robot. Exit 0 when the run finished, 1 when it did "
-                    "not (missing or busy port, lost port, command refused, time-out), 2 on "
-                    "bad arguments, 130 when interrupted (the CSV holds what was logged).")
-    p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
+                    "not gate a run from the host, so stay by the robot. Exit 0 when the "
+                    "run finished, 1 when it did not (missing or busy port, lost port, "
+                    "command refused, time-out), 2 on bad arguments, 130 when interrupted "
+                    "(the CSV holds what was logged).")
+    _add_port_option(p)
     _add_run_options(p)
     _add_robot_run_options(p)
-    p.add_argument("--baud", type=_positive(int), default=500000,
-                   help="baud rate (default 500000, the firmware's rate)")
+    _add_baud_option(p)
 
     p = sub.add_parser(
         "drive", help="drive the robot from the keyboard or a script over its serial port",
@@ -170,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "Ctrl-C, SIGTERM, an error). Exit 0 after q or the script, 1 on a "
                     "missing, silent or lost port or refused commands, 2 on bad arguments or "
                     "a bad script, 130 when interrupted.")
-    p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
+    _add_port_option(p)
     p.add_argument("--out", required=True, type=Path, help="output CSV")
     p.add_argument("--script", type=Path, default=None,
                    help="timed set-points instead of the keyboard (see above)")
@@ -185,8 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="control period [ms], 5..50 (default 50)")
     p.add_argument("--timeout", type=_positive(float), default=15.0,
                    help="wait at most this long [s] for the robot's first frame (default 15)")
-    p.add_argument("--baud", type=_positive(int), default=500000,
-                   help="baud rate (default 500000, the firmware's rate)")
+    _add_baud_option(p)
 
     p = sub.add_parser(
         "hil", help="run a reference input on the simulated robot",

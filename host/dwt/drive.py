@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Callable, List, Optional, TextIO, Tuple
 
 from . import link, logger, model
-from .runner import SessionDriver
+from .runner import SessionDriver, stop_and_close
 
 KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware waits 200 ms)
 V_STEP, W_STEP = 0.1, 0.5   # one key press [m/s], [rad/s]
@@ -328,14 +328,7 @@ def run_cli(args: argparse.Namespace) -> int:
         else:
             res = log.run()
     finally:
-        try:
-            reader.write_command(link.stop_command())
-        except Exception:  # the port is gone: nothing can be sent to it any more
-            pass
-        try:
-            port.close()
-        except Exception:
-            pass
+        stop_and_close(reader, port)
         status.end()
     print(res.message(), file=sys.stderr)
     if res.reason == logger.REASON_INTERRUPTED:

@@ -13,9 +13,12 @@ import argparse
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import List, Optional, Tuple
+from typing import TYPE_CHECKING, List, Optional, Tuple
 
 from . import link, logger, model
+
+if TYPE_CHECKING:
+    import serial
 
 RESEND_FRAMES = 20      # re-send a command not acknowledged within this many frames
 LINGER_S = 1.0          # robot time logged after the run went back to Idle
@@ -123,15 +126,20 @@ def drive(port_path: str, args: argparse.Namespace, baud: int = 500000) -> "Outc
         res = logger.Logger(reader, args.out, duration=timeout_of(args), on_frame=drv.on_frame,
                             keep=drv.keep, until=drv.until).run()
     finally:
-        try:
-            reader.write_command(link.stop_command())
-        except Exception:  # the port is gone: nothing can be sent to it any more
-            pass
-        try:
-            port.close()
-        except Exception:
-            pass
+        stop_and_close(reader, port)
     return Outcome(res, drv)
+
+
+def stop_and_close(reader: link.Reader, port: "serial.Serial") -> None:
+    """The end of every session: Stop, then the port closed; neither may fail the exit."""
+    try:
+        reader.write_command(link.stop_command())
+    except Exception:  # the port is gone: nothing can be sent to it any more
+        pass
+    try:
+        port.close()
+    except Exception:
+        pass
 
 
 @dataclass

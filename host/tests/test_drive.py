@@ -8,12 +8,13 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import List
+from typing import Callable, List
 
 import numpy as np
 import pytest
 
 from conftest import HOST, StandIn, run_dwt
+from procwait import reap
 from dwt import csvlog, link
 from dwt.drive import (KEEPALIVE_S, V_STEP, W_STEP, Keys, ManualDriver, Script, ScriptError,
                        Setpoint, apply_key)
@@ -155,9 +156,9 @@ def test_drive_from_the_keyboard(robot: StandIn, tmp_path: Path) -> None:
                             stderr=subprocess.PIPE, env=env, cwd=tmp_path)
     os.close(slave)
     try:
-        def wait_for(pred: object, what: str) -> None:
+        def wait_for(pred: Callable[[], bool], what: str) -> None:
             end = time.monotonic() + 20
-            while not pred():  # type: ignore[operator]
+            while not pred():
                 assert proc.poll() is None and time.monotonic() < end, what
                 time.sleep(0.02)
         wait_for(lambda: any(c == "manual" for c in robot.commands()), "no Manual sent")
@@ -168,9 +169,7 @@ def test_drive_from_the_keyboard(robot: StandIn, tmp_path: Path) -> None:
         os.write(master, b"q")
         _, stderr = proc.communicate(timeout=20)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        reap(proc)
         os.close(master)
     assert proc.returncode == 0, stderr
     assert robot.last_command() == "stop"

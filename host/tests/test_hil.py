@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from conftest import HOST, run_dwt
+from procwait import signal_when
 import numpy as np
 
 from dwt import csvlog, hil, model
@@ -106,16 +107,10 @@ def test_sigterm_to_dwt_hil_stops_the_simulator(tmp_path: Path) -> None:
                              "--timeout", "60"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
     try:
-        end = time.monotonic() + 20
-        while not (out.exists() and pidfile.exists() and pidfile.read_text()):
-            assert proc.poll() is None and time.monotonic() < end, proc.communicate()
-            time.sleep(0.05)
-        proc.send_signal(signal.SIGTERM)
-        _, stderr = proc.communicate(timeout=20)
+        stderr = signal_when(proc, lambda: bool(out.exists() and pidfile.exists() and
+                                                pidfile.read_text()),
+                             "dwt hil did not start", sig=signal.SIGTERM)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
         left = pidfile.exists() and pidfile.read_text()
         if left:
             try:

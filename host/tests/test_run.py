@@ -4,7 +4,6 @@ firmware in simavr is in tests_hil/test_run_real.py."""
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -15,6 +14,7 @@ import numpy as np
 import pytest
 
 from conftest import HOST, StandIn, run_dwt
+from procwait import signal_when
 from dwt import csvlog, model
 
 
@@ -49,18 +49,8 @@ def test_an_interrupted_run_sends_stop(robot: StandIn, tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "dwt", *dwt_run(robot, out, "--trajectory",
                              "parking")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, cwd=tmp_path)
-    try:
-        end = time.monotonic() + 20
-        while "start" not in robot.commands():
-            assert proc.poll() is None and time.monotonic() < end, proc.communicate()
-            time.sleep(0.02)
-        time.sleep(0.5)   # well inside the 4 s input
-        proc.send_signal(signal.SIGINT)
-        _, stderr = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    stderr = signal_when(proc, lambda: "start" in robot.commands(), "no Start sent",
+                         settle=0.5)   # well inside the 4 s input
     assert proc.returncode == 130 and "Traceback" not in stderr, stderr
     assert robot.last_command() == "stop"
     run = csvlog.read_run(out)

@@ -4,16 +4,15 @@ stopped."""
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import List
 
 import pytest
 
 from dwt import csvlog, link
+from procwait import signal_when
 from simrobot import SimRobot
 
 HOST = Path(__file__).resolve().parents[1]
@@ -49,18 +48,8 @@ def test_an_interrupted_run_leaves_the_firmware_stopped(elf: Path, tmp_path: Pat
         robot.release()
         p = dwt(["run", "--port", robot.pty, "--trajectory", "parking", "--out", str(out),
                  "--timeout", "60"])
-        try:
-            end = time.monotonic() + 30
-            while not (out.exists() and len(out.read_text().splitlines()) > 1):
-                assert p.poll() is None and time.monotonic() < end, p.communicate()
-                time.sleep(0.05)
-            time.sleep(0.3)
-            p.send_signal(signal.SIGINT)
-            _, stderr = p.communicate(timeout=20)
-        finally:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
+        stderr = signal_when(p, lambda: out.exists() and len(out.read_text().splitlines()) > 1,
+                             "nothing logged", settle=0.3, timeout=30)
         assert p.returncode == 130, stderr
         run = csvlog.read_run(out)
         assert (run["state"] == link.STATE_TRAJECTORY).all() and len(run["t_s"]) > 0
