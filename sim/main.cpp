@@ -349,6 +349,8 @@ int main(int argc, char** argv) {
   r.tick = tick.get();
   r.usb_json = sim::usb_summary_json();
   r.watchdog_forced = wdt_fix.forced();
+  r.watchdog_feed_max_us = double(wdt_fix.feed_max_cycles()) * 1e6 / b.freq();
+  r.watchdog_timeout_us = double(wdt_fix.timeout_cycles()) * 1e6 / b.freq();
   const std::string json = sim::make_summary(r);
   if (!o.summary.empty()) {
     if (FILE* f = std::fopen(o.summary.c_str(), "w")) {

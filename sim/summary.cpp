@@ -147,6 +147,9 @@ std::string make_summary(const RunInfo& r) {
   j.num("watchdog_resets", p.watchdog_resets());
   j.num("resets", p.resets());
   j.num("watchdog_second_timeouts", r.watchdog_forced);
+  // The longest interval between two WDRs, against the time-out set at the end (us).
+  j.num("watchdog_feed_max_us", r.watchdog_feed_max_us);
+  j.num("watchdog_timeout_us", r.watchdog_timeout_us);
   {
     std::string list = "[";
     for (double t : p.reset_times()) {

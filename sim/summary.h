@@ -51,6 +51,7 @@ struct RunInfo {
   const TickTest* tick = nullptr;
   std::string usb_json;
   uint32_t watchdog_forced = 0;  // see watchdog.h
+  double watchdog_feed_max_us = 0, watchdog_timeout_us = 0;  // see watchdog.h
 };
 
 std::string make_summary(const RunInfo& r);

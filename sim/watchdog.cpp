@@ -1,7 +1,11 @@
 #include "watchdog.h"
 
+#include <string.h>
+
 extern "C" {
+#include <avr_watchdog.h>
 #include <sim_interrupts.h>
+#include <sim_io.h>
 }
 
 #include "avr_regs.h"
@@ -11,9 +15,31 @@ namespace sim {
 static constexpr uint8_t kWdtVector = WDT_vect_num;
 static constexpr uint8_t kWdif = WDIF, kWdie = WDIE, kWde = WDE;
 
+// The one instance whose ioctl is wrapped (an avr_io_t carries no user pointer).
+static WatchdogFix* g_feeding = nullptr;
+
 void WatchdogFix::start() {
   avr_irq_t* irq = avr_get_interrupt_irq(b_.avr, kWdtVector);
   if (irq) avr_irq_register_notify(irq + AVR_INT_IRQ_PENDING, on_pending, this);
+  for (avr_io_t* io = b_.avr->io_port; io; io = io->next) {
+    if (io->kind && strcmp(io->kind, "watchdog") == 0 && io->ioctl && !g_feeding) {
+      ioctl_ = io->ioctl;
+      io->ioctl = on_ioctl;
+      g_feeding = this;
+    }
+  }
+  b_.rearm.push_back([this] { fed_ = false; });
+}
+
+int WatchdogFix::on_ioctl(avr_io_t* io, uint32_t ctl, void* io_param) {
+  WatchdogFix& w = *g_feeding;
+  if (ctl == AVR_IOCTL_WATCHDOG_RESET) {
+    const uint64_t now = w.b_.cycle();
+    if (w.fed_ && now - w.last_feed_ > w.feed_max_) w.feed_max_ = now - w.last_feed_;
+    w.last_feed_ = now;
+    w.fed_ = true;
+  }
+  return w.ioctl_(io, ctl, io_param);
 }
 
 uint64_t WatchdogFix::timeout_cycles() const {

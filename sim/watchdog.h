@@ -5,6 +5,11 @@
 // interrupt for ever, so a firmware hung with interrupts off would never be reset.
 // Here: when the request is still pending just before the second time-out, WDIE is
 // cleared (the chip's switch to reset mode), and simavr's own watchdog then resets.
+//
+// It also times the feeding: the longest interval between two WDR instructions (none
+// counted across a reset), seen by wrapping the ioctl through which simavr's core hands
+// WDR to its watchdog. simavr's 128 kHz is exact; the chip's oscillator is only "typical"
+// (datasheet Table 10-3), so the firmware must feed well inside the time-out.
 #pragma once
 #include <stdint.h>
 
@@ -17,13 +22,18 @@ class WatchdogFix {
   explicit WatchdogFix(Board& b) : b_(b) {}
   void start();
   uint32_t forced() const { return forced_; }  // second time-outs turned into resets
+  uint64_t feed_max_cycles() const { return feed_max_; }
+  uint64_t timeout_cycles() const;  // of the prescaler set now (WDTCSR)
 
  private:
   static void on_pending(avr_irq_t* irq, uint32_t value, void* param);
   static avr_cycle_count_t on_second_timeout(avr_t* avr, avr_cycle_count_t when, void* param);
-  uint64_t timeout_cycles() const;
+  static int on_ioctl(avr_io_t* io, uint32_t ctl, void* io_param);
   Board& b_;
   uint32_t forced_ = 0;
+  uint64_t last_feed_ = 0, feed_max_ = 0;
+  bool fed_ = false;  // last_feed_ is valid (a WDR since the last reset)
+  int (*ioctl_)(avr_io_t*, uint32_t, void*) = nullptr;
 };
 
 }  // namespace sim

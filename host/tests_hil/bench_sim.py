@@ -3,8 +3,8 @@
 bench/results.json (other benches keep their keys) and printed as a table.
 
   flash_bytes, ram_static_bytes   avr-size of the ELF (text + data, data + bss)
-  stack_peak_bytes                highest painted-stack mark over every run below and a
-                                  joystick run (the USB stack enumerating and polling)
+  stack_peak_bytes                highest painted-stack mark over every run below and two
+                                  joystick runs (the USB stack enumerating and polling)
   step_cycles_median / _max       control-step cycles (GPIOR0 marker) over the steps of
                                   the five trajectories x three controller modes
                                   (state Trajectory only)
@@ -17,7 +17,9 @@ bench/results.json (other benches keep their keys) and printed as a table.
                                   Manual command on every frame (serial RX and command
                                   handling running); lossless is not monotonic in the
                                   rate, so a bisection would report lucky rates
-  hil_realtime_factor             simulated / wall seconds of a `dwt hil` circle run"""
+  hil_realtime_factor             simulated / wall seconds of a `dwt hil` circle run
+  watchdog_feed_max_us            longest interval between two WDRs over every run above
+                                  but the tick tests (the time-out is 64 ms typical)"""
 from __future__ import annotations
 
 import argparse
@@ -32,8 +34,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import simrobot  # noqa: E402
 
 KINDS = ("step", "straight", "rotation", "circle", "parking")
-JOYSTICK = ("--joystick-descriptor", "test/data/joystick/freedom24-synthetic.hex",
-            "--joystick-script", "test/data/joystick/forward_button1.txt")
+JOYSTICK_DESC = "test/data/joystick/freedom24-synthetic.hex"
+JOYSTICK_SCRIPT = "test/data/joystick/forward_button1.txt"
+PARK_SCRIPT = "test/data/joystick/park_button10.txt"
+JOYSTICK = ("--joystick-descriptor", JOYSTICK_DESC, "--joystick-script", JOYSTICK_SCRIPT)
 TICK_PHASES_US = (0.0, 7.3, 19.1)  # not multiples of the 4 us timer tick or of each other
 MODES = ("paper", "feedforward", "computed-torque")
 STATE_TRAJECTORY = 1
@@ -108,13 +112,18 @@ def max_lossless(elf: Path, start: float = 100e3, step: float = 2e3,
     return int(hz)
 
 
-def joystick_stack(elf: Path, tmp: Path) -> int:
-    """Painted-stack peak of a run with the joystick enumerating and driving."""
-    summary = tmp / "joystick.json"
-    subprocess.run([str(simrobot.SIM), "--elf", str(elf), "--duration", "5",
-                    "--summary", str(summary), *JOYSTICK], cwd=simrobot.REPO, check=True,
-                   capture_output=True, text=True)
-    return int(json.loads(summary.read_text())["stack_peak_bytes"])
+def joystick_runs(elf: Path, tmp: Path) -> list:
+    """Summaries of runs with the joystick enumerating and driving: the stick (Manual), and
+    button 10's parking input (USB polling during the longest control steps)."""
+    out = []
+    for name, script, seconds in (("drive", JOYSTICK_SCRIPT, 5), ("park", PARK_SCRIPT, 6.5)):
+        summary = tmp / f"joystick-{name}.json"
+        subprocess.run([str(simrobot.SIM), "--elf", str(elf), "--duration", f"{seconds:g}",
+                        "--summary", str(summary), *JOYSTICK[:2], "--joystick-script",
+                        script], cwd=simrobot.REPO, check=True,
+                       capture_output=True, text=True)
+        out.append(json.loads(summary.read_text()))
+    return out
 
 
 def main() -> int:
@@ -130,6 +139,7 @@ def main() -> int:
 
     flash, ram = avr_size(elf)
     stack = 0
+    feed = 0.0
     cycles = []
     rtf = 0.0
     with tempfile.TemporaryDirectory(prefix="bench-sim-") as d:
@@ -137,11 +147,14 @@ def main() -> int:
             for mode in MODES:
                 r = hil_run(elf, kind, mode, Path(d))
                 stack = max(stack, r["summary"]["stack_peak_bytes"])
+                feed = max(feed, r["summary"]["watchdog_feed_max_us"])
                 cycles += r["step_cycles"]
                 if kind == "circle" and mode == "paper":
                     s = r["summary"]
                     rtf = s["sim_seconds"] / s["wall_seconds"] if s["wall_seconds"] else 0.0
-        stack = max(stack, joystick_stack(elf, Path(d)))
+        for summ in joystick_runs(elf, Path(d)):
+            stack = max(stack, summ["stack_peak_bytes"])
+            feed = max(feed, summ["watchdog_feed_max_us"])
     tick = simrobot.tick_test(elf, 100e3)
     stack = max(stack, tick["summary"]["stack_peak_bytes"])
     isr = tick["summary"]["encoder_isr_cycles"]["max"]
@@ -156,6 +169,7 @@ def main() -> int:
         "encoder_isr_cycles": isr,
         "max_lossless_tick_hz": tick_max,
         "hil_realtime_factor": round(rtf, 3),
+        "watchdog_feed_max_us": round(feed, 1),
     }
     write_results(args.out, res, f"ELF {elf}; {len(cycles)} control steps")
     return 0

@@ -149,3 +149,28 @@ def test_watchdog_reset_stops_within_one_period(elf: Path) -> None:
     rebooted = [f for f in frames if f.faults & link_fault("watchdog-reset")]
     assert rebooted, "no telemetry frame reported the watchdog reset"
     assert rebooted[0].pwm1 == 0 and rebooted[0].pwm2 == 0
+
+
+WDT_TIMEOUT_US = 64000    # WDTO_60MS: 8K cycles of the 128 kHz oscillator (Table 10-3)
+WDT_GUARD = 0.9           # the design's guard band (see the test)
+
+
+def test_watchdog_is_fed_well_inside_its_time_out(elf: Path) -> None:
+    """The longest interval between two WDRs, with the USB stack polling a joystick that
+    holds button 1 and starts the parking input (the longest control steps): one 50 ms
+    period plus the spread of the step's duration and of loop()'s latency. The datasheet
+    gives the watchdog's time-out as typical only (its oscillator is voltage dependent),
+    so the firmware must feed inside 90 % of the typical 64 ms; simavr's oscillator is
+    exact and would never show a real chip's early time-out."""
+    data = Path(__file__).resolve().parents[2] / "test" / "data" / "joystick"
+    args = ["--joystick-descriptor", str(data / "freedom24-synthetic.hex"),
+            "--joystick-script", str(data / "park_button10.txt")]
+    with simrobot.SimRobot(elf, args, duration=6.5) as s:
+        frames = list(s.frames())
+        summ = s.summary()
+    parking = [f for f in frames if f.state == link.STATE_TRAJECTORY and f.kind == 5]
+    assert len(parking) * 0.05 >= 4.0, "the joystick did not run the parking input"
+    assert summ["watchdog_resets"] == 0
+    assert summ["watchdog_timeout_us"] == WDT_TIMEOUT_US
+    feed = summ["watchdog_feed_max_us"]
+    assert 50000 <= feed <= WDT_GUARD * WDT_TIMEOUT_US, feed
