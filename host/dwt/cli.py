@@ -158,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "still ends by itself (Hold, then Idle). The joystick's button 1 does "
                     "not gate a run from the host, so stay by the robot. Exit 0 when the "
                     "run finished, 1 when it did not (missing or busy port, lost port, "
-                    "command refused, time-out), 2 on bad arguments, 130 when interrupted "
+                    "command refused, the robot restarted, time-out), 2 on bad arguments, 130 when interrupted "
                     "(the CSV holds what was logged).")
     _add_port_option(p)
     _add_run_options(p)
@@ -175,8 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "`T stop` ends the drive. The reference is re-sent every 0.1 s: the "
                     "firmware stops the robot 200 ms after the last one, so a PC that dies "
                     "stops it too. Stop is sent however the drive ends (q, the script's end, "
-                    "Ctrl-C, SIGTERM, an error). Exit 0 after q or the script, 1 on a "
-                    "missing, silent or lost port or refused commands, 2 on bad arguments or "
+                    "Ctrl-C, SIGTERM, an error), and the drive ends if the robot restarts. "
+                    "Exit 0 after q or the script, 1 on a missing, silent or lost port, "
+                    "refused commands or a restart, 2 on bad arguments or "
                     "a bad script, 130 when interrupted.")
     _add_port_option(p)
     p.add_argument("--out", required=True, type=Path, help="output CSV")

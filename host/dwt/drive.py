@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Callable, List, Optional, TextIO, Tuple
 
 from . import link, logger, model
-from .runner import SessionDriver, stop_and_close
+from .runner import RESTARTED, SessionDriver, stop_and_close
 
 KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware waits 200 ms)
 V_STEP, W_STEP = 0.1, 0.5   # one key press [m/s], [rad/s]
@@ -196,7 +196,7 @@ class ManualDriver(SessionDriver):
             for action in self._decoder.feed(self.keys()):
                 if action == "quit":
                     self.phase = "done"
-                else:
+                elif self.phase == "driving":  # keys typed before would start it moving
                     self.setpoint = apply_key(self.setpoint, action, self.v_max, self.w_max)
         if self.phase in ("boot", "config") and now - self._began > self.boot_timeout:
             self.phase = "no-robot"
@@ -205,13 +205,13 @@ class ManualDriver(SessionDriver):
             sp = self.setpoint
             self.send(link.manual_command(self.mode, self.rho, sp.v5, sp.w5), "manual")
             self._sent, self._sent_at = sp, now
-        return self.phase in ("done", "refused", "no-robot")
+        return self.phase in ("done", "refused", "no-robot", "restarted")
 
     def keep(self, t: link.Telemetry) -> bool:
         return self.phase in ("driving", "done")
 
     def until(self, t: link.Telemetry) -> bool:
-        return self.phase in ("done", "refused")
+        return self.phase in ("done", "refused", "restarted")
 
 
 class DriveStatus:
@@ -340,5 +340,8 @@ def run_cli(args: argparse.Namespace) -> int:
     if drv.phase == "refused":
         print("dwt drive: error: the firmware refused the commands (kFaultBadFrame)",
               file=sys.stderr)
+        return 1
+    if drv.phase == "restarted":
+        print(f"dwt drive: error: {RESTARTED}", file=sys.stderr)
         return 1
     return 1 if res.reason == logger.REASON_PORT_LOST else 0

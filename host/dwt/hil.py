@@ -141,7 +141,7 @@ def run_cli(args: argparse.Namespace) -> int:
         sim = Simulator(repo, simulator, elf, Path(tmp) / "pty", max(3600.0, 10 * timeout),
                         list(args.sim_arg))
         try:
-            outcome = runner.drive(sim.wait_pty(timeout=30), args)
+            outcome = runner.run_on_port(sim.wait_pty(timeout=30), args)
         finally:
             code = sim.stop()
     return runner.report("hil", args, outcome, f", simulator exit {code}")

@@ -22,6 +22,8 @@ if TYPE_CHECKING:
 
 RESEND_FRAMES = 20      # re-send a command not acknowledged within this many frames
 LINGER_S = 1.0          # robot time logged after the run went back to Idle
+RESTARTED = ("the robot restarted (its step count went back: a watchdog or power reset); "
+             "the log ends there")
 
 
 @dataclass
@@ -31,7 +33,9 @@ class SessionDriver:
     (the period) until the telemetry shows that period. `setup()` returns True at the frame
     where that is done (phase "ready"); subclasses go on from there. Three refusals
     (kFaultBadFrame) while a command of theirs is awaited (`acked_phases`) end the session
-    (phase "refused")."""
+    (phase "refused"), and so does a robot that restarts once it has been configured (its
+    step count goes back: a watchdog or power reset; phase "restarted"): a session must
+    not carry on, or call a run finished, on a robot that came back Idle by itself."""
     reader: link.Reader
     period_ms: int
     phase: str = "boot"
@@ -39,6 +43,7 @@ class SessionDriver:
     refusals: int = 0
     log: List[str] = field(default_factory=list)
     acked_phases: Tuple[str, ...] = ("config",)
+    last_step: Optional[int] = None
 
     def send(self, payload: bytes, what: str) -> None:
         self.reader.write_command(payload)
@@ -49,6 +54,15 @@ class SessionDriver:
 
     def setup(self, t: link.Telemetry) -> bool:
         self.frames_in_phase += 1
+        restarted = self.last_step is not None and t.step < self.last_step
+        self.last_step = t.step
+        if restarted:
+            if self.phase not in ("boot", "config"):
+                self.phase = "restarted"
+                return False
+            self.enter("boot")  # before the Config took: configure it again
+        if self.phase in ("refused", "restarted"):
+            return False
         if self.phase in self.acked_phases and t.faults & link.FAULT_BAD_FRAME:
             self.refusals += 1
             if self.refusals >= 3:
@@ -98,7 +112,7 @@ class RunDriver(SessionDriver):
         return self.phase in ("running", "linger")
 
     def until(self, t: link.Telemetry) -> bool:
-        if self.phase == "refused":
+        if self.phase in ("refused", "restarted"):
             return True
         if self.phase != "linger" or self.end_step is None:
             return False
@@ -115,7 +129,7 @@ def timeout_of(args: argparse.Namespace) -> float:
     return args.timeout or (3 * model.trajectory_duration(args.trajectory) + 30)
 
 
-def drive(port_path: str, args: argparse.Namespace, baud: int = 500000) -> "Outcome":
+def run_on_port(port_path: str, args: argparse.Namespace, baud: int = 500000) -> "Outcome":
     """Opens the port (PortError if it cannot), runs the input of `args` on whatever answers
     there, and closes it; Stop is sent on the way out whatever happened."""
     port = logger.open_port(port_path, baud)
@@ -162,6 +176,9 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str) -> int:
         print(f"dwt {tool}: error: the firmware refused {drv.log[-1] if drv.log else 'a command'} "
               "(kFaultBadFrame)", file=sys.stderr)
         return 1
+    if drv.phase == "restarted":
+        print(f"dwt {tool}: error: {RESTARTED}", file=sys.stderr)
+        return 1
     if res.reason == logger.REASON_DURATION and drv.phase == "boot":
         print(f"dwt {tool}: error: no telemetry frame within {timeout_of(args):g} s (is it "
               "the robot's port, the firmware flashed, the baud rate right?)", file=sys.stderr)
@@ -186,4 +203,4 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str) -> int:
 
 def run_cli(args: argparse.Namespace) -> int:
     """`dwt run`: the input on the robot at --port."""
-    return report("run", args, drive(args.port, args, args.baud), "")
+    return report("run", args, run_on_port(args.port, args, args.baud), "")

@@ -30,14 +30,14 @@ def native() -> object:
 class StandIn:
     """fake_robot_sim.py on a pty linked at `link`; `commands()` is what it received."""
 
-    def __init__(self, tmp: Path, speed: float) -> None:
+    def __init__(self, tmp: Path, speed: float, *extra: str) -> None:
         self.link = tmp / "robot-pty"
         self.record = tmp / "received.txt"
         env = dict(os.environ, PYTHONPATH=str(HOST))
         self.proc = subprocess.Popen(
             [sys.executable, str(HOST / "tests" / "fake_robot_sim.py"), "--elf", "-",
              "--pty-link", str(self.link), "--duration", "120", "--speed", str(speed),
-             "--record", str(self.record)],
+             "--record", str(self.record), *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
         end = time.monotonic() + 20
         while not self.link.exists():

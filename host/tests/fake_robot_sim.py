@@ -1,7 +1,8 @@
 """A stand-in for build/dwt-robot-sim in the `dwt hil` tests: same command line and `pty:`
 line; answers Config/Start/Manual/Stop over the pty like the firmware's control loop would, with a
 robot that follows its reference exactly. Runs 10x faster than real time (--speed). With
---record FILE it appends the name of each command it receives to FILE, one per line."""
+--record FILE it appends the name of each command it receives to FILE, one per line;
+--restart-at S resets it (Idle, step from 0) at simulated time S."""
 from __future__ import annotations
 
 import argparse
@@ -32,6 +33,8 @@ def main() -> int:
     ap.add_argument("--ignore-first-start", action="store_true")
     ap.add_argument("--speed", type=float, default=10.0, help="simulated / wall time")
     ap.add_argument("--record", default=None, help="append received command names here")
+    ap.add_argument("--restart-at", type=float, default=None,
+                    help="simulated time of a reset: Idle, default period, step from 0")
     a = ap.parse_args()
     signal.signal(signal.SIGTERM, on_term)
     master, slave = os.openpty()
@@ -83,6 +86,9 @@ def main() -> int:
                 state, kind, manual, manual_at = 2, 0, (v5, w5), sim_t
             elif p[0] == link.TYPE_STOP:
                 state = 0
+        if a.restart_at is not None and sim_t >= a.restart_at:
+            a.restart_at = None
+            period_us, state, step, seq = 20000, 0, 0, 0
         dt = period_us / 1e6
         faults = 0
         if state == 2 and sim_t - manual_at > 0.2:   # the firmware's Manual time-out

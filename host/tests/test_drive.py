@@ -192,3 +192,19 @@ def test_drive_refuses_a_bad_script_and_a_missing_terminal(tmp_path: Path) -> No
                  "--v-max", "1.5"], cwd=tmp_path)
     assert r.returncode == 2 and "--v-max <= 1 m/s" in r.stderr
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_a_robot_that_restarts_ends_the_drive(tmp_path: Path) -> None:
+    """After a reset the firmware is Idle again; a drive that kept sending its set-points
+    would set it moving by itself. It ends instead (exit 1), with a Stop."""
+    robot = StandIn(tmp_path, 1.0, "--restart-at", "1.0")
+    try:
+        script = tmp_path / "s.txt"
+        script.write_text("0 0.2 0\n5 stop\n")
+        r = run_dwt(["drive", "--port", str(robot.link), "--out", str(tmp_path / "d.csv"),
+                     "--script", str(script)], cwd=tmp_path)
+        last = robot.last_command()
+    finally:
+        robot.close()
+    assert r.returncode == 1 and "the robot restarted" in r.stderr, r.stderr
+    assert last == "stop"

@@ -95,3 +95,19 @@ def test_run_on_a_silent_port_says_no_telemetry(tmp_path: Path) -> None:
     assert "Traceback" not in r.stderr
     from dwt import link
     assert link.encode_frame(link.stop_command()) in sent
+
+
+def test_a_robot_that_restarts_mid_run_is_not_a_finished_run(tmp_path: Path) -> None:
+    """A reset during the input brings the robot back Idle by itself: that must not pass
+    for the end of the run (exit 1, said why), and the log keeps what came before."""
+    robot = StandIn(tmp_path, 10.0, "--restart-at", "2.0")   # rotation lasts 2.75 s
+    try:
+        out = tmp_path / "r.csv"
+        r = run_dwt(dwt_run(robot, out, "--trajectory", "rotation", "--period-ms", "20"),
+                    cwd=tmp_path)
+    finally:
+        robot.close()
+    assert r.returncode == 1 and "the robot restarted" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+    run = csvlog.read_run(out)
+    assert (run["state"] == 1).all() and run["t_s"][-1] < 2.0
