@@ -103,10 +103,10 @@ avr_cycle_count_t Ls7184::on_timer(avr_t*, avr_cycle_count_t when, void* param) 
   s.queue_.pop_front();
   if (now > p.cycle + kPulseCycles + kMinGapCycles) s.late_++;
   // A glitch (noise on CLK) counts the way UP/DN shows at that moment.
-  const bool up = p.glitch ? s.updn_level_ : p.up;
+  const bool up = p.glitch ? s.updn_level_ != s.miswired_ : p.up;
   // UP/DN first: the firmware's ISR samples it after the CLK edge it is woken by.
-  s.b_.drive_input(s.updn_, up);
-  s.updn_level_ = up;
+  s.b_.drive_input(s.updn_, up != s.miswired_);
+  s.updn_level_ = up != s.miswired_;
   s.b_.drive_input(s.clk_, true);
   s.clk_high_ = true;
   (up ? s.up_ : s.down_)++;

@@ -30,6 +30,9 @@ class Ls7184 {
   // An extra pulse (fault injection or --tick-test) at cycle c; a glitch ignores `up` and
   // counts the way UP/DN shows when it fires.
   void pulse_at(uint64_t c, bool up, bool glitch = false);
+  // A wiring fault: UP/DN reaches the firmware inverted (A and B swapped at the encoder,
+  // or the encoder mounted the other way), so every count goes the wrong way.
+  void set_miswired(bool on) { miswired_ = on; }
 
   int64_t sent_up() const { return up_; }
   int64_t sent_down() const { return down_; }
@@ -55,6 +58,7 @@ class Ls7184 {
   std::deque<Pulse> queue_;
   bool timer_armed_ = false, clk_high_ = false;
   bool updn_level_ = true;  // the UP/DN level driven last (start() drives it high)
+  bool miswired_ = false;
   uint64_t armed_for_ = 0, next_free_ = 0;
   int64_t up_ = 0, down_ = 0, glitches_ = 0;
   uint64_t late_ = 0, max_queue_ = 0;

@@ -55,6 +55,8 @@ struct Options {
   // Motor and supply overrides (defaults: lib/dwt params.h); NaN = keep the default.
   double battery = NAN, resistance = NAN, k_tau = NAN, viscous = NAN, coulomb = NAN,
          rotor_inertia = NAN;
+  // Wiring faults, for `dwt check`: encoder N's UP/DN inverted, motor N's VPROPI cut.
+  int miswire_encoder = 0, cut_sense = 0;
 };
 
 void usage() {
@@ -64,7 +66,7 @@ void usage() {
       "  [--trace-hz HZ] [--stall-wheel 1|2 --stall-at S]\n"
       "  [--encoder-glitch-at S --encoder-glitch-count N [--encoder-glitch-spacing-us US]]\n"
       "  [--serial-garbage-at S --serial-garbage-bytes N] [--serial-truncated-at S]\n"
-      "  [--hang-at S]\n"
+      "  [--hang-at S] [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
       "  [--seed N] [--tick-test HZ [--tick-test-phase-us US] [--tick-test-commands-hz HZ]]\n"
       "  [--log N]\n"
       "  [--battery V] [--motor-resistance OHM] [--motor-k-tau NM_PER_A]\n"
@@ -105,6 +107,8 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--serial-garbage-bytes") o.faults.garbage_bytes = int(num());
     else if (a == "--serial-truncated-at") o.faults.truncated_at = num();
     else if (a == "--hang-at") o.faults.hang_at = num();
+    else if (a == "--miswire-encoder") o.miswire_encoder = int(num());
+    else if (a == "--cut-sense") o.cut_sense = int(num());
     else if (a == "--seed") o.faults.seed = uint32_t(num());
     else if (a == "--tick-test") o.tick_test_hz = num();
     else if (a == "--tick-test-phase-us") o.tick_test_phase_us = num();
@@ -254,6 +258,8 @@ int main(int argc, char** argv) {
                    params.encoder.ls7184_mode);
   enc1.start();
   enc2.start();
+  enc1.set_miswired(o.miswire_encoder == 1);
+  enc2.set_miswired(o.miswire_encoder == 2);
 
   std::unique_ptr<sim::Plant> plant;
   std::unique_ptr<sim::TickTest> tick;
@@ -263,6 +269,7 @@ int main(int argc, char** argv) {
   po.stall_at = o.faults.stall_at;
   po.trace_csv = o.trace_csv;
   po.trace_hz = o.trace_hz;
+  po.cut_sense = o.cut_sense;
   if (o.tick_test_hz > 0) {
     // The plant still runs (motor currents for the ADC) but its encoders are cut off.
     plant.reset(new sim::Plant(b, params, po, nullptr, nullptr));

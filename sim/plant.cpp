@@ -61,6 +61,7 @@ void Plant::sense(const MotorState& m, int ch) {
   // or depends on where in the PWM period the ADC samples; not modelled (open issue).
   int mv = int(std::lround(std::fabs(m.amps) * pins::kSenseVoltsPerAmp * 1000.0));
   if (mv > 5000) mv = 5000;  // clamps at the ADC's AVcc reference
+  if (o_.cut_sense == (ch == pins::kMotor1SenseAdc ? 1 : 2)) mv = 0;  // a wiring fault
   if (mv == last_sense_mv_[ch == pins::kMotor1SenseAdc ? 0 : 1]) return;
   last_sense_mv_[ch == pins::kMotor1SenseAdc ? 0 : 1] = mv;
   avr_raise_irq(adc_irq_ + ADC_IRQ_ADC0 + ch, uint32_t(mv));

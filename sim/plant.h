@@ -29,6 +29,7 @@ struct PlantOptions {
   double stall_at = 0;
   std::string trace_csv;  // optional: robot state at trace_hz
   double trace_hz = 100;
+  int cut_sense = 0;  // 1 or 2: that motor's VPROPI is not wired to its ADC input (reads 0)
 };
 
 class Plant {

@@ -25,6 +25,7 @@ subcommands:
          it like `sim`
   hil    the same on the simulated robot (build/dwt-robot-sim running the firmware ELF)
   drive  drive the robot from the keyboard or a script of (v5, w5) set-points, and log it
+  check  bring-up check of a robot: link, firmware status, motors, encoders, current sense
   info   print the model parameters and where the native binding is
   fit    fit each motor's R and K_emf (= K_tau) from firmware logs (V = R i + K_emf phid)
 
@@ -197,6 +198,25 @@ def build_parser() -> argparse.ArgumentParser:
     _add_baud_option(p)
 
     p = sub.add_parser(
+        "check", help="bring-up check of the robot's wiring and firmware over its port",
+        description="Check a robot over its serial port from its telemetry: the link (frame "
+                    "rate, drops, CRC errors), the firmware's start-up status, faults at rest "
+                    "and the USB host's state; then, asked for (or --yes), a motion test: "
+                    "0.05 m/s straight ahead for at most 0.6 s (about 3 cm), then Stop. It "
+                    "finds a motor that turns against its drive (motor leads or encoder A/B "
+                    "swapped; it stops at once, as the loop then runs away), an encoder that "
+                    "counts nothing, and a current sense that reads nothing. One PASS/FAIL/"
+                    "INFO line per check. Exit 0 when all pass, 1 when one fails (or no "
+                    "telemetry comes), 2 on bad arguments.")
+    _add_port_option(p)
+    _add_baud_option(p)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--yes", action="store_true", help="run the motion test without asking")
+    g.add_argument("--no-motion", action="store_true", help="skip the motion test")
+    p.add_argument("--timeout", type=_positive(float), default=15.0,
+                   help="wait at most this long [s] for the robot's first frame (default 15)")
+
+    p = sub.add_parser(
         "hil", help="run a reference input on the simulated robot",
         description="Build the firmware and the simulator if missing (make firmware sim), "
                     "start build/dwt-robot-sim on the firmware ELF, send Config and Start "
@@ -344,6 +364,11 @@ def cmd_drive(args: argparse.Namespace) -> int:
     return drive.run_cli(args)
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    from . import check
+    return check.run_cli(args)
+
+
 def cmd_hil(args: argparse.Namespace) -> int:
     from . import hil
     _check_robot_run(args)
@@ -372,7 +397,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 COMMANDS: Dict[str, Callable[[argparse.Namespace], int]] = {
     "sim": cmd_sim, "plot": cmd_plot, "log": cmd_log, "run": cmd_run, "drive": cmd_drive,
-    "hil": cmd_hil, "info": cmd_info,
+    "check": cmd_check, "hil": cmd_hil, "info": cmd_info,
     "fit": cmd_fit,
 }
 
@@ -390,7 +415,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     from ._native import NativeLibraryError
     from .csvlog import CsvFormatError
     from .logger import PortError
-    if args.command in ("log", "run", "drive", "hil"):
+    if args.command in ("log", "run", "drive", "check", "hil"):
         signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         return COMMANDS[args.command](args)

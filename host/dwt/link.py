@@ -37,6 +37,20 @@ FAULTS = {
 
 FAULT_BAD_FRAME = 1 << 1
 
+# Telemetry.usb_state: firmware/usb_host.h UsbState (0x10 | n: enumeration step n).
+USB_STATES = {
+    0: "nothing plugged in", 1: "chip starting", 2: "no MAX3421E (no shield?)",
+    3: "device seen, settling", 4: "bus reset", 6: "joystick running",
+    7: "transfer error, re-enumerating", 8: "not a HID device with an interrupt-IN endpoint",
+    9: "HID layout refused (no X, Y and button 1)",
+}
+
+
+def usb_state_name(code: int) -> str:
+    if code & 0x10:
+        return f"enumerating (step {code & 0x0F})"
+    return USB_STATES.get(code, f"state {code}")
+
 # dwt::LoopState
 STATE_IDLE, STATE_TRAJECTORY, STATE_MANUAL = 0, 1, 2
 

@@ -1,0 +1,197 @@
+"""`dwt check`: a bring-up check of a robot over its serial port, from its telemetry.
+
+Without motion: the link (frame rate, drops, CRC errors), the firmware's start-up status,
+its faults at rest and the USB host's state. With motion (asked for, or --yes): a slow
+Manual reference (0.05 m/s straight ahead) for at most 0.6 s, then Stop. The wiring
+mistakes it finds are the ones that telemetry can tell:
+- a motor that turns against its drive: a PWM of one sign, encoder counts of the other
+  (motor leads or the encoder's A/B swapped, or the encoder mounted the other way). The
+  closed loop then runs away, so the test stops at the first frames that show it;
+- an encoder that counts nothing while its motor is driven (CLK not on INT0/INT1, or a
+  blocked wheel);
+- a current sense that reads nothing while its motor draws current (VPROPI not wired).
+A motor and its encoder that are both reversed agree with each other and drive the wheel
+backwards: only watching the robot tells that, so the check asks for it."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+from typing import Callable, List, Optional, TextIO
+
+from . import link, logger
+from .runner import stop_and_close
+
+V5_TEST = 0.05            # m/s: a slow creep (2 wheel rad/s at r = 0.04 m)
+MOTION_S = 0.6            # longest drive [s wall]
+MIN_COUNTS = 5            # fewer counts than this while driven: the encoder counts nothing
+MIN_CURRENT_A = 0.02      # a driven motor that accelerates its wheel draws more than this
+
+
+@dataclass
+class Item:
+    ok: Optional[bool]    # True pass, False fail, None information
+    name: str
+    text: str
+
+    def line(self) -> str:
+        tag = {True: "PASS", False: "FAIL", None: "INFO"}[self.ok]
+        return f"{tag}  {self.name}: {self.text}"
+
+
+def _frames(reader: link.Reader, seconds: float, stop: Callable[[List[link.Telemetry]], bool]
+            = lambda fs: False, each: Callable[[], None] = lambda: None) -> List[link.Telemetry]:
+    """Frames read for `seconds` of wall time, or until stop(frames) says so; `each` runs
+    after every read (it may send commands)."""
+    got: List[link.Telemetry] = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not stop(got):
+        got += reader.poll()
+        each()
+    return got
+
+
+def check_link(reader: link.Reader, frames: List[link.Telemetry], seconds: float) -> Item:
+    c = reader.counters
+    period = frames[-1].period_us * 1e-6
+    expected = seconds / period
+    text = (f"{len(frames)} frames in {seconds:g} s at {period * 1e3:g} ms, "
+            f"{c.dropped} dropped, {c.corrupt} corrupt")
+    return Item(c.dropped == 0 and c.corrupt == 0 and len(frames) >= 0.8 * expected,
+                "link", text)
+
+
+def check_rest(last: link.Telemetry) -> List[Item]:
+    items = []
+    if last.reserved:
+        items.append(Item(False, "firmware", f"it refused its configuration or the last "
+                          f"command (dwt::Status {last.reserved}); the motors stay off"))
+    else:
+        items.append(Item(True, "firmware", f"schema {last.version}, state {last.state}, "
+                          f"step {last.step}"))
+    faults = link.fault_names(last.faults)
+    bad = [f for f in faults if f in ("encoder", "overrun", "watchdog-reset")]
+    items.append(Item(not bad, "faults at rest", ", ".join(faults) or "none"))
+    items.append(Item(None, "usb", link.usb_state_name(last.usb_state)))
+    return items
+
+
+def _motor(f: link.Telemetry, i: int) -> tuple:
+    return (f.pwm1, f.count1, f.i1_mA) if i == 1 else (f.pwm2, f.count2, f.i2_mA)
+
+
+def against_drive(frames: List[link.Telemetry], i: int) -> bool:
+    """Motor i has turned MIN_COUNTS or more against the sign of its PWM."""
+    driven = [f for f in frames if f.state == link.STATE_MANUAL]
+    if len(driven) < 2:
+        return False
+    pwm = sum(_motor(f, i)[0] for f in driven)
+    counts = _motor(driven[-1], i)[1] - _motor(driven[0], i)[1]
+    return pwm * counts < 0 and abs(counts) >= MIN_COUNTS
+
+
+def check_motion(reader: link.Reader, rho: float = 10.0) -> List[Item]:
+    sent = [-1.0]
+
+    def keep_alive() -> None:
+        now = time.monotonic()
+        if now - sent[0] >= 0.1:
+            reader.write_command(link.manual_command(0, rho, V5_TEST, 0.0))
+            sent[0] = now
+
+    def runaway(fs: List[link.Telemetry]) -> bool:
+        return against_drive(fs, 1) or against_drive(fs, 2)
+
+    try:
+        frames = _frames(reader, MOTION_S, runaway, keep_alive)
+    finally:
+        reader.write_command(link.stop_command())
+    frames += _frames(reader, 0.2)
+    driven = [f for f in frames if f.state == link.STATE_MANUAL]
+    if len(driven) < 2:
+        return [Item(False, "motion", "the robot never took the Manual reference "
+                     f"({len(driven)} frames in Manual); see the faults above")]
+    items = []
+    for i in (1, 2):
+        pwm = sum(_motor(f, i)[0] for f in driven) / len(driven)
+        counts = _motor(driven[-1], i)[1] - _motor(driven[0], i)[1]
+        amps = max(abs(_motor(f, i)[2]) for f in driven) / 1000.0
+        if against_drive(driven, i):
+            items.append(Item(False, f"motor {i}", f"turned against its drive (mean PWM "
+                              f"{pwm:+.0f}, {counts:+d} counts): swap motor {i}'s leads, or "
+                              f"encoder {i}'s A and B"))
+        elif abs(counts) < MIN_COUNTS:
+            items.append(Item(False, f"motor {i}", f"encoder {i} counted {counts:+d} while "
+                              f"driven (mean PWM {pwm:+.0f}): its CLK output not on the "
+                              "INT pin (firmware/pins.h), or the wheel is blocked"))
+        else:
+            items.append(Item(True, f"motor {i}", f"PWM and encoder agree (mean PWM "
+                              f"{pwm:+.0f}, {counts:+d} counts)"))
+        items.append(Item(amps >= MIN_CURRENT_A, f"current {i}",
+                          f"up to {amps:.3f} A while driven" +
+                          ("" if amps >= MIN_CURRENT_A else
+                           f": VPROPI {i} not reaching its analog input (firmware/pins.h)")))
+    items.append(Item(None, "direction", "the robot should have crept forward, the way its "
+                      "planet carrier faces: if it went backwards, both a motor and its "
+                      "encoder are reversed"))
+    return items
+
+
+def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
+               boot_timeout: float = 15.0) -> List[Item]:
+    """Prints each item as it is decided; returns them all."""
+    items: List[Item] = []
+
+    def say(new: List[Item]) -> None:
+        for it in new:
+            print(it.line(), file=out, flush=True)
+        items.extend(new)
+
+    first = _frames(reader, boot_timeout, lambda fs: bool(fs))
+    if not first:
+        say([Item(False, "link", f"no telemetry frame within {boot_timeout:g} s (is it the "
+                  "robot's port, the firmware flashed, the baud rate right?)")])
+        return items
+    if first[-1].state != link.STATE_IDLE:
+        reader.write_command(link.stop_command())
+    seconds = 1.0
+    reader.counters.dropped = reader.counters.corrupt = 0
+    frames = _frames(reader, seconds)
+    if not frames:
+        say([Item(False, "link", "the telemetry stopped after the first frame")])
+        return items
+    say([check_link(reader, frames, seconds)])
+    say(check_rest(frames[-1]))
+    if motion:
+        say(check_motion(reader))
+    else:
+        say([Item(None, "motion", "not tested (--no-motion)")])
+    return items
+
+
+def confirm(stream_in: TextIO, out: TextIO) -> bool:
+    print("The motion test drives the robot forward at 0.05 m/s for up to 0.6 s "
+          "(about 3 cm). Give it room or lift it. Go on? [y/N] ", end="", file=out, flush=True)
+    return stream_in.readline().strip().lower() in ("y", "yes")
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    motion = not args.no_motion
+    if motion and not args.yes:
+        if not sys.stdin.isatty():
+            print("dwt check: error: the motion test needs --yes (or a terminal to ask on), "
+                  "or --no-motion", file=sys.stderr)
+            return 2
+        if not confirm(sys.stdin, sys.stderr):
+            motion = False
+    port = logger.open_port(args.port, args.baud)
+    reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
+    try:
+        items = run_checks(reader, motion, boot_timeout=args.timeout)
+    finally:
+        stop_and_close(reader, port)
+    failed = [it for it in items if it.ok is False]
+    print(f"{len(failed)} of {sum(it.ok is not None for it in items)} checks failed"
+          if failed else "all checks passed", file=sys.stderr)
+    return 1 if failed else 0

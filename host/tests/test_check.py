@@ -1,0 +1,70 @@
+"""`dwt check`: its decisions on synthetic telemetry, its refusals, and a check against
+the stand-in robot (fake_robot_sim.py), whose wheels never turn; the checks on the
+firmware in simavr, wiring faults included, are in tests_hil/test_check.py."""
+from __future__ import annotations
+
+import os
+import pty
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from conftest import StandIn, run_dwt
+from dwt import link
+from dwt.check import MIN_COUNTS, against_drive
+
+
+def frame(step: int, pwm1: int, count1: int, state: int = link.STATE_MANUAL) -> link.Telemetry:
+    fields = {name: 0 for name in link.Telemetry.__dataclass_fields__}
+    fields.update(type=1, version=1, step=step, period_us=50000, state=state, t=0.0,
+                  pwm1=pwm1, count1=count1)
+    return link.Telemetry(**fields)
+
+
+@pytest.mark.parametrize("pwm, counts, against", [
+    (+20, -MIN_COUNTS, True),        # driven forward, counted backwards
+    (-20, +MIN_COUNTS, True),
+    (+20, +3 * MIN_COUNTS, False),   # agrees
+    (+20, -(MIN_COUNTS - 1), False),  # too few counts to tell (backlash, noise)
+    (0, -3 * MIN_COUNTS, False),     # not driven
+])
+def test_against_drive(pwm: int, counts: int, against: bool) -> None:
+    frames = [frame(0, pwm, 100), frame(1, pwm, 100 + counts // 2), frame(2, pwm, 100 + counts)]
+    assert against_drive(frames, 1) is against
+    # Frames outside the Manual state do not count.
+    idle = [frame(k, pwm, 100 + k * counts, link.STATE_IDLE) for k in range(3)]
+    assert against_drive(idle, 1) is False
+
+
+def test_the_motion_test_needs_consent(tmp_path: Path) -> None:
+    r = run_dwt(["check", "--port", "/dev/null"], cwd=tmp_path, stdin=subprocess.DEVNULL)
+    assert r.returncode == 2 and "--yes" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_silent_port_fails_the_link_check(tmp_path: Path) -> None:
+    master, slave = pty.openpty()
+    try:
+        r = run_dwt(["check", "--port", os.ttyname(slave), "--no-motion", "--timeout", "1"],
+                    cwd=tmp_path)
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert r.stdout.startswith("FAIL  link: no telemetry frame within 1 s")
+
+
+@pytest.mark.parametrize("robot", [1.0], indirect=True)
+def test_the_stand_in_robot_passes_at_rest_and_fails_in_motion(robot: StandIn,
+                                                               tmp_path: Path) -> None:
+    """Its link and status are fine; its wheels never turn and it draws no current, which
+    the motion test must report on both motors."""
+    r = run_dwt(["check", "--port", str(robot.link), "--no-motion"], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "PASS  link" in r.stdout and "INFO  motion: not tested" in r.stdout
+    r = run_dwt(["check", "--port", str(robot.link), "--yes"], cwd=tmp_path)
+    assert r.returncode == 1
+    failed = [ln.split(":")[0] for ln in r.stdout.splitlines() if ln.startswith("FAIL")]
+    assert failed == ["FAIL  motor 1", "FAIL  current 1", "FAIL  motor 2", "FAIL  current 2"]
+    assert "encoder 1 counted +0" in r.stdout
+    assert robot.last_command() == "stop"

@@ -1,0 +1,62 @@
+"""`dwt check` on the firmware in simavr: a well-wired robot passes, and each wiring fault
+the simulator can make (--miswire-encoder N: UP/DN inverted; --cut-sense N: VPROPI not
+wired) is found and named, on the right motor."""
+from __future__ import annotations
+
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import List
+
+import pytest
+
+from dwt import model
+from dwt.check import MOTION_S, V5_TEST
+from simrobot import SimRobot
+
+HOST = Path(__file__).resolve().parents[1]
+
+
+def check(elf: Path, sim_args: List[str]) -> subprocess.CompletedProcess:
+    # Real time: the motion test's keep-alive is in wall time, the firmware's in robot time.
+    with SimRobot(elf, [*sim_args, "--realtime"], duration=600) as robot:
+        robot.release()
+        return subprocess.run([sys.executable, "-m", "dwt", "check", "--port", robot.pty,
+                               "--yes"], capture_output=True, text=True, timeout=60,
+                              env=dict(os.environ, PYTHONPATH=str(HOST)))
+
+
+def fails(r: subprocess.CompletedProcess) -> List[str]:
+    return [ln for ln in r.stdout.splitlines() if ln.startswith("FAIL")]
+
+
+def test_a_well_wired_robot_passes(elf: Path) -> None:
+    r = check(elf, [])
+    assert r.returncode == 0, r.stdout + r.stderr
+    passed = [ln.split(":")[0].split(None, 1)[1] for ln in r.stdout.splitlines()
+              if ln.startswith("PASS")]
+    assert passed == ["link", "firmware", "faults at rest", "motor 1", "current 1",
+                      "motor 2", "current 2"]
+
+
+@pytest.mark.parametrize("motor", [1, 2])
+def test_a_reversed_encoder_is_found_on_its_motor(elf: Path, motor: int) -> None:
+    r = check(elf, ["--miswire-encoder", str(motor)])
+    assert r.returncode == 1
+    assert [ln.split(":")[0] for ln in fails(r)] == [f"FAIL  motor {motor}"], r.stdout
+    assert "turned against its drive" in fails(r)[0]
+    # Stopped at once (the loop runs away): far fewer counts than the whole test's drive,
+    # 0.6 s at 0.05 m/s = 1.25 rad/s at the wheel, 19.2:1 to the rotor, 512 counts a turn.
+    p = model.params()
+    full = MOTION_S * V5_TEST / p.r * p.gearhead * 512 / (2 * math.pi)
+    counts = int(re.search(r"([+-]\d+) counts", fails(r)[0]).group(1))
+    assert abs(counts) < full / 4, (counts, full)
+
+
+def test_a_cut_current_sense_is_found(elf: Path) -> None:
+    r = check(elf, ["--cut-sense", "2"])
+    assert r.returncode == 1
+    assert [ln.split(":")[0] for ln in fails(r)] == ["FAIL  current 2"], r.stdout
