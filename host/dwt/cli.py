@@ -68,9 +68,10 @@ def _add_controller_option(p: argparse.ArgumentParser) -> None:
                         "feedback + C x (default: paper)")
 
 
-def _add_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--trajectory", required=True, choices=TRAJECTORY_NAMES,
-                   help="reference input of Appendix B")
+def _add_run_options(p: argparse.ArgumentParser, trajectory_required: bool = True) -> None:
+    p.add_argument("--trajectory", required=trajectory_required, choices=TRAJECTORY_NAMES,
+                   help="reference input of Appendix B" +
+                        ("" if trajectory_required else " (optional with --joystick-script)"))
     p.add_argument("--rho", type=_positive(float), default=None,
                    help="closed-loop pole -rho [1/s] (default 2.78 for step, 10 otherwise)")
     _add_controller_option(p)
@@ -222,11 +223,34 @@ def build_parser() -> argparse.ArgumentParser:
                     "start build/dwt-robot-sim on the firmware ELF, send Config and Start "
                     "over its serial pty, log until the run is over (Idle again) plus 1 s, "
                     "send Stop, then write the CSV/figure and the summary line of `dwt sim`. "
+                    "With --joystick-descriptor and --joystick-script (docs/usb.md) the "
+                    "simulated joystick drives instead: no Start is sent, and the run is "
+                    "logged for --duration seconds (default: the script's last line + 2 s). "
                     "Exit 0 when the run finished, 1 when it did not (simulator failed, "
-                    "command refused, timeout), 2 on bad arguments, 130 when interrupted "
-                    "(Ctrl-C or SIGTERM; the CSV holds what was logged).")
-    _add_run_options(p)
+                    "command refused, the robot restarted, timeout), 2 on bad arguments, "
+                    "130 when interrupted (Ctrl-C or SIGTERM; the CSV holds what was "
+                    "logged).")
+    _add_run_options(p, trajectory_required=False)
     _add_robot_run_options(p)
+    j = p.add_argument_group("simulated joystick (passed to the simulator, docs/usb.md)")
+    j.add_argument("--joystick-descriptor", type=Path, default=None, metavar="FILE",
+                   help="its descriptors, hex as in shared/data/hid")
+    j.add_argument("--joystick-script", type=Path, default=None, metavar="FILE",
+                   help="timed axis, hat and button values or raw reports")
+    j.add_argument("--joystick-low-speed", action="store_true", help="a low-speed device")
+    j.add_argument("--joystick-plug", type=_finite, default=None, metavar="S",
+                   help="plug-in time [s] (default 0)")
+    j.add_argument("--joystick-unplug", type=_finite, default=None, metavar="S",
+                   help="unplug time [s]")
+    j.add_argument("--joystick-replug", type=_finite, default=None, metavar="S",
+                   help="plug-in again time [s]")
+    j.add_argument("--joystick-nak-rate", type=_finite, default=None, metavar="F",
+                   help="fraction of interrupt polls NAKed")
+    j.add_argument("--joystick-stall-set-idle", action="store_true",
+                   help="the device STALLs SET_IDLE")
+    j.add_argument("--duration", type=_positive(float), default=None,
+                   help="robot time [s] a joystick run is logged (default: the script's end "
+                        "+ 2 s)")
     p.add_argument("--repo", type=Path, default=None,
                    help="repository root (default: found from the working directory)")
     p.add_argument("--simulator", type=Path, default=None,
@@ -340,7 +364,7 @@ def _check_robot_run(args: argparse.Namespace) -> None:
     from .runner import rho_of
     if not 5 <= args.period_ms <= 50:
         raise UsageError("--period-ms must be 5..50 (the firmware refuses others)")
-    if rho_of(args) * args.period_ms / 1000.0 >= 1:
+    if args.trajectory is not None and rho_of(args) * args.period_ms / 1000.0 >= 1:
         raise UsageError("rho x period must be < 1 (the firmware refuses others)")
     _check_figure(args.plot)
 
@@ -371,6 +395,15 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_hil(args: argparse.Namespace) -> int:
     from . import hil
+    if args.trajectory is None:
+        if args.joystick_script is None or args.joystick_descriptor is None:
+            raise UsageError("--trajectory, or a joystick run: --joystick-descriptor and "
+                             "--joystick-script")
+        for f in (args.joystick_script, args.joystick_descriptor):
+            if not f.is_file():
+                raise UsageError(f"no such file: {f}")
+    elif args.duration is not None:
+        raise UsageError("--duration is for joystick runs (a reference input ends by itself)")
     _check_robot_run(args)
     try:
         return hil.run_cli(args)

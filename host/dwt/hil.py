@@ -122,6 +122,46 @@ class Simulator:
         return code
 
 
+JOYSTICK_OPTIONS = ("descriptor", "script", "plug", "unplug", "replug", "nak_rate")
+JOYSTICK_FLAGS = ("low_speed", "stall_set_idle")
+
+
+def joystick_sim_args(args: argparse.Namespace) -> List[str]:
+    """The simulator options of the --joystick-* arguments, passed through as they are."""
+    out: List[str] = []
+    for name in JOYSTICK_OPTIONS:
+        value = getattr(args, f"joystick_{name}", None)
+        if value is not None:
+            out += [f"--joystick-{name.replace('_', '-')}", str(value)]
+    for name in JOYSTICK_FLAGS:
+        if getattr(args, f"joystick_{name}", False):
+            out.append(f"--joystick-{name.replace('_', '-')}")
+    return out
+
+
+def script_end(path: Path) -> float:
+    """The time of a joystick script's last line (docs/usb.md), 0 if it has none."""
+    end = 0.0
+    for raw in path.read_text().splitlines():
+        words = raw.split("#", 1)[0].split()
+        if words:
+            try:
+                end = max(end, float(words[0]))
+            except ValueError:
+                raise HilError(f"{path}: not a joystick script line: {raw.strip()!r}") from None
+    return end
+
+
+def joystick_seconds(args: argparse.Namespace) -> float:
+    """How long a joystick run is logged: --duration, else the script's end + 2 s."""
+    if args.duration is not None:
+        return float(args.duration)
+    try:
+        return script_end(Path(args.joystick_script)) + 2.0
+    except OSError as e:
+        raise HilError(f"cannot read {args.joystick_script}: {e.strerror or e}") from None
+
+
 def run_cli(args: argparse.Namespace) -> int:
     simulator_arg: Optional[Path] = args.simulator
     elf_arg: Optional[Path] = args.elf
@@ -131,7 +171,8 @@ def run_cli(args: argparse.Namespace) -> int:
         repo = Path.cwd()
     else:
         repo = find_repo()
-    timeout = runner.timeout_of(args)
+    observe = None if args.trajectory else joystick_seconds(args)
+    timeout = runner.timeout_of(args) if observe is None else (args.timeout or 3 * observe + 30)
     simulator = (simulator_arg or repo / SIM_BINARY).resolve()
     elf = (elf_arg or repo / FIRMWARE_ELF).resolve()
     ensure_built(repo, simulator, elf)
@@ -139,9 +180,9 @@ def run_cli(args: argparse.Namespace) -> int:
         # simulated time budget: generous, the run is stopped by us (SIGTERM) when done;
         # the simulator may run faster than real time. --sim-arg --duration S overrides.
         sim = Simulator(repo, simulator, elf, Path(tmp) / "pty", max(3600.0, 10 * timeout),
-                        list(args.sim_arg))
+                        joystick_sim_args(args) + list(args.sim_arg))
         try:
-            outcome = runner.run_on_port(sim.wait_pty(timeout=30), args)
+            outcome = runner.run_on_port(sim.wait_pty(timeout=30), args, observe=observe)
         finally:
             code = sim.stop()
     return runner.report("hil", args, outcome, f", simulator exit {code}")

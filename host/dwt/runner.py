@@ -49,6 +49,16 @@ class SessionDriver:
         self.reader.write_command(payload)
         self.log.append(what)
 
+    # What the Logger calls (on_frame, keep, until); subclasses say what a session does.
+    def on_frame(self, t: link.Telemetry) -> None:
+        self.setup(t)
+
+    def keep(self, t: link.Telemetry) -> bool:
+        return False
+
+    def until(self, t: link.Telemetry) -> bool:
+        return self.phase in ("refused", "restarted")
+
     def enter(self, phase: str) -> None:
         self.phase, self.frames_in_phase = phase, 0
 
@@ -119,6 +129,28 @@ class RunDriver(SessionDriver):
         return (t.step - self.end_step) * self.period_ms / 1000.0 >= LINGER_S
 
 
+@dataclass
+class ObserveDriver(SessionDriver):
+    """A run that someone else drives (the simulated joystick): after the set-up, keep every
+    frame for `seconds` of robot time, sending nothing."""
+    seconds: float = 5.0
+    start_step: Optional[int] = None
+
+    def on_frame(self, t: link.Telemetry) -> None:
+        if self.setup(t):
+            self.enter("observing")
+            self.start_step = t.step
+
+    def keep(self, t: link.Telemetry) -> bool:
+        return self.phase == "observing"
+
+    def until(self, t: link.Telemetry) -> bool:
+        if self.phase in ("refused", "restarted"):
+            return True
+        return (self.start_step is not None and
+                (t.step - self.start_step) * self.period_ms / 1000.0 >= self.seconds)
+
+
 def rho_of(args: argparse.Namespace) -> float:
     from .sim import DEFAULT_RHO
     return DEFAULT_RHO[args.trajectory] if args.rho is None else args.rho
@@ -129,15 +161,23 @@ def timeout_of(args: argparse.Namespace) -> float:
     return args.timeout or (3 * model.trajectory_duration(args.trajectory) + 30)
 
 
-def run_on_port(port_path: str, args: argparse.Namespace, baud: int = 500000) -> "Outcome":
+def run_on_port(port_path: str, args: argparse.Namespace, baud: int = 500000,
+                observe: Optional[float] = None) -> "Outcome":
     """Opens the port (PortError if it cannot), runs the input of `args` on whatever answers
-    there, and closes it; Stop is sent on the way out whatever happened."""
+    there (or, with `observe`, only logs that many seconds of robot time), and closes it;
+    Stop is sent on the way out whatever happened."""
     port = logger.open_port(port_path, baud)
     reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
-    drv = RunDriver(reader, args.period_ms, kind=model.TRAJECTORIES[args.trajectory],
-                    mode=model.CONTROLLERS[args.controller], rho=rho_of(args))
+    drv: SessionDriver
+    if observe is not None:
+        drv = ObserveDriver(reader, args.period_ms, seconds=observe)
+        timeout = args.timeout or (3 * observe + 30)
+    else:
+        drv = RunDriver(reader, args.period_ms, kind=model.TRAJECTORIES[args.trajectory],
+                        mode=model.CONTROLLERS[args.controller], rho=rho_of(args))
+        timeout = timeout_of(args)
     try:
-        res = logger.Logger(reader, args.out, duration=timeout_of(args), on_frame=drv.on_frame,
+        res = logger.Logger(reader, args.out, duration=timeout, on_frame=drv.on_frame,
                             keep=drv.keep, until=drv.until).run()
     finally:
         stop_and_close(reader, port)
@@ -159,7 +199,7 @@ def stop_and_close(reader: link.Reader, port: "serial.Serial") -> None:
 @dataclass
 class Outcome:
     log: logger.LogResult
-    driver: RunDriver
+    driver: SessionDriver
 
 
 def report(tool: str, args: argparse.Namespace, o: Outcome, where: str) -> int:
@@ -188,12 +228,15 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str) -> int:
               f"sent: {' '.join(drv.log) or 'none'})", file=sys.stderr)
         return 1
     run = read_run(args.out)
-    rho = rho_of(args)
-    label = f"{args.trajectory} {args.controller} {tool} rho={rho:g} {args.period_ms} ms"
+    if args.trajectory is None:  # an observed (joystick) run
+        what = f"joystick {Path(args.joystick_script).stem}"
+    else:
+        what = f"{args.trajectory} {args.controller}"
+    detail = (f" rho={rho_of(args):g}" if args.trajectory else "") + f" {args.period_ms} ms"
+    label = f"{what} {tool}{detail}"
     if args.plot is not None:
         from . import plot
-        plot.plot_run(run, args.plot, title=f"{tool}: {args.trajectory} {args.controller} "
-                                            f"rho={rho:g} {args.period_ms} ms")
+        plot.plot_run(run, args.plot, title=f"{tool}: {what}{detail}")
         print(f"figure: {args.plot}", file=sys.stderr)
     s = summarize(run["t_s"], run["tau1_Nm"], run["tau2_Nm"], run["x5_m"], run["y5_m"],
                   run["x5_ref_m"], run["y5_ref_m"])

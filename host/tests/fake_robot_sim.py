@@ -2,7 +2,8 @@
 line; answers Config/Start/Manual/Stop over the pty like the firmware's control loop would, with a
 robot that follows its reference exactly. Runs 10x faster than real time (--speed). With
 --record FILE it appends the name of each command it receives to FILE, one per line;
---restart-at S resets it (Idle, step from 0) at simulated time S."""
+--restart-at S resets it (Idle, step from 0) at simulated time S; other options (the
+simulator's --joystick-* ...) are recorded as a line `args ...`."""
 from __future__ import annotations
 
 import argparse
@@ -35,13 +36,16 @@ def main() -> int:
     ap.add_argument("--record", default=None, help="append received command names here")
     ap.add_argument("--restart-at", type=float, default=None,
                     help="simulated time of a reset: Idle, default period, step from 0")
-    a = ap.parse_args()
+    a, passed = ap.parse_known_args()   # the rest: simulator options it does not model
     signal.signal(signal.SIGTERM, on_term)
     master, slave = os.openpty()
     tty.setraw(slave)
     os.set_blocking(master, False)
     os.symlink(os.ttyname(slave), a.pty_link)
     print(f"pty: {os.ttyname(slave)}", flush=True)
+    if a.record is not None and passed:
+        with open(a.record, "a") as f:
+            f.write("args " + " ".join(passed) + "\n")
     period_us, state, kind, mode, rho = 20000, 0, 0, 0, 0.0
     seq = step = 0
     t_run = 0.0

@@ -142,3 +142,44 @@ def test_hil_checks_the_figure_path_before_running(tmp_path: Path, figure: str) 
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.startswith("dwt hil: error:")
     assert not started.exists() and not out.exists()      # nothing was run
+
+
+def test_a_joystick_run_passes_the_options_and_sends_no_start(tmp_path: Path) -> None:
+    """Without --trajectory the simulated joystick drives: its options reach the simulator
+    as they are, no Start is sent, and the run is logged for the script's length + 2 s of
+    robot time."""
+    script = tmp_path / "j.txt"
+    script.write_text("# t_s x y rz throttle hat buttons\n0.0 0 0 0 0 c 0\n0.6 0 -1 0 0 c 1\n")
+    desc = tmp_path / "d.hex"
+    desc.write_text("00\n")
+    record = tmp_path / "received.txt"
+    out = tmp_path / "j.csv"
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    r = run_dwt(["hil", "--joystick-descriptor", str(desc), "--joystick-script", str(script),
+                 "--joystick-low-speed", "--joystick-nak-rate", "0.25", "--period-ms", "20",
+                 "--out", str(out), "--simulator",
+                 str(fake_sim(tmp_path, "--record", str(record))), "--elf", str(elf)],
+                cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("joystick j hil 20 ms")
+    lines = record.read_text().splitlines()
+    assert lines[0] == (f"args --joystick-descriptor {desc} --joystick-script {script} "
+                        "--joystick-nak-rate 0.25 --joystick-low-speed")
+    # (The final Stop may not be read before the simulator is stopped right after it.)
+    assert "config" in lines and "start" not in lines
+    run = csvlog.read_run(out)
+    assert (len(run["t_s"]) - 1) * 0.02 == pytest.approx(0.6 + 2.0, abs=0.021)
+
+
+@pytest.mark.parametrize("args, what", [
+    ([], "--trajectory, or a joystick run"),
+    (["--joystick-script", "j.txt"], "--trajectory, or a joystick run"),
+    (["--trajectory", "step", "--duration", "3"], "--duration is for joystick runs"),
+    (["--joystick-script", "nope.txt", "--joystick-descriptor", "d.hex"], "no such file"),
+])
+def test_hil_joystick_usage_errors(tmp_path: Path, args: list, what: str) -> None:
+    (tmp_path / "j.txt").write_text("0 0 0 0 0 c 0\n")
+    (tmp_path / "d.hex").write_text("00\n")
+    r = run_dwt(["hil", "--out", str(tmp_path / "x.csv"), *args], cwd=tmp_path)
+    assert r.returncode == 2 and what in r.stderr and "Traceback" not in r.stderr

@@ -6,12 +6,15 @@ made of it: usb_state, joy_*, fault bits). Scripts and descriptors: test/data/jo
 format in docs/usb.md. Times are simulated seconds (telemetry step x period)."""
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 from typing import Dict, List, Sequence, Tuple
 
 import pytest
 
 from dwt import link, model
+from dwt.csvlog import read_run
 
 import simrobot
 
@@ -317,3 +320,24 @@ def test_usb_task_is_short(elf: Path) -> None:
     # and one HID decode per report (~650 us, lib/dwt hid_report.cpp); bound it by that.
     assert cyc["median"] < 3200, cyc
     assert cyc["max"] < summ["step_cycles"]["max"] + 16000, (cyc, summ["step_cycles"])
+
+
+def test_dwt_hil_runs_a_scripted_joystick_drive(tmp_path: Path) -> None:
+    """Issue 4: `dwt hil` passes the joystick options through, so a joystick-driven run is
+    scripted end to end. forward_button1: button 1 at 0.6 s, full forward from 0.8 s
+    (v5 = +1.0 m/s, the stick's full scale), half from 1.8 s, centred at 2.4 s, released at
+    2.8 s. The log shows the references the stick gave and the robot moving forward (+y
+    from Fig. 22's pose), then stopped."""
+    out = tmp_path / "j.csv"
+    r = subprocess.run([sys.executable, "-m", "dwt", "hil", "--joystick-descriptor",
+                        str(DATA / "freedom24-synthetic.hex"), "--joystick-script",
+                        str(DATA / "forward_button1.txt"), "--out", str(out),
+                        "--simulator", str(simrobot.SIM)], capture_output=True, text=True,
+                       cwd=simrobot.REPO, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.startswith("joystick forward_button1 hil 50 ms")
+    run = read_run(out)
+    manual = run["state"] == 2
+    assert manual.any() and run["v5_ref_mps"][manual].max() == pytest.approx(1.0, abs=1e-6)
+    assert run["y5_m"][-1] > 1.0                      # about 1 s at 1 m/s, then half speed
+    assert run["state"][-1] == 0 and run["pwm1"][-1] == 0 and run["pwm2"][-1] == 0
