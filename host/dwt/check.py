@@ -9,7 +9,8 @@ mistakes it finds are the ones that telemetry can tell:
   closed loop then runs away, so the test stops at the first frames that show it;
 - an encoder that counts nothing while its motor is driven (CLK not on INT0/INT1, or a
   blocked wheel);
-- a current sense that reads nothing while its motor draws current (VPROPI not wired).
+- a current sense that reads nothing while the other motor's reads current (VPROPI not
+  wired); when neither reads any it can only warn.
 A motor and its encoder that are both reversed agree with each other and drive the wheel
 backwards: only watching the robot tells that, so the check asks for it."""
 from __future__ import annotations
@@ -18,7 +19,7 @@ import argparse
 import sys
 import time
 from dataclasses import dataclass
-from typing import Callable, List, Optional, TextIO
+from typing import Callable, List, TextIO
 
 from . import link, logger
 from .runner import stop_and_close
@@ -29,15 +30,21 @@ MIN_COUNTS = 5            # fewer counts than this while driven: the encoder cou
 MIN_CURRENT_A = 0.02      # a driven motor that accelerates its wheel draws more than this
 
 
+PASS, FAIL, WARN, INFO = "PASS", "FAIL", "WARN", "INFO"   # only FAIL fails the check
+
+
 @dataclass
 class Item:
-    ok: Optional[bool]    # True pass, False fail, None information
+    status: str
     name: str
     text: str
 
     def line(self) -> str:
-        tag = {True: "PASS", False: "FAIL", None: "INFO"}[self.ok]
-        return f"{tag}  {self.name}: {self.text}"
+        return f"{self.status}  {self.name}: {self.text}"
+
+
+def _passed(ok: bool) -> str:
+    return PASS if ok else FAIL
 
 
 def _frames(reader: link.Reader, seconds: float, stop: Callable[[List[link.Telemetry]], bool]
@@ -58,22 +65,22 @@ def check_link(reader: link.Reader, frames: List[link.Telemetry], seconds: float
     expected = seconds / period
     text = (f"{len(frames)} frames in {seconds:g} s at {period * 1e3:g} ms, "
             f"{c.dropped} dropped, {c.corrupt} corrupt")
-    return Item(c.dropped == 0 and c.corrupt == 0 and len(frames) >= 0.8 * expected,
+    return Item(_passed(c.dropped == 0 and c.corrupt == 0 and len(frames) >= 0.8 * expected),
                 "link", text)
 
 
 def check_rest(last: link.Telemetry) -> List[Item]:
     items = []
     if last.reserved:
-        items.append(Item(False, "firmware", f"it refused its configuration or the last "
+        items.append(Item(FAIL, "firmware", f"it refused its configuration or the last "
                           f"command (dwt::Status {last.reserved}); the motors stay off"))
     else:
-        items.append(Item(True, "firmware", f"schema {last.version}, state {last.state}, "
+        items.append(Item(PASS, "firmware", f"schema {last.version}, state {last.state}, "
                           f"step {last.step}"))
     faults = link.fault_names(last.faults)
     bad = [f for f in faults if f in ("encoder", "overrun", "watchdog-reset")]
-    items.append(Item(not bad, "faults at rest", ", ".join(faults) or "none"))
-    items.append(Item(None, "usb", link.usb_state_name(last.usb_state)))
+    items.append(Item(_passed(not bad), "faults at rest", ", ".join(faults) or "none"))
+    items.append(Item(INFO, "usb", link.usb_state_name(last.usb_state)))
     return items
 
 
@@ -110,32 +117,45 @@ def check_motion(reader: link.Reader, rho: float = 10.0) -> List[Item]:
     frames += _frames(reader, 0.2)
     driven = [f for f in frames if f.state == link.STATE_MANUAL]
     if len(driven) < 2:
-        return [Item(False, "motion", "the robot never took the Manual reference "
+        return [Item(FAIL, "motion", "the robot never took the Manual reference "
                      f"({len(driven)} frames in Manual); see the faults above")]
     items = []
+    amps = {i: max(abs(_motor(f, i)[2]) for f in driven) / 1000.0 for i in (1, 2)}
     for i in (1, 2):
         pwm = sum(_motor(f, i)[0] for f in driven) / len(driven)
         counts = _motor(driven[-1], i)[1] - _motor(driven[0], i)[1]
-        amps = max(abs(_motor(f, i)[2]) for f in driven) / 1000.0
         if against_drive(driven, i):
-            items.append(Item(False, f"motor {i}", f"turned against its drive (mean PWM "
+            items.append(Item(FAIL, f"motor {i}", f"turned against its drive (mean PWM "
                               f"{pwm:+.0f}, {counts:+d} counts): swap motor {i}'s leads, or "
                               f"encoder {i}'s A and B"))
         elif abs(counts) < MIN_COUNTS:
-            items.append(Item(False, f"motor {i}", f"encoder {i} counted {counts:+d} while "
+            items.append(Item(FAIL, f"motor {i}", f"encoder {i} counted {counts:+d} while "
                               f"driven (mean PWM {pwm:+.0f}): its CLK output not on the "
                               "INT pin (firmware/pins.h), or the wheel is blocked"))
         else:
-            items.append(Item(True, f"motor {i}", f"PWM and encoder agree (mean PWM "
+            items.append(Item(PASS, f"motor {i}", f"PWM and encoder agree (mean PWM "
                               f"{pwm:+.0f}, {counts:+d} counts)"))
-        items.append(Item(amps >= MIN_CURRENT_A, f"current {i}",
-                          f"up to {amps:.3f} A while driven" +
-                          ("" if amps >= MIN_CURRENT_A else
-                           f": VPROPI {i} not reaching its analog input (firmware/pins.h)")))
-    items.append(Item(None, "direction", "the robot should have crept forward, the way its "
+        items.append(current_item(i, amps[i], amps[3 - i]))
+    items.append(Item(INFO, "direction", "the robot should have crept forward, the way its "
                       "planet carrier faces: if it went backwards, both a motor and its "
                       "encoder are reversed"))
     return items
+
+
+def current_item(i: int, amps: float, other: float) -> Item:
+    """Both motors are driven alike, so one current sense that reads nothing while the
+    other reads current is a wiring fault. When neither reads any, the check cannot tell:
+    a real DRV8801's VPROPI may carry the current during the PWM on-time only, and at the
+    test's few percent of duty that can round to 0 (sim/plant.cpp)."""
+    if amps >= MIN_CURRENT_A:
+        return Item(PASS, f"current {i}", f"up to {amps:.3f} A while driven")
+    if other >= MIN_CURRENT_A:
+        return Item(FAIL, f"current {i}", f"up to {amps:.3f} A while driven, against "
+                    f"{other:.3f} A on motor {3 - i}: VPROPI {i} not reaching its analog input "
+                    "(firmware/pins.h)")
+    return Item(WARN, f"current {i}", f"up to {amps:.3f} A while driven, and none on motor "
+                f"{3 - i} either: both VPROPI unwired, or too little duty to read; watch "
+                "i1_A/i2_A in `dwt log` while driving faster")
 
 
 def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
@@ -150,7 +170,7 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
 
     first = _frames(reader, boot_timeout, lambda fs: bool(fs))
     if not first:
-        say([Item(False, "link", f"no telemetry frame within {boot_timeout:g} s (is it the "
+        say([Item(FAIL, "link", f"no telemetry frame within {boot_timeout:g} s (is it the "
                   "robot's port, the firmware flashed, the baud rate right?)")])
         return items
     if first[-1].state != link.STATE_IDLE:
@@ -159,14 +179,14 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
     reader.counters.dropped = reader.counters.corrupt = 0
     frames = _frames(reader, seconds)
     if not frames:
-        say([Item(False, "link", "the telemetry stopped after the first frame")])
+        say([Item(FAIL, "link", "the telemetry stopped after the first frame")])
         return items
     say([check_link(reader, frames, seconds)])
     say(check_rest(frames[-1]))
     if motion:
         say(check_motion(reader))
     else:
-        say([Item(None, "motion", "not tested (--no-motion)")])
+        say([Item(INFO, "motion", "not tested (--no-motion)")])
     return items
 
 
@@ -191,7 +211,10 @@ def run_cli(args: argparse.Namespace) -> int:
         items = run_checks(reader, motion, boot_timeout=args.timeout)
     finally:
         stop_and_close(reader, port)
-    failed = [it for it in items if it.ok is False]
-    print(f"{len(failed)} of {sum(it.ok is not None for it in items)} checks failed"
-          if failed else "all checks passed", file=sys.stderr)
+    failed = [it for it in items if it.status == FAIL]
+    warned = [it for it in items if it.status == WARN]
+    decided = sum(it.status in (PASS, FAIL, WARN) for it in items)
+    print(f"{len(failed)} of {decided} checks failed" if failed else
+          f"no check failed, {len(warned)} to look at" if warned else "all checks passed",
+          file=sys.stderr)
     return 1 if failed else 0

@@ -206,8 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "0.05 m/s straight ahead for at most 0.6 s (about 3 cm), then Stop. It "
                     "finds a motor that turns against its drive (motor leads or encoder A/B "
                     "swapped; it stops at once, as the loop then runs away), an encoder that "
-                    "counts nothing, and a current sense that reads nothing. One PASS/FAIL/"
-                    "INFO line per check. Exit 0 when all pass, 1 when one fails (or no "
+                    "counts nothing, and a current sense that reads nothing while the other "
+                    "reads current (both silent: a warning). One PASS/FAIL/WARN/INFO line "
+                    "per check. Exit 0 when all pass, 1 when one fails (or no "
                     "telemetry comes), 2 on bad arguments.")
     _add_port_option(p)
     _add_baud_option(p)

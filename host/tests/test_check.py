@@ -12,7 +12,7 @@ import pytest
 
 from conftest import StandIn, run_dwt
 from dwt import link
-from dwt.check import MIN_COUNTS, against_drive
+from dwt.check import FAIL, MIN_COUNTS, MIN_CURRENT_A, PASS, WARN, against_drive, current_item
 
 
 def frame(step: int, pwm1: int, count1: int, state: int = link.STATE_MANUAL) -> link.Telemetry:
@@ -57,14 +57,27 @@ def test_a_silent_port_fails_the_link_check(tmp_path: Path) -> None:
 @pytest.mark.parametrize("robot", [1.0], indirect=True)
 def test_the_stand_in_robot_passes_at_rest_and_fails_in_motion(robot: StandIn,
                                                                tmp_path: Path) -> None:
-    """Its link and status are fine; its wheels never turn and it draws no current, which
-    the motion test must report on both motors."""
+    """Its link and status are fine; its wheels never turn, which the motion test must
+    report on both motors, and it draws no current, which (on both motors alike) can only
+    be a warning."""
     r = run_dwt(["check", "--port", str(robot.link), "--no-motion"], cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "PASS  link" in r.stdout and "INFO  motion: not tested" in r.stdout
     r = run_dwt(["check", "--port", str(robot.link), "--yes"], cwd=tmp_path)
     assert r.returncode == 1
-    failed = [ln.split(":")[0] for ln in r.stdout.splitlines() if ln.startswith("FAIL")]
-    assert failed == ["FAIL  motor 1", "FAIL  current 1", "FAIL  motor 2", "FAIL  current 2"]
+    decided = [ln.split(":")[0] for ln in r.stdout.splitlines()
+               if ln.startswith(("FAIL", "WARN"))]
+    assert decided == ["FAIL  motor 1", "WARN  current 1", "FAIL  motor 2", "WARN  current 2"]
     assert "encoder 1 counted +0" in r.stdout
     assert robot.last_command() == "stop"
+
+
+@pytest.mark.parametrize("amps, other, status", [
+    (2 * MIN_CURRENT_A, 0.0, PASS),
+    (0.0, 2 * MIN_CURRENT_A, FAIL),     # the other motor, driven alike, reads current
+    (0.0, 0.0, WARN),                   # neither: unwired both, or too little duty to read
+    (MIN_CURRENT_A / 2, MIN_CURRENT_A / 2, WARN),
+])
+def test_current_sense_judged_against_the_other_motor(amps: float, other: float,
+                                                      status: str) -> None:
+    assert current_item(1, amps, other).status == status
