@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Callable, List, TextIO
 
 from . import link, logger
+from .drive import KEEPALIVE_S
 from .runner import stop_and_close
 
 V5_TEST = 0.05            # m/s: a slow creep (2 wheel rad/s at r = 0.04 m)
@@ -103,7 +104,7 @@ def check_motion(reader: link.Reader, rho: float = 10.0) -> List[Item]:
 
     def keep_alive() -> None:
         now = time.monotonic()
-        if now - sent[0] >= 0.1:
+        if now - sent[0] >= KEEPALIVE_S:
             reader.write_command(link.manual_command(0, rho, V5_TEST, 0.0))
             sent[0] = now
 

@@ -88,10 +88,14 @@ def _add_baud_option(p: argparse.ArgumentParser) -> None:
                    help="baud rate (default 500000, the firmware's rate)")
 
 
-def _add_robot_run_options(p: argparse.ArgumentParser) -> None:
-    """What a run of the firmware takes beyond _add_run_options (`dwt run`, `dwt hil`)."""
+def _add_period_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--period-ms", type=int, default=50,
                    help="control period [ms], 5..50 (default 50)")
+
+
+def _add_robot_run_options(p: argparse.ArgumentParser) -> None:
+    """What a run of the firmware takes beyond _add_run_options (`dwt run`, `dwt hil`)."""
+    _add_period_option(p)
     p.add_argument("--timeout", type=_positive(float), default=None,
                    help="wall-clock limit [s] (default: 3 x trajectory duration + 30)")
 
@@ -160,8 +164,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "still ends by itself (Hold, then Idle). The joystick's button 1 does "
                     "not gate a run from the host, so stay by the robot. Exit 0 when the "
                     "run finished, 1 when it did not (missing or busy port, lost port, "
-                    "command refused, the robot restarted, time-out), 2 on bad arguments, 130 when interrupted "
-                    "(the CSV holds what was logged).")
+                    "command refused, the robot restarted, time-out), 2 on bad arguments, "
+                    "130 when interrupted (the CSV holds what was logged).")
     _add_port_option(p)
     _add_run_options(p)
     _add_robot_run_options(p)
@@ -192,8 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="largest |v5| [m/s] (default 0.5; the firmware's limit is 1.0)")
     p.add_argument("--w-max", type=_positive(float), default=2.5,
                    help="largest |w5| [rad/s] (default 2.5; the firmware's limit is 10)")
-    p.add_argument("--period-ms", type=int, default=50,
-                   help="control period [ms], 5..50 (default 50)")
+    _add_period_option(p)
     p.add_argument("--timeout", type=_positive(float), default=15.0,
                    help="wait at most this long [s] for the robot's first frame (default 15)")
     _add_baud_option(p)
@@ -290,8 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _sigterm_as_interrupt(signum: int, frame: object) -> None:
-    """SIGTERM ends `dwt log`/`dwt run`/`dwt hil` like Ctrl-C: the CSV is flushed and closed, the
-    port closed and the simulator stopped, instead of dying with them left behind."""
+    """SIGTERM ends the commands that hold a port (log, run, drive, check, hil) like Ctrl-C:
+    the CSV is flushed and closed, Stop sent, the port closed and the simulator stopped,
+    instead of dying with them left behind."""
     raise KeyboardInterrupt
 
 
@@ -361,12 +365,17 @@ def cmd_log(args: argparse.Namespace) -> int:
     return EXIT_ERROR if res.reason == logger.REASON_PORT_LOST else EXIT_OK
 
 
+def _check_period_and_gain(period_ms: int, rho: Optional[float]) -> None:
+    """What the firmware's Config and Start/Manual would refuse (docs/protocol.md)."""
+    if not 5 <= period_ms <= 50:
+        raise UsageError("--period-ms must be 5..50 (the firmware refuses others)")
+    if rho is not None and rho * period_ms / 1000.0 >= 1:
+        raise UsageError("rho x period must be < 1 (the firmware refuses others)")
+
+
 def _check_robot_run(args: argparse.Namespace) -> None:
     from .runner import rho_of
-    if not 5 <= args.period_ms <= 50:
-        raise UsageError("--period-ms must be 5..50 (the firmware refuses others)")
-    if args.trajectory is not None and rho_of(args) * args.period_ms / 1000.0 >= 1:
-        raise UsageError("rho x period must be < 1 (the firmware refuses others)")
+    _check_period_and_gain(args.period_ms, rho_of(args) if args.trajectory else None)
     _check_figure(args.plot)
 
 
@@ -378,10 +387,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_drive(args: argparse.Namespace) -> int:
     from . import drive
-    if not 5 <= args.period_ms <= 50:
-        raise UsageError("--period-ms must be 5..50 (the firmware refuses others)")
-    if args.rho * args.period_ms / 1000.0 >= 1:
-        raise UsageError("rho x period must be < 1 (the firmware refuses others)")
+    _check_period_and_gain(args.period_ms, args.rho)
     v_lim, w_lim = drive.firmware_limits()
     if args.v_max > v_lim or args.w_max > w_lim:
         raise UsageError(f"--v-max <= {v_lim:g} m/s and --w-max <= {w_lim:g} rad/s (the "

@@ -172,7 +172,7 @@ def run_cli(args: argparse.Namespace) -> int:
     else:
         repo = find_repo()
     observe = None if args.trajectory else joystick_seconds(args)
-    timeout = runner.timeout_of(args) if observe is None else (args.timeout or 3 * observe + 30)
+    timeout = runner.timeout_of(args, observe)
     simulator = (simulator_arg or repo / SIM_BINARY).resolve()
     elf = (elf_arg or repo / FIRMWARE_ELF).resolve()
     ensure_built(repo, simulator, elf)

@@ -156,9 +156,11 @@ def rho_of(args: argparse.Namespace) -> float:
     return DEFAULT_RHO[args.trajectory] if args.rho is None else args.rho
 
 
-def timeout_of(args: argparse.Namespace) -> float:
-    """--timeout, else 3 x the input's duration + 30 s (boot, Config, Start, Hold)."""
-    return args.timeout or (3 * model.trajectory_duration(args.trajectory) + 30)
+def timeout_of(args: argparse.Namespace, observe: Optional[float] = None) -> float:
+    """--timeout, else 3 x the run's length + 30 s (boot, Config, Start, Hold): the input's
+    duration, or the `observe` seconds of a run someone else drives."""
+    length = model.trajectory_duration(args.trajectory) if observe is None else observe
+    return args.timeout or (3 * length + 30)
 
 
 def run_on_port(port_path: str, args: argparse.Namespace, baud: int = 500000,
@@ -171,13 +173,12 @@ def run_on_port(port_path: str, args: argparse.Namespace, baud: int = 500000,
     drv: SessionDriver
     if observe is not None:
         drv = ObserveDriver(reader, args.period_ms, seconds=observe)
-        timeout = args.timeout or (3 * observe + 30)
     else:
         drv = RunDriver(reader, args.period_ms, kind=model.TRAJECTORIES[args.trajectory],
                         mode=model.CONTROLLERS[args.controller], rho=rho_of(args))
-        timeout = timeout_of(args)
     try:
-        res = logger.Logger(reader, args.out, duration=timeout, on_frame=drv.on_frame,
+        res = logger.Logger(reader, args.out, duration=timeout_of(args, observe),
+                            on_frame=drv.on_frame,
                             keep=drv.keep, until=drv.until).run()
     finally:
         stop_and_close(reader, port)
