@@ -5,8 +5,9 @@
 // Cycles, counted from the instruction set manual: the 4-cycle interrupt response, the
 // vector's 3-cycle JMP, 26 (up) or 27 (down) in the body, 4 for RETI: 37/38. simavr
 // measures the vector's JMP to RETI as 29/30, to which `make bench` adds the response and
-// RETI. A C ISR compiled by avr-gcc would also save r0/r1 and clear r1 (~8 cycles more). The counter update is branch-free:
-// add 1, then subtract 2 if the UP/DN pin reads low (SBIS skips the SBIW when high).
+// RETI. A C ISR compiled by avr-gcc would also save r0/r1 and clear r1 (~8 cycles more).
+// The counter update is branch-free: add 1, then subtract 2 if the UP/DN pin reads low
+// (SBIS skips the SBIW when high).
 #include <avr/interrupt.h>
 #include <avr/io.h>
 

@@ -102,11 +102,14 @@ avr_cycle_count_t Ls7184::on_timer(avr_t*, avr_cycle_count_t when, void* param) 
   const Pulse p = s.queue_.front();
   s.queue_.pop_front();
   if (now > p.cycle + kPulseCycles + kMinGapCycles) s.late_++;
-  // A glitch (noise on CLK) counts the way UP/DN shows at that moment.
-  const bool up = p.glitch ? s.updn_level_ != s.miswired_ : p.up;
+  // UP/DN as the firmware sees it: the pulse's direction, inverted when miswired; a glitch
+  // (noise on CLK) leaves it as it is and counts the way it shows. `up` is in the rotor's
+  // sense, for the counts sent.
+  const bool level = p.glitch ? s.updn_level_ : p.up != s.miswired_;
+  const bool up = level != s.miswired_;
   // UP/DN first: the firmware's ISR samples it after the CLK edge it is woken by.
-  s.b_.drive_input(s.updn_, up != s.miswired_);
-  s.updn_level_ = up != s.miswired_;
+  s.b_.drive_input(s.updn_, level);
+  s.updn_level_ = level;
   s.b_.drive_input(s.clk_, true);
   s.clk_high_ = true;
   (up ? s.up_ : s.down_)++;
