@@ -57,6 +57,7 @@ struct Options {
          rotor_inertia = NAN;
   // Wiring faults, for `dwt check`: encoder N's UP/DN inverted, motor N's VPROPI cut.
   int miswire_encoder = 0, cut_sense = 0;
+  bool sense_filtered = false;  // --sense-model filtered (plant.h)
 };
 
 void usage() {
@@ -67,6 +68,7 @@ void usage() {
       "  [--encoder-glitch-at S --encoder-glitch-count N [--encoder-glitch-spacing-us US]]\n"
       "  [--serial-garbage-at S --serial-garbage-bytes N] [--serial-truncated-at S]\n"
       "  [--hang-at S] [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
+      "  [--sense-model instant|filtered]\n"
       "  [--seed N] [--tick-test HZ [--tick-test-phase-us US] [--tick-test-commands-hz HZ]]\n"
       "  [--log N]\n"
       "  [--battery V] [--motor-resistance OHM] [--motor-k-tau NM_PER_A]\n"
@@ -109,6 +111,14 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--hang-at") o.faults.hang_at = num();
     else if (a == "--miswire-encoder") o.miswire_encoder = int(num());
     else if (a == "--cut-sense") o.cut_sense = int(num());
+    else if (a == "--sense-model") {
+      const std::string m = val();
+      if (m != "instant" && m != "filtered") {
+        std::fprintf(stderr, "dwt-robot-sim: --sense-model is instant or filtered\n");
+        return false;
+      }
+      o.sense_filtered = m == "filtered";
+    }
     else if (a == "--seed") o.faults.seed = uint32_t(num());
     else if (a == "--tick-test") o.tick_test_hz = num();
     else if (a == "--tick-test-phase-us") o.tick_test_phase_us = num();
@@ -270,6 +280,7 @@ int main(int argc, char** argv) {
   po.trace_csv = o.trace_csv;
   po.trace_hz = o.trace_hz;
   po.cut_sense = o.cut_sense;
+  po.sense_filtered = o.sense_filtered;
   if (o.tick_test_hz > 0) {
     // The plant still runs (motor currents for the ADC) but its encoders are cut off.
     plant.reset(new sim::Plant(b, params, po, nullptr, nullptr));

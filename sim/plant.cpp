@@ -53,13 +53,16 @@ avr_cycle_count_t Plant::on_step(avr_t*, avr_cycle_count_t when, void* param) {
   return p.b_.rel(p.next_);
 }
 
-void Plant::sense(const MotorState& m, int ch) {
-  // VPROPI gives the current's magnitude only (report §4: no sign). Modelled as the motor
-  // current's magnitude at every instant. A real DRV8801's SENSE pin carries the current
-  // only during the PWM on-time and in the drive direction (slow decay recirculates
-  // through the low-side FETs), so a real reading is duty-weighted (behind an RC filter)
-  // or depends on where in the PWM period the ADC samples; not modelled (open issue).
-  int mv = int(std::lround(std::fabs(m.amps) * pins::kSenseVoltsPerAmp * 1000.0));
+void Plant::sense(const MotorState& m, double duty, int ch) {
+  // VPROPI gives the current's magnitude only (report §4: no sign). By default modelled as
+  // the motor current's magnitude at every instant. A real DRV8801's SENSE resistor
+  // carries the current only during the PWM on-time (slow decay recirculates through the
+  // low-side FETs, both on SENSE), so behind the datasheet's RC filter the reading is
+  // duty x |i| (--sense-model filtered); without a filter it depends on where in the PWM
+  // period the ADC samples, which is not modelled. Which one the report's shield gives
+  // has not been measured.
+  const double amps = std::fabs(m.amps) * (o_.sense_filtered ? std::fabs(duty) : 1.0);
+  int mv = int(std::lround(amps * pins::kSenseVoltsPerAmp * 1000.0));
   if (mv > 5000) mv = 5000;  // clamps at the ADC's AVcc reference
   if (o_.cut_sense == (ch == pins::kMotor1SenseAdc ? 1 : 2)) mv = 0;  // a wiring fault
   if (mv == last_sense_mv_[ch == pins::kMotor1SenseAdc ? 0 : 1]) return;
@@ -112,8 +115,8 @@ void Plant::step(uint64_t c0) {
   if (enc1_) enc1_->advance(a1, phi1_, c0, c1);
   if (enc2_) enc2_->advance(a2, phi2_, c0, c1);
 
-  sense(m1_, pins::kMotor1SenseAdc);
-  sense(m2_, pins::kMotor2SenseAdc);
+  sense(m1_, o1.duty, pins::kMotor1SenseAdc);
+  sense(m2_, o2.duty, pins::kMotor2SenseAdc);
   imax1_ = std::max(imax1_, std::fabs(m1_.amps));
   imax2_ = std::max(imax2_, std::fabs(m2_.amps));
   energy_in_ += (m1_.volts * m1_.amps + m2_.volts * m2_.amps) * dt;

@@ -30,6 +30,10 @@ struct PlantOptions {
   std::string trace_csv;  // optional: robot state at trace_hz
   double trace_hz = 100;
   int cut_sense = 0;  // 1 or 2: that motor's VPROPI is not wired to its ADC input (reads 0)
+  // VPROPI as |i| at every instant (default), or as duty x |i| (`filtered`): the SENSE
+  // resistor carries the current during the PWM on-time only, and an RC filter on VPROPI
+  // (the datasheet's) averages it.
+  bool sense_filtered = false;
 };
 
 class Plant {
@@ -51,7 +55,7 @@ class Plant {
  private:
   static avr_cycle_count_t on_step(avr_t* avr, avr_cycle_count_t when, void* param);
   void step(uint64_t c0);
-  void sense(const MotorState& m, int adc_channel);
+  void sense(const MotorState& m, double duty, int adc_channel);
   void trace(double t);
 
   Board& b_;

@@ -60,3 +60,14 @@ def test_a_cut_current_sense_is_found(elf: Path) -> None:
     r = check(elf, ["--cut-sense", "2"])
     assert r.returncode == 1
     assert [ln.split(":")[0] for ln in fails(r)] == ["FAIL  current 2"], r.stdout
+
+
+def test_a_duty_weighted_current_sense_is_a_warning_not_a_failure(elf: Path) -> None:
+    """With the datasheet's RC filter on VPROPI (--sense-model filtered: duty x |i|) the
+    test's few percent of duty read about nothing on both motors, which must not fail a
+    well-wired robot: a warning on each, exit 0."""
+    r = check(elf, ["--sense-model", "filtered"])
+    assert r.returncode == 0, r.stdout + r.stderr
+    warned = [ln.split(":")[0] for ln in r.stdout.splitlines() if ln.startswith("WARN")]
+    assert warned == ["WARN  current 1", "WARN  current 2"], r.stdout
+    assert not fails(r)
