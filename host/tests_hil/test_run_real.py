@@ -87,3 +87,22 @@ def test_drive_script_moves_the_firmware_and_stops_it(elf: Path, tmp_path: Path)
     assert not (run["faults"].astype(int) & 1).any()          # kFaultCommandTimeout
     assert frames and frames[-1].state == link.STATE_IDLE
     assert frames[-1].pwm1 == 0 and frames[-1].pwm2 == 0
+
+
+def test_drive_ends_when_the_firmware_restarts(elf: Path, tmp_path: Path) -> None:
+    """The firmware hangs 1.5 s in (--hang-at: interrupts off for good) and its watchdog
+    resets it; it comes back Idle. `dwt drive` must end there (exit 1, said why) rather than
+    set the rebooted robot moving again with its next keep-alive."""
+    script = tmp_path / "s.txt"
+    script.write_text("0 0.2 0\n6 stop\n")
+    out = tmp_path / "d.csv"
+    with SimRobot(elf, ["--realtime", "--hang-at", "1.5"], duration=600) as robot:
+        robot.release()
+        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(script)])
+        _, stderr = p.communicate(timeout=60)
+        robot.reopen()
+        frames = list(robot.frames(wall_timeout=0.5))
+        summ = robot.stop()
+    assert summ["watchdog_resets"] == 1
+    assert p.returncode == 1 and "the robot restarted" in stderr, stderr
+    assert frames and all(f.state == link.STATE_IDLE for f in frames)
