@@ -276,6 +276,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--battery", type=_positive(float), default=None,
                    help="battery voltage [V] (default: params.h, 22.2)")
     p.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
+    p.add_argument("--sense", choices=("instant", "filtered"), default="instant",
+                   help="what a current reading is: |i| at that instant (instant, the "
+                        "default), or duty x |i| behind an RC filter on VPROPI (filtered; "
+                        "readings under 10 %% duty are left out). The residual does not tell "
+                        "them apart reliably: know your shield (sim/README.md)")
     p.add_argument("--current-offset", type=_finite, default=None, metavar="A",
                    help="added to each |i| reading [A] (default: the mean truncation of the "
                         "firmware's reading, half an ADC LSB + 0.5 mA = 2.94 mA)")

@@ -71,6 +71,12 @@ ADC_LSB_A = 5.0 / 1024.0             # [A] 5 V AVcc reference / 1024 counts at 1
 DEFAULT_CURRENT_OFFSET = ADC_LSB_A / 2 + 0.0005   # mean truncation of a reading [A]
 DEFAULT_CURRENT_MAX = 1022 * ADC_LSB_A             # readings at/above: clipped ADC [A]
 MIN_SAMPLES = 10
+# Current sense models (VPROPI, sim/plant.h): the winding current |i| at the reading
+# instant ("instant"), or duty x |i| ("filtered": the SENSE resistor carries the current in
+# the PWM on-time only and an RC filter averages it; |i| = reading / duty then, from
+# readings at MIN_DUTY or more, as a smaller duty magnifies the ADC's steps beyond use).
+SENSE_MODELS = ("instant", "filtered")
+MIN_DUTY = 0.1
 # Faults after which the row's speed or voltage is not what the row says (link.FAULTS).
 BAD_FAULTS = (1 << 2) | (1 << 3) | (1 << 4)   # watchdog-reset, overrun, encoder
 STATE_IDLE = 0
@@ -142,8 +148,9 @@ class MotorSamples:
     v_alt: Array         # [V] the other side (the reading may fall either side)
     w_point: Array       # rotor speed at the sample, approx. (signs only) [rad/s]
     w_pair: Array        # mean rotor speed of samples j and j+1 (trapezoid rule) [rad/s]
-    amps: Array          # |i| [A]
+    amps: Array          # |i| [A] on the timing's side
     pairs: Array         # j: samples j and j+1 both usable, w_pair[j] known
+    amps_alt: Array      # |i| [A] on the other side (differs for a filtered sense only)
 
 
 @dataclass(frozen=True)
@@ -160,6 +167,7 @@ class MotorFit:
     timing: str               # Timing of the current readings, found or given
     other_side_fraction: float  # share of the samples used fitted with the other side
     iterations: int
+    sense: str = "instant"    # current sense model assumed (SENSE_MODELS)
 
 
 @dataclass(frozen=True)
@@ -251,12 +259,15 @@ def _shift(x: Array, s: int) -> Array:
     return y
 
 
-def samples(rows: MotorRows, timing: Timing) -> MotorSamples:
+def samples(rows: MotorRows, timing: Timing, filtered_battery: Optional[float] = None
+            ) -> MotorSamples:
     """The samples and pairs of one motor for a Timing (module docstring). With the
     reading of row j at t_j + f T, b = floor(f), g = f - b, the instant lies in the period
     ending at row j+b+1, where the compare value of row j+b-1 ("before") or j+b ("after")
     drove the bridge; with the speed linear within a period, the mean speed of the
-    instants of samples j and j+1 is (1-g) m_{j+b+1} + g m_{j+b+2} exactly."""
+    instants of samples j and j+1 is (1-g) m_{j+b+1} + g m_{j+b+2} exactly.
+    filtered_battery: a filtered sense (SENSE_MODELS), |i| = reading / duty on each side,
+    duty = |V| / battery."""
     b = int(math.floor(timing.offset))
     g = timing.offset - b
     before, after = _shift(rows.volts, b - 1), _shift(rows.volts, b)
@@ -266,10 +277,20 @@ def samples(rows: MotorRows, timing: Timing) -> MotorSamples:
     w_hat = 0.5 * (rows.w_mean + _shift(rows.w_mean, 1))          # w(t_r), approx.
     w_point = (1 - g) * _shift(w_hat, b) + g * _shift(w_hat, b + 1)
     w_point = np.where(np.isfinite(w_point), w_point, m1)
-    usable = np.isfinite(rows.amps) & np.isfinite(primary) & np.isfinite(w_point)
+    amps, amps_alt = rows.amps, rows.amps
+    if filtered_battery is not None:
+        amps, amps_alt = (_undo_duty(rows.amps, v, filtered_battery) for v in (primary, alt))
+    usable = np.isfinite(amps) & np.isfinite(primary) & np.isfinite(w_point)
     pairs = np.flatnonzero(usable & _shift(usable.astype(float), 1).astype(bool) &
                            np.isfinite(w_pair))
-    return MotorSamples(primary, alt, w_point, w_pair, rows.amps, pairs)
+    return MotorSamples(primary, alt, w_point, w_pair, amps, pairs, amps_alt)
+
+
+def _undo_duty(reading: Array, volts: Array, battery: float) -> Array:
+    """|i| of a filtered sense's reading under `volts`; NaN below MIN_DUTY."""
+    duty = np.abs(volts) / battery
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(duty >= MIN_DUTY, reading / duty, np.nan)
 
 
 # ---- the fit -------------------------------------------------------------------------------
@@ -306,33 +327,36 @@ class _State:
     v: Array            # voltage per sample
     sign: Array         # sign of the current per sample
     keep: BoolArray     # per pair
+    amps: Array         # |i| per sample, on the side its voltage is from
     rms: float = math.inf
     iterations: int = 0
 
 
-def _pair_system(s: MotorSamples, v: Array, sign: Array) -> Tuple[Array, Array]:
+def _pair_system(s: MotorSamples, v: Array, sign: Array, amps: Array
+                 ) -> Tuple[Array, Array]:
     """Rows of (V_j + V_{j+1})/2 = K w_pair_j + R (s_j|i_j| + s_{j+1}|i_{j+1}|)/2."""
     j = s.pairs
     y = 0.5 * (v[j] + v[j + 1])
-    a = np.column_stack([s.w_pair[j], 0.5 * (sign[j] * s.amps[j] + sign[j + 1] * s.amps[j + 1])])
+    a = np.column_stack([s.w_pair[j], 0.5 * (sign[j] * amps[j] + sign[j + 1] * amps[j + 1])])
     return a, y
 
 
 def _fit_samples(s: MotorSamples, r: float, k: float, max_iterations: int) -> _State:
     """Alternating, trimmed least squares from (r, k) (module docstring)."""
     n = s.pairs.size
-    st = _State(r, k, s.v_primary, np.ones(s.amps.size), np.ones(n, dtype=bool))
+    st = _State(r, k, s.v_primary, np.ones(s.amps.size), np.ones(n, dtype=bool), s.amps)
     both = np.zeros(s.amps.size, dtype=bool)
     both[s.pairs] = both[s.pairs + 1] = True
     for it in range(1, max_iterations + 1):
         sign0, res0 = _signed(s.v_primary, s.w_point, s.amps, st.r, st.k)
-        sign1, res1 = _signed(s.v_alt, s.w_point, s.amps, st.r, st.k)
-        sigma = _mad_sigma(_signed(st.v, s.w_point, s.amps, st.r, st.k)[1][both])
+        sign1, res1 = _signed(s.v_alt, s.w_point, s.amps_alt, st.r, st.k)
+        sigma = _mad_sigma(_signed(st.v, s.w_point, st.amps, st.r, st.k)[1][both])
         # the other side where the preferred one misses clearly and the other fits better
         alt = (np.abs(res0) > max(SWITCH_SIGMAS * sigma, TRIM_FLOOR_V)) & \
             (np.abs(res1) < np.abs(res0))                          # NaN compares False
         v, sign = np.where(alt, s.v_alt, s.v_primary), np.where(alt, sign1, sign0)
-        a, y = _pair_system(s, v, sign)
+        amps = np.where(alt, s.amps_alt, s.amps)
+        a, y = _pair_system(s, v, sign, amps)
         keep = st.keep if st.keep.sum() >= 3 else np.ones(n, dtype=bool)
         x, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
         res = y - a @ x
@@ -340,7 +364,7 @@ def _fit_samples(s: MotorSamples, r: float, k: float, max_iterations: int) -> _S
         done = (it > 1 and np.array_equal(keep_new, st.keep) and
                 np.array_equal(v[both], st.v[both]) and np.array_equal(sign[both], st.sign[both]))
         rms = float(np.sqrt(np.mean(res[keep_new] ** 2))) if keep_new.any() else math.inf
-        st = _State(float(x[1]), float(x[0]), v, sign, keep_new, rms, it)
+        st = _State(float(x[1]), float(x[0]), v, sign, keep_new, amps, rms, it)
         if done:
             break
     return st
@@ -360,38 +384,49 @@ def _covariance(a: Array, res: Array, j: Array) -> Array:
 
 
 def fit_motor(rows: MotorRows, motor: int = 1, timing: Optional[Timing] = None,
-              min_samples: int = MIN_SAMPLES, max_iterations: int = 100
+              min_samples: int = MIN_SAMPLES, max_iterations: int = 100,
+              sense: str = "instant", battery: Optional[float] = None
               ) -> MotorFit:
     """R and K_emf of one motor from its rows. timing None: offset 0 with both sides
     tried, the one of least RMS residual kept (a side whose trimming leaves out more than
     a quarter of the pairs does not count). The offset is not searched: a shift of the
     sampling instant moves the speed by about (acceleration x shift), and the acceleration
     follows the current, so a shift trades off against R and the residual cannot tell
-    them apart; it has to come from what the firmware does (--timing)."""
-    start = samples(rows, timing or Timing(0.0, "before"))
-    if start.pairs.size < min_samples:
-        raise FitError(f"motor {motor}: {start.pairs.size} usable samples of {rows.rows} "
-                       f"rows, need at least {min_samples} (pairs of consecutive rows, "
-                       "running, no encoder/overrun fault, current not clipped)")
-    both = np.zeros(start.amps.size, dtype=bool)
-    both[start.pairs] = both[start.pairs + 1] = True
-    r0, k0 = _grid_start(start.v_primary[both], start.w_point[both], start.amps[both])
+    them apart; it has to come from what the firmware does (--timing). sense: one of
+    SENSE_MODELS (a filtered sense needs `battery`). It is not fitted: the residual does
+    not tell the models apart reliably. On the simulator's filtered logs at 10 ms the
+    instant model's RMS residual was only ~12 % larger, with R 3.4x off (test_fit)."""
+    if sense not in SENSE_MODELS:
+        raise ValueError(f"sense {sense!r}: one of {', '.join(SENSE_MODELS)}")
+    if sense == "filtered" and not (battery and battery > 0):
+        raise ValueError("a filtered sense needs the battery voltage")
+    filtered_battery = battery if sense == "filtered" else None
 
     def run(t: Timing) -> Tuple[_State, MotorSamples]:
-        s = samples(rows, t)
+        s = samples(rows, t, filtered_battery)
         if s.pairs.size < min_samples:
-            return _State(r0, k0, s.v_primary, np.ones(s.amps.size), np.zeros(0, dtype=bool)), s
+            return _State(math.nan, math.nan, s.v_primary, np.ones(s.amps.size),
+                          np.zeros(0, dtype=bool), s.amps), s
+        both = np.zeros(s.amps.size, dtype=bool)
+        both[s.pairs] = both[s.pairs + 1] = True
+        r0, k0 = _grid_start(s.v_primary[both], s.w_point[both], s.amps[both])
         return _fit_samples(s, r0, k0, max_iterations), s
 
     def score(st: _State, s: MotorSamples) -> float:
         ok = st.keep.size >= min_samples and st.keep.sum() >= 0.75 * st.keep.size
         return st.rms if ok else math.inf
 
-    candidates = [timing] if timing is not None else [Timing(0.0, side) for side in SIDES]
-    results = {t: run(t) for t in candidates}
+    sides = [timing] if timing is not None else [Timing(0.0, side) for side in SIDES]
+    results = {t: run(t) for t in sides}
+    if all(r[1].pairs.size < min_samples for r in results.values()):
+        n = max(r[1].pairs.size for r in results.values())
+        raise FitError(f"motor {motor}: {n} usable samples of {rows.rows} "
+                       f"rows, need at least {min_samples} (pairs of consecutive rows, "
+                       "running, no encoder/overrun fault, current not clipped"
+                       + (f", duty >= {MIN_DUTY:g}" if filtered_battery else "") + ")")
     best_t = min(results, key=lambda t: score(*results[t]))
     st, s = results[best_t]
-    a, y = _pair_system(s, st.v, st.sign)
+    a, y = _pair_system(s, st.v, st.sign, st.amps)
     a, y = a[st.keep], y[st.keep]
     used = int(st.keep.sum())
     if used < min_samples:
@@ -415,16 +450,16 @@ def fit_motor(rows: MotorRows, motor: int = 1, timing: Optional[Timing] = None,
                     se_resistance=float(np.sqrt(cov[1, 1])), se_k_emf=float(np.sqrt(cov[0, 0])),
                     timing=str(best_t),
                     other_side_fraction=float(np.mean(st.v[in_use] != s.v_primary[in_use])),
-                    iterations=st.iterations)
+                    iterations=st.iterations, sense=sense)
 
 
 def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
              current_offset: float = DEFAULT_CURRENT_OFFSET,
              current_max: float = DEFAULT_CURRENT_MAX,
              timing: Union[None, Timing, Sequence[Optional[Timing]]] = None,
-             min_samples: int = MIN_SAMPLES) -> FitResult:
+             min_samples: int = MIN_SAMPLES, sense: str = "instant") -> FitResult:
     """Both motors' constants from one or more firmware logs; timing: one for both motors
-    or one per motor (None: offset 0, side fitted)."""
+    or one per motor (None: offset 0, side fitted); sense: one of SENSE_MODELS."""
     defaults = motor_defaults()
     if battery is None:
         battery = defaults["battery"]
@@ -432,7 +467,8 @@ def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
     if len(timings) != 2:
         raise ValueError("timing: one for both motors or one per motor")
     rows = load_rows(paths, battery, current_offset, current_max)
-    motors = [fit_motor(r, m + 1, timings[m], min_samples) for m, r in enumerate(rows)]
+    motors = [fit_motor(r, m + 1, timings[m], min_samples, sense=sense, battery=battery)
+              for m, r in enumerate(rows)]
     return FitResult(motors, [str(p) for p in paths], battery, defaults)
 
 
@@ -446,11 +482,11 @@ def format_table(res: FitResult) -> str:
     """One line per motor (value +- standard error) plus the dwt::Params defaults."""
     d = res.defaults
     lines = [f"{'motor':<6}{'R [ohm]':>17}{'K_emf [V s/rad]':>24}{'samples':>13}"
-             f"{'RMS resid [V]':>15}"]
+             f"{'RMS resid [V]':>15}  sense"]
     for m in res.motors:
         lines.append(f"{m.motor:<6}{m.resistance:>9.4f} +- {m.se_resistance:<6.4f}"
                      f"{m.k_emf:>12.6f} +- {m.se_k_emf:<9.6f}{m.samples:>7}/{m.rows:<6}"
-                     f"{m.rms_residual:>14.4f}")
+                     f"{m.rms_residual:>14.4f}  {m.sense}")
     lines.append(f"{'params':<6}{_num(d['resistance'], '9.4f'):>9}{'':9}"
                  f"{_num(d['k_emf'], '12.6f'):>12}{'':12}  defaults (dwt::Params; k_tau "
                  f"{_num(d['k_tau'], 'g')}); battery {res.battery:g} V used")
@@ -473,7 +509,8 @@ def run_cli(args: argparse.Namespace) -> int:
     if parsed:
         timing = list(parsed) * (2 if len(parsed) == 1 else 1)
     try:
-        res = fit_runs(args.csv, battery=args.battery, current_offset=offset, timing=timing)
+        res = fit_runs(args.csv, battery=args.battery, current_offset=offset, timing=timing,
+                       sense=args.sense)
     except FitError as e:
         print(f"dwt: error: {e}", file=sys.stderr)
         return 1

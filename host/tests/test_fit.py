@@ -222,3 +222,31 @@ def test_fit_recovers_the_simulated_motor_constants(tmp_path: Path, simulator: N
     for m in json.loads(out.read_text())["motors"]:
         assert m["resistance"] == pytest.approx(SIM_R, rel=R_TOL_TIMED), m
         assert m["k_emf"] == pytest.approx(SIM_K, rel=K_TOL), m
+
+
+# A filtered current sense (sim --sense-model filtered: reading = duty x |i|, fit.py
+# SENSE_MODELS). |i| = reading / duty divides the reading's error by the duty: the +-2.4 mA
+# left after the truncation correction becomes up to +-24 mA at the 10 % duty floor, and
+# the correction's leftover bias (a few tenths of a percent of R above) grows by as much
+# as 1 / duty. Hence R within 10 %; K, fixed by the speed range as above, within 1 %.
+R_TOL_FILTERED, K_TOL_FILTERED = 0.10, 0.01
+
+
+def test_fit_undoes_a_filtered_current_sense(tmp_path: Path, simulator: None) -> None:
+    extra = ["--sense-model", "filtered"]
+    logs = [hil_log(tmp_path, "parking", extra),
+            hil_log(tmp_path, "circle", ["--motor-viscous", "2e-6", "--motor-coulomb", "5e-4",
+                                         *extra])]
+    out = tmp_path / "fit.json"
+    r = run_dwt(["fit", *map(str, logs), "--sense", "filtered", "--json", str(out)])
+    assert r.returncode == 0, r.stderr
+    print(r.stdout)
+    for m in json.loads(out.read_text())["motors"]:
+        assert m["sense"] == "filtered", m
+        assert m["resistance"] == pytest.approx(SIM_R, rel=R_TOL_FILTERED), m
+        assert m["k_emf"] == pytest.approx(SIM_K, rel=K_TOL_FILTERED), m
+    # The default model on the same logs is far off: the option is what makes them usable.
+    r = run_dwt(["fit", *map(str, logs), "--json", str(out)])
+    assert r.returncode == 0, r.stderr
+    for m in json.loads(out.read_text())["motors"]:
+        assert m["sense"] == "instant" and abs(m["resistance"] / SIM_R - 1) > R_TOL_FILTERED, m
