@@ -30,7 +30,7 @@ subcommands:
   fit    fit each motor's R and K_emf (= K_tau) from firmware logs (V = R i + K_emf phid)
 
 exit codes: 0 ok, 1 runtime error (e.g. missing port, lost port, binding not built),
-2 usage error (bad arguments)."""
+2 usage error (bad arguments), 130 run, drive or hil interrupted (Ctrl-C, SIGTERM)."""
 
 
 class UsageError(Exception):
