@@ -12,19 +12,22 @@ mistakes it finds are the ones that telemetry can tell:
 - a current sense that reads nothing while the other motor's reads current (VPROPI not
   wired); when neither reads any it can only warn.
 A motor and its encoder that are both reversed agree with each other and drive the wheel
-backwards: only watching the robot tells that, so the check asks for it."""
+backwards: only watching the robot tells that, so the check asks for it.
+With --joystick it also asks for button 1 and the stick forward and right, and checks
+that telemetry shows them, while the robot is held still."""
 from __future__ import annotations
 
 import argparse
 import sys
 import time
 from dataclasses import dataclass
-from typing import Callable, List, TextIO
+from typing import Callable, Dict, List, Optional, TextIO
 
 from . import link, logger
 from .drive import KEEPALIVE_S
 from .runner import stop_and_close
 
+USB_RUNNING = 6           # link.USB_STATES: enumerated, polled
 V5_TEST = 0.05            # m/s: a slow creep (2 wheel rad/s at r = 0.04 m)
 MOTION_S = 0.6            # longest drive [s wall]
 MIN_COUNTS = 5            # fewer counts than this while driven: the encoder counts nothing
@@ -143,6 +146,50 @@ def check_motion(reader: link.Reader, rho: float = 10.0) -> List[Item]:
     return items
 
 
+STICK_HALF = 64          # of the telemetry's -127..127: the stick at least half way
+
+
+def check_joystick(reader: link.Reader, last: link.Telemetry, seconds: float,
+                   out: TextIO) -> List[Item]:
+    """Button 1, the stick forward and to the right, seen in telemetry within `seconds`.
+    Meanwhile a Manual (0, 0) is kept alive: the host has the robot, so the joystick cannot
+    drive it (commands.cpp), but its state still reaches telemetry. Stop afterwards also
+    disarms it (a fresh press of button 1 is needed to drive)."""
+    if last.usb_state != USB_RUNNING:
+        return [Item(FAIL, "joystick", f"none running ({link.usb_state_name(last.usb_state)})")]
+    print(f"Press and hold button 1, push the stick forward, then to the right, then let "
+          f"go (within {seconds:g} s); the robot is held still meanwhile.", file=out,
+          flush=True)
+    wanted = {"button 1": lambda f: bool(f.joy_buttons & 1),
+              "stick forward": lambda f: f.joy_y >= STICK_HALF,
+              "stick right": lambda f: f.joy_x >= STICK_HALF}
+    seen: Dict[str, link.Telemetry] = {}
+    looked = [0]   # frames already looked at
+    sent = [-1.0]
+
+    def hold_still() -> None:
+        now = time.monotonic()
+        if now - sent[0] >= KEEPALIVE_S:
+            reader.write_command(link.manual_command(0, 10.0, 0.0, 0.0))
+            sent[0] = now
+
+    def all_seen(fs: List[link.Telemetry]) -> bool:
+        for f in fs[looked[0]:]:
+            for name, test in wanted.items():
+                if name not in seen and test(f):
+                    seen[name] = f
+        looked[0] = len(fs)
+        return len(seen) == len(wanted)
+
+    try:
+        _frames(reader, seconds, all_seen, hold_still)
+    finally:
+        reader.write_command(link.stop_command())
+    return [Item(PASS, name, f"seen (buttons 0x{seen[name].joy_buttons:x}, x {seen[name].joy_x},"
+                 f" y {seen[name].joy_y})") if name in seen else
+            Item(FAIL, name, f"not seen within {seconds:g} s") for name in wanted]
+
+
 def current_item(i: int, amps: float, other: float) -> Item:
     """Both motors are driven alike, so one current sense that reads nothing while the
     other reads current is a wiring fault. When neither reads any, the check cannot tell:
@@ -160,7 +207,8 @@ def current_item(i: int, amps: float, other: float) -> Item:
 
 
 def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
-               boot_timeout: float = 15.0) -> List[Item]:
+               boot_timeout: float = 15.0, joystick: Optional[float] = None,
+               prompts: TextIO = sys.stderr) -> List[Item]:
     """Prints each item as it is decided; returns them all."""
     items: List[Item] = []
 
@@ -184,6 +232,8 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
         return items
     say([check_link(reader, frames, seconds)])
     say(check_rest(frames[-1]))
+    if joystick is not None:
+        say(check_joystick(reader, frames[-1], joystick, prompts))
     if motion:
         say(check_motion(reader))
     else:
@@ -209,7 +259,8 @@ def run_cli(args: argparse.Namespace) -> int:
     port = logger.open_port(args.port, args.baud)
     reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
     try:
-        items = run_checks(reader, motion, boot_timeout=args.timeout)
+        items = run_checks(reader, motion, boot_timeout=args.timeout,
+                           joystick=args.joystick_seconds if args.joystick else None)
     finally:
         stop_and_close(reader, port)
     failed = [it for it in items if it.status == FAIL]

@@ -220,6 +220,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--no-motion", action="store_true", help="skip the motion test")
     p.add_argument("--timeout", type=_positive(float), default=15.0,
                    help="wait at most this long [s] for the robot's first frame (default 15)")
+    p.add_argument("--joystick", action="store_true",
+                   help="also ask for button 1 and the stick forward and right, and check "
+                        "that telemetry shows them (the robot is held still meanwhile)")
+    p.add_argument("--joystick-seconds", type=_positive(float), default=15.0, metavar="S",
+                   help="how long to wait for them (default 15)")
 
     p = sub.add_parser(
         "hil", help="run a reference input on the simulated robot",

@@ -71,3 +71,52 @@ def test_a_duty_weighted_current_sense_is_a_warning_not_a_failure(elf: Path) -> 
     warned = [ln.split(":")[0] for ln in r.stdout.splitlines() if ln.startswith("WARN")]
     assert warned == ["WARN  current 1", "WARN  current 2"], r.stdout
     assert not fails(r)
+
+
+JOY = Path(__file__).resolve().parents[2] / "test" / "data" / "joystick"
+
+
+def check_joystick(elf: Path, script: str, seconds: str) -> subprocess.CompletedProcess:
+    with SimRobot(elf, ["--realtime", "--joystick-descriptor",
+                        str(JOY / "freedom24-synthetic.hex"), "--joystick-script",
+                        str(JOY / script)], duration=600) as robot:
+        robot.release()
+        r = subprocess.run([sys.executable, "-m", "dwt", "check", "--port", robot.pty,
+                            "--no-motion", "--joystick", "--joystick-seconds", seconds],
+                           capture_output=True, text=True, timeout=60,
+                           env=dict(os.environ, PYTHONPATH=str(HOST)))
+        robot.reopen()
+        after = list(robot.frames(wall_timeout=0.3))
+    return r, after
+
+
+def test_the_joystick_controls_are_seen_and_the_robot_held(elf: Path) -> None:
+    r, after = check_joystick(elf, "check_controls.txt", "15")
+    assert r.returncode == 0, r.stdout + r.stderr
+    for name in ("button 1", "stick forward", "stick right"):
+        assert f"PASS  {name}: seen" in r.stdout, r.stdout
+    # Held still: the host's Manual (0, 0) had the robot, and its Stop disarmed the stick.
+    assert after and all(f.state == 0 and f.pwm1 == 0 and f.pwm2 == 0 for f in after)
+    assert abs(after[-1].count1) < 20 and abs(after[-1].count2) < 20
+
+
+def test_joystick_controls_never_used_fail(elf: Path) -> None:
+    r, _ = check_joystick(elf, "neutral.txt", "2")
+    assert r.returncode == 1
+    assert [ln.split(":")[0] for ln in fails(r)] == [
+        "FAIL  button 1", "FAIL  stick forward", "FAIL  stick right"], r.stdout
+
+
+def test_a_robot_without_the_usb_shield_passes(elf: Path) -> None:
+    r = check(elf, ["--no-usb-chip"])
+    assert r.returncode == 0, r.stdout
+    assert "INFO  usb: no MAX3421E" in r.stdout
+
+
+def test_joystick_check_without_a_joystick_fails(elf: Path) -> None:
+    with SimRobot(elf, ["--realtime"], duration=600) as robot:
+        robot.release()
+        r = subprocess.run([sys.executable, "-m", "dwt", "check", "--port", robot.pty,
+                            "--no-motion", "--joystick"], capture_output=True, text=True,
+                           timeout=60, env=dict(os.environ, PYTHONPATH=str(HOST)))
+    assert r.returncode == 1 and "FAIL  joystick: none running" in r.stdout, r.stdout
