@@ -490,6 +490,12 @@ def format_table(res: FitResult) -> str:
     lines.append(f"{'params':<6}{_num(d['resistance'], '9.4f'):>9}{'':9}"
                  f"{_num(d['k_emf'], '12.6f'):>12}{'':12}  defaults (dwt::Params; k_tau "
                  f"{_num(d['k_tau'], 'g')}); battery {res.battery:g} V used")
+    # One Motor in params.h serves both motors: their mean is what to put there.
+    r = sum(m.resistance for m in res.motors) / len(res.motors)
+    k = sum(m.k_emf for m in res.motors) / len(res.motors)
+    lines.append(f"to use them: lib/dwt/src/dwt/params.h, struct Motor: resistance = "
+                 f"real({r:.4g}), k_tau = k_emf = real({k:.4g}) (the motors' mean), then "
+                 "flash again")
     return "\n".join(lines)
 
 
