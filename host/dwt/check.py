@@ -102,22 +102,30 @@ def against_drive(frames: List[link.Telemetry], i: int) -> bool:
     return pwm * counts < 0 and abs(counts) >= MIN_COUNTS
 
 
-def check_motion(reader: link.Reader, rho: float = 10.0) -> List[Item]:
+def _manual_for(reader: link.Reader, seconds: float, v5: float,
+                stop: Callable[[List[link.Telemetry]], bool], rho: float = 10.0
+                ) -> List[link.Telemetry]:
+    """Manual (v5, 0) kept alive for `seconds` of wall time or until stop(frames), then Stop
+    (also when anything goes wrong); the frames read meanwhile."""
     sent = [-1.0]
 
     def keep_alive() -> None:
         now = time.monotonic()
         if now - sent[0] >= KEEPALIVE_S:
-            reader.write_command(link.manual_command(0, rho, V5_TEST, 0.0))
+            reader.write_command(link.manual_command(0, rho, v5, 0.0))
             sent[0] = now
 
+    try:
+        return _frames(reader, seconds, stop, keep_alive)
+    finally:
+        reader.write_command(link.stop_command())
+
+
+def check_motion(reader: link.Reader) -> List[Item]:
     def runaway(fs: List[link.Telemetry]) -> bool:
         return against_drive(fs, 1) or against_drive(fs, 2)
 
-    try:
-        frames = _frames(reader, MOTION_S, runaway, keep_alive)
-    finally:
-        reader.write_command(link.stop_command())
+    frames = _manual_for(reader, MOTION_S, V5_TEST, runaway)
     frames += _frames(reader, 0.2)
     driven = [f for f in frames if f.state == link.STATE_MANUAL]
     if len(driven) < 2:
@@ -165,13 +173,6 @@ def check_joystick(reader: link.Reader, last: link.Telemetry, seconds: float,
               "stick right": lambda f: f.joy_x >= STICK_HALF}
     seen: Dict[str, link.Telemetry] = {}
     looked = [0]   # frames already looked at
-    sent = [-1.0]
-
-    def hold_still() -> None:
-        now = time.monotonic()
-        if now - sent[0] >= KEEPALIVE_S:
-            reader.write_command(link.manual_command(0, 10.0, 0.0, 0.0))
-            sent[0] = now
 
     def all_seen(fs: List[link.Telemetry]) -> bool:
         for f in fs[looked[0]:]:
@@ -181,10 +182,7 @@ def check_joystick(reader: link.Reader, last: link.Telemetry, seconds: float,
         looked[0] = len(fs)
         return len(seen) == len(wanted)
 
-    try:
-        _frames(reader, seconds, all_seen, hold_still)
-    finally:
-        reader.write_command(link.stop_command())
+    _manual_for(reader, seconds, 0.0, all_seen)  # held still
     return [Item(PASS, name, f"seen (buttons 0x{seen[name].joy_buttons:x}, x {seen[name].joy_x},"
                  f" y {seen[name].joy_y})") if name in seen else
             Item(FAIL, name, f"not seen within {seconds:g} s") for name in wanted]
