@@ -1,7 +1,6 @@
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <doctest/doctest.h>
 
-#include <cstring>
 
 #include <cmath>
 
@@ -244,7 +243,7 @@ TEST_CASE("a trajectory configured at compile time equals the run-time one") {
     CAPTURE(k);
     Trajectory t;
     REQUIRE(t.configure(default_spec(TrajectoryKind(k))) == Status::Ok);
-    CHECK(std::memcmp(&t, &kCompiled[k - 1], sizeof t) == 0);
+    CHECK(t == kCompiled[k - 1]);
     for (double time = 0; time <= t.duration(); time += 0.037) {
       const Reference a = t.at(time), b = kCompiled[k - 1].at(time);
       CHECK(a.yd.a == b.yd.a);

@@ -96,6 +96,16 @@ class Trajectory {
   Reference at(real t, bool derivative) const;
   constexpr real duration() const { return duration_; }
   constexpr TrajectoryKind kind() const { return spec_.kind; }
+  // Member for member, exactly (a memcmp would also compare the padding after `kind`).
+  friend constexpr bool operator==(const Trajectory& p, const Trajectory& q) {
+    return p.spec_.kind == q.spec_.kind && p.spec_.amplitude == q.spec_.amplitude &&
+           p.spec_.v_max == q.spec_.v_max && p.spec_.a_max == q.spec_.a_max &&
+           p.spec_.radius == q.spec_.radius && p.spec_.duration == q.spec_.duration &&
+           p.spec_.dx == q.spec_.dx && p.spec_.dy == q.spec_.dy &&
+           p.duration_ == q.duration_ && p.inv_duration_ == q.inv_duration_ &&
+           p.rate_scale_ == q.rate_scale_ && p.accel_scale_ == q.accel_scale_ &&
+           p.dy2_ == q.dy2_ && p.dx2_2_ == q.dx2_2_ && p.neg_dxdy_ == q.neg_dxdy_;
+  }
 
  private:
   TrajectorySpec spec_;
