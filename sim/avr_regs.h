@@ -30,6 +30,7 @@ constexpr uint16_t kRamEnd = RAMEND;
 constexpr uint8_t kWdrf = WDRF;
 constexpr uint8_t kInt0Vector = INT0_vect_num, kInt1Vector = INT1_vect_num;
 constexpr uint8_t kTimer1CompAVector = TIMER1_COMPA_vect_num;  // the control tick
+constexpr uint8_t kVectorCount = _VECTORS_SIZE / 4;            // reset + 25 interrupts
 constexpr uint8_t kWgm00 = WGM00, kWgm01 = WGM01, kWgm02 = WGM02;
 constexpr uint8_t kCom0a0 = COM0A0, kCom0b0 = COM0B0;
 

@@ -51,6 +51,11 @@ void Probes::start(uint16_t static_end) {
   }
   if (avr_irq_t* irq = avr_get_interrupt_irq(b_.avr, reg::kTimer1CompAVector))
     avr_irq_register_notify(irq + AVR_INT_IRQ_PENDING, on_tick, this);
+  for (uint8_t v = 1; v < reg::kVectorCount; v++) {
+    if (v == reg::kTimer1CompAVector) continue;  // the step itself runs in this one
+    if (avr_irq_t* irq = avr_get_interrupt_irq(b_.avr, v))
+      avr_irq_register_notify(irq + AVR_INT_IRQ_RUNNING, on_any_isr, this);
+  }
   g_probes = this;
   g_core_reset = b_.avr->reset;
   b_.avr->reset = on_reset;
@@ -71,11 +76,14 @@ void Probes::on_gpior0(avr_t* avr, avr_io_addr_t addr, uint8_t v, void* param) {
   if (rise & pins::kMarkerStep) {
     p.step_start_ = now;
     p.in_step_ = true;
+    p.nested_cycles_ = 0;
     if (p.tick_) p.latency_.add(uint32_t(now - p.tick_));
     p.tick_ = 0;
   }
   if ((fall & pins::kMarkerStep) && p.in_step_) {
-    p.step_.add(uint32_t(now - p.step_start_));
+    const uint64_t total = now - p.step_start_;
+    p.step_.add(uint32_t(total));
+    p.step_own_.add(uint32_t(total - std::min(total, p.nested_cycles_)));
     p.in_step_ = false;
   }
   if (rise & pins::kMarkerUsb) { p.usb_start_ = now; p.in_usb_ = true; }
@@ -97,6 +105,19 @@ void Probes::on_isr(avr_irq_t*, uint32_t value, void* param) {
     p.isr_[ip.k].add(uint32_t(now - p.isr_start_[ip.k]));
     p.isr_n_[ip.k]++;
     p.isr_start_[ip.k] = 0;
+  }
+}
+
+// The 4-cycle response comes before simavr raises RUNNING and RETI's 4 cycles after it
+// lowers it (summary.cpp, encoder_isr_cycles): both are the interrupt's, not the step's.
+void Probes::on_any_isr(avr_irq_t*, uint32_t value, void* param) {
+  Probes& p = *static_cast<Probes*>(param);
+  const uint64_t now = p.b_.cycle();
+  if (value) {
+    if (p.nested_depth_++ == 0) p.nested_start_ = now;
+  } else if (p.nested_depth_ > 0 && --p.nested_depth_ == 0 && p.in_step_ &&
+             p.nested_start_ >= p.step_start_) {
+    p.nested_cycles_ += now - p.nested_start_ + 4 + 4;
   }
 }
 
@@ -122,6 +143,7 @@ void Probes::after_reset() {
   if (b_.avr->data[reg::kMcusr] & (1u << reg::kWdrf)) wdt_resets_++;
   in_step_ = in_usb_ = false;
   isr_start_[0] = isr_start_[1] = 0;
+  nested_depth_ = 0;
   paint();
 }
 

@@ -5,6 +5,9 @@
 //  - encoder ISR cycles: INT0/INT1 vector entry to RETI, from simavr's per-vector
 //    "running" IRQ (raised when the core vectors, lowered by RETI). This excludes the
 //    4-cycle interrupt response before the vector's JMP;
+//  - the step's own cycles: its marker-to-marker cycles minus those of the interrupts
+//    (any vector but the tick's own, with their response and RETI) that ran inside it,
+//    mostly the encoder ISRs, whose share grows with the wheel speed;
 //  - stack depth: the free RAM between the end of .data/.bss and RAMEND is painted with
 //    a pattern before the firmware starts; the lowest overwritten byte is the high-water
 //    mark (exact, whatever code ran). SP is also sampled at every marker edge, ISR entry
@@ -38,6 +41,7 @@ class Probes {
   void sample_sp();
 
   const Stats& step_cycles() const { return step_; }
+  const Stats& step_own_cycles() const { return step_own_; }  // without nested interrupts
   const Stats& usb_cycles() const { return usb_; }
   const Stats& step_latency() const { return latency_; }  // compare match -> step marker
   const Stats& isr_cycles(int k) const { return isr_[k]; }
@@ -57,6 +61,7 @@ class Probes {
  private:
   static void on_gpior0(avr_t* avr, avr_io_addr_t addr, uint8_t v, void* param);
   static void on_isr(avr_irq_t* irq, uint32_t value, void* param);
+  static void on_any_isr(avr_irq_t* irq, uint32_t value, void* param);
   static void on_tick(avr_irq_t* irq, uint32_t value, void* param);
   static void on_reset(avr_t* avr);
   static uint16_t reg_ram_end();
@@ -67,7 +72,11 @@ class Probes {
   uint16_t min_sp_ = 0xFFFF;
   uint64_t step_start_ = 0, usb_start_ = 0;
   bool in_step_ = false, in_usb_ = false;
-  Stats step_, usb_, isr_[2], latency_;
+  Stats step_, step_own_, usb_, isr_[2], latency_;
+  // Interrupts nested in the step: depth of those running (only the tick's ISR re-enables
+  // interrupts, so it stays 0 or 1), when the outer one started, their cycles this step.
+  uint8_t nested_depth_ = 0;
+  uint64_t nested_start_ = 0, nested_cycles_ = 0;
   uint64_t tick_ = 0;  // cycle of the last compare match not yet followed by a step
   uint64_t isr_start_[2] = {0, 0};
   uint64_t isr_n_[2] = {0, 0};

@@ -69,6 +69,18 @@ static std::string stats_json(const Stats& s) {
   return j.done();
 }
 
+// stats_json plus the values themselves (the first 20,000) and, if given, the method.
+static std::string stats_with_values(const Stats& s, const char* method) {
+  std::string js = stats_json(s);
+  std::string list = ", \"values\": [";
+  const size_t n = s.v.size() < 20000 ? s.v.size() : 20000;
+  for (size_t i = 0; i < n; i++) list += (i ? "," : "") + std::to_string(s.v[i]);
+  list += "]";
+  if (*method) list += std::string(", \"method\": \"") + method + "\"";
+  js.insert(js.size() - 1, list);
+  return js;
+}
+
 std::string make_summary(const RunInfo& r) {
   Json j;
   j.str("elf", r.elf);
@@ -86,17 +98,14 @@ std::string make_summary(const RunInfo& r) {
   j.num("free_ram_start", uint32_t(p.static_end()));  // __heap_start: painted from here
   j.str("stack_method", "painted free RAM (.bss end to RAMEND), lowest overwritten byte; "
                         "SP sampled at markers/ISRs/plant steps as a cross-check");
-  {
-    // Every step's cycles too (capped), in marker order: the k-th value is the step whose
-    // telemetry frame says step = k, so a host can pick the steps of one run state.
-    std::string js = stats_json(p.step_cycles());
-    std::string list = ", \"values\": [";
-    const auto& v = p.step_cycles().v;
-    const size_t n = v.size() < 20000 ? v.size() : 20000;
-    for (size_t i = 0; i < n; i++) list += (i ? "," : "") + std::to_string(v[i]);
-    js.insert(js.size() - 1, list + "]");
-    j.raw("step_cycles", js);
-  }
+  // Every step's cycles too, in marker order: the k-th value is the step whose telemetry
+  // frame says step = k, so a host can pick the steps of one run state. The same steps
+  // without the interrupts nested in them (mostly the encoders') are the step's own work.
+  j.raw("step_cycles", stats_with_values(p.step_cycles(), ""));
+  j.raw("step_own_cycles",
+        stats_with_values(p.step_own_cycles(),
+                          "step marker cycles minus every interrupt that ran inside the "
+                          "step (response + vector to RETI + RETI)"));
   j.raw("usb_task_cycles", stats_json(p.usb_cycles()));
   {
     // Start jitter: the spread of the compare-match-to-step-marker latency (16 cycles/us).

@@ -8,6 +8,8 @@ bench/results.json (other benches keep their keys) and printed as a table.
   step_cycles_median / _max       control-step cycles (GPIOR0 marker) over the steps of
                                   the five trajectories x three controller modes
                                   (state Trajectory only)
+  step_own_cycles_median / _max   the same steps without the interrupts nested in them
+                                  (the encoders' grow with the speed): the step's own work
   encoder_isr_cycles              max cycles one encoder interrupt costs (response + ISR
                                   + RETI) during a 100 kHz tick test
   max_lossless_tick_hz            highest --tick-test rate (both channels, same cycle)
@@ -86,10 +88,15 @@ def hil_run(elf: Path, kind: str, mode: str, tmp: Path) -> dict:
     s = json.loads(summ.read_text())
     from dwt.csvlog import read_run
     run = read_run(csv)
-    values = s["step_cycles"].get("values", [])
-    picked = [values[int(st)] for st, state in zip(run["step"], run["state"])
-              if int(state) == STATE_TRAJECTORY and int(st) < len(values)]
-    return {"summary": s, "step_cycles": picked}
+    steps = [int(st) for st, state in zip(run["step"], run["state"])
+             if int(state) == STATE_TRAJECTORY]
+
+    def picked(key: str) -> list:
+        values = s[key].get("values", [])
+        return [values[k] for k in steps if k < len(values)]
+
+    return {"summary": s, "step_cycles": picked("step_cycles"),
+            "step_own_cycles": picked("step_own_cycles")}
 
 
 def lossless_at(elf: Path, hz: float) -> bool:
@@ -140,7 +147,7 @@ def main() -> int:
     flash, ram = avr_size(elf)
     stack = 0
     feed = 0.0
-    cycles = []
+    cycles, own = [], []
     rtf = 0.0
     with tempfile.TemporaryDirectory(prefix="bench-sim-") as d:
         for kind in KINDS:
@@ -149,6 +156,7 @@ def main() -> int:
                 stack = max(stack, r["summary"]["stack_peak_bytes"])
                 feed = max(feed, r["summary"]["watchdog_feed_max_us"])
                 cycles += r["step_cycles"]
+                own += r["step_own_cycles"]
                 if kind == "circle" and mode == "paper":
                     s = r["summary"]
                     rtf = s["sim_seconds"] / s["wall_seconds"] if s["wall_seconds"] else 0.0
@@ -166,6 +174,8 @@ def main() -> int:
         "stack_peak_bytes": stack,
         "step_cycles_median": int(statistics.median(cycles)) if cycles else 0,
         "step_cycles_max": max(cycles) if cycles else 0,
+        "step_own_cycles_median": int(statistics.median(own)) if own else 0,
+        "step_own_cycles_max": max(own) if own else 0,
         "encoder_isr_cycles": isr,
         "max_lossless_tick_hz": tick_max,
         "hil_realtime_factor": round(rtf, 3),

@@ -23,3 +23,27 @@ def test_counts_exact_at_100khz_both_channels(elf: Path, phase_us: float) -> Non
     assert r["seen_final"] == r["sent_net"], r
     # The ISR cost the count rate depends on, as measured by the simulator.
     assert 0 < s["encoder_isr_cycles"]["max"] < 80
+
+
+def test_step_own_cycles_leave_out_the_encoder_interrupts(elf: Path) -> None:
+    # Both channels tick at 100 kHz through every step inside the tick train, so a step
+    # of t cycles holds 2 x 100 kHz x t / 16 MHz encoder interrupts (one more or less per
+    # channel at its ends), each costing what the ISR probe measured for it (37 or 38
+    # cycles: counting up and down differ by one). Without traffic no other ISR runs then.
+    r = simrobot.tick_test(elf, 100_000)
+    s = r["summary"]
+    total, own = s["step_cycles"]["values"], s["step_own_cycles"]["values"]
+    isr = s["encoder_isr_cycles"]
+    cheapest = 4 + 4 + min(isr["int0"]["min"], isr["int1"]["min"])  # response + RETI
+    dearest = isr["max"]
+    assert len(total) == len(own) > 20
+    ticked = 0
+    for t, o in zip(total, own):
+        assert 0 < o <= t
+        nested = t - o
+        if nested == 0:
+            continue  # outside the tick train: its reversal pause and after its end
+        ticked += 1
+        edges = 2 * 100e3 * t / 16e6
+        assert (edges - 2) * cheapest <= nested <= (edges + 2) * dearest, (t, o, edges)
+    assert ticked >= 20, "the steps inside the tick train were not told apart"
