@@ -64,6 +64,7 @@ import numpy.typing as npt
 from . import csvlog, model
 
 Array = npt.NDArray[np.float64]
+IndexArray = npt.NDArray[np.intp]
 BoolArray = npt.NDArray[np.bool_]
 
 PWM_TOP = 255                        # Timer0 phase-correct TOP (firmware/pins.h kPwmTop)
@@ -149,7 +150,7 @@ class MotorSamples:
     w_point: Array       # rotor speed at the sample, approx. (signs only) [rad/s]
     w_pair: Array        # mean rotor speed of samples j and j+1 (trapezoid rule) [rad/s]
     amps: Array          # |i| [A] on the timing's side
-    pairs: Array         # j: samples j and j+1 both usable, w_pair[j] known
+    pairs: IndexArray    # j: samples j and j+1 both usable, w_pair[j] known
     amps_alt: Array      # |i| [A] on the other side (differs for a filtered sense only)
 
 
@@ -175,7 +176,7 @@ class FitResult:
     motors: List[MotorFit]
     files: List[str]
     battery: float
-    defaults: Dict[str, Optional[float]]   # resistance, k_tau, k_emf, battery (dwt::Params)
+    defaults: Dict[str, float]   # resistance, k_tau, k_emf, battery (dwt::Params)
 
     def as_json(self) -> Dict[str, object]:
         return {"files": self.files, "battery_V": self.battery, "defaults": self.defaults,
@@ -184,7 +185,7 @@ class FitResult:
 
 # ---- defaults ------------------------------------------------------------------------------
 
-def motor_defaults() -> Dict[str, Optional[float]]:
+def motor_defaults() -> Dict[str, float]:
     """The Motor defaults of dwt::Params (resistance, k_tau, k_emf, battery), through the
     binding, for comparison with the fit."""
     return dict(model.motor_params())
@@ -370,7 +371,7 @@ def _fit_samples(s: MotorSamples, r: float, k: float, max_iterations: int) -> _S
     return st
 
 
-def _covariance(a: Array, res: Array, j: Array) -> Array:
+def _covariance(a: Array, res: Array, j: IndexArray) -> Array:
     """Covariance of (K, R): sandwich with the lag-1 terms of neighbouring equations
     (pairs j and j+1 share sample j+1, so their errors correlate), scaled n/(n-2)."""
     n = res.size
@@ -461,15 +462,15 @@ def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
     """Both motors' constants from one or more firmware logs; timing: one for both motors
     or one per motor (None: offset 0, side fitted); sense: one of SENSE_MODELS."""
     defaults = motor_defaults()
-    if battery is None:
-        battery = defaults["battery"]
-    timings = list(timing) if isinstance(timing, (list, tuple)) else [timing, timing]
+    volts = defaults["battery"] if battery is None else battery
+    timings: List[Optional[Timing]] = (
+        [timing, timing] if timing is None or isinstance(timing, Timing) else list(timing))
     if len(timings) != 2:
         raise ValueError("timing: one for both motors or one per motor")
-    rows = load_rows(paths, battery, current_offset, current_max)
-    motors = [fit_motor(r, m + 1, timings[m], min_samples, sense=sense, battery=battery)
+    rows = load_rows(paths, volts, current_offset, current_max)
+    motors = [fit_motor(r, m + 1, timings[m], min_samples, sense=sense, battery=volts)
               for m, r in enumerate(rows)]
-    return FitResult(motors, [str(p) for p in paths], battery, defaults)
+    return FitResult(motors, [str(p) for p in paths], volts, defaults)
 
 
 # ---- output --------------------------------------------------------------------------------
@@ -507,7 +508,7 @@ def run_cli(args: argparse.Namespace) -> int:
     try:
         if len(specs) > 2:
             raise ValueError("at most twice (motor 1, motor 2)")
-        parsed = [Timing.parse(x) for x in specs]
+        parsed: List[Optional[Timing]] = [Timing.parse(x) for x in specs]
     except ValueError as e:
         print(f"dwt fit: error: --timing: {e}", file=sys.stderr)
         return 2

@@ -12,7 +12,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, List, Optional, TextIO, Tuple, Union
+from typing import TYPE_CHECKING, Callable, List, Optional, TextIO, Tuple, Type, Union
 
 import numpy as np
 
@@ -232,7 +232,7 @@ class Logger:
                          time.monotonic() - start, error)
 
     def _loop(self, w: CsvWriter, stop: _StopOnSignal, start: float,
-              port_error: type) -> Tuple[str, Optional[str]]:
+              port_error: Type[BaseException]) -> Tuple[str, Optional[str]]:
         while True:
             if stop.requested:
                 return REASON_INTERRUPTED, None
