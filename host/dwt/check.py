@@ -217,8 +217,7 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
 
     first = _frames(reader, boot_timeout, lambda fs: bool(fs))
     if not first:
-        say([Item(FAIL, "link", f"no telemetry frame within {boot_timeout:g} s (is it the "
-                  "robot's port, the firmware flashed, the baud rate right?)")])
+        say([Item(FAIL, "link", logger.no_frame(boot_timeout, reader.counters))])
         return items
     if first[-1].state != link.STATE_IDLE:
         reader.write_command(link.stop_command())

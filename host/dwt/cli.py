@@ -3,10 +3,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import sys
 from pathlib import Path
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
 
@@ -61,6 +62,29 @@ def _finite(s: str) -> float:
     return _number(float, s)
 
 
+def _shown(x: float) -> str:
+    """A bound as a user would write it: 4000000, not 4e+06; inf as inf."""
+    return str(int(x)) if math.isfinite(x) and float(x).is_integer() else f"{x:g}"
+
+
+def _within(lo: float, hi: float, kind: type = float,
+            hi_open: bool = False) -> Callable[[str], float]:
+    """A converter to `kind` in [lo, hi] (or [lo, hi) with hi_open)."""
+    def conv(s: str) -> float:
+        if kind is int:
+            try:
+                v: float = int(s)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
+        else:
+            v = _number(kind, s)
+        if not (lo <= v < hi if hi_open else lo <= v <= hi):
+            raise argparse.ArgumentTypeError(
+                f"must be in [{_shown(lo)}, {_shown(hi)}{')' if hi_open else ']'}: {s!r}")
+        return v
+    return conv
+
+
 def _add_controller_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", choices=CONTROLLER_NAMES, default="paper",
                    help="paper: tau = rho I (H^-1 y_d - x) (eq. 132); feedforward: "
@@ -84,8 +108,8 @@ def _add_port_option(p: argparse.ArgumentParser) -> None:
 
 
 def _add_baud_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--baud", type=_positive(int), default=500000,
-                   help="baud rate (default 500000, the firmware's rate)")
+    p.add_argument("--baud", type=_within(50, 4_000_000, int), default=500000,
+                   help="baud rate, 50..4000000 (default 500000, the firmware's rate)")
 
 
 def _add_period_option(p: argparse.ArgumentParser) -> None:
@@ -146,7 +170,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "columns). A status line on stderr shows frames/s, dropped (seq gaps) "
                     "and corrupt (CRC/length) frames. Ends at --duration or Ctrl-C (exit 0) "
                     "or when the port vanishes (exit 1); the CSV then holds every good "
-                    "frame. SIGTERM is handled like Ctrl-C. A missing or busy port is exit 1.")
+                    "frame. SIGTERM is handled like Ctrl-C. A missing or busy port is exit 1, "
+                    "and so is --duration without a single frame. The CSV is created with "
+                    "the first frame: a session that logs nothing leaves a file already at "
+                    "--out as it was.")
     _add_port_option(p)
     p.add_argument("--out", required=True, type=Path, help="output CSV")
     _add_baud_option(p)
@@ -247,14 +274,14 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("--joystick-script", type=Path, default=None, metavar="FILE",
                    help="timed axis, hat and button values or raw reports")
     j.add_argument("--joystick-low-speed", action="store_true", help="a low-speed device")
-    j.add_argument("--joystick-plug", type=_finite, default=None, metavar="S",
-                   help="plug-in time [s] (default 0)")
-    j.add_argument("--joystick-unplug", type=_finite, default=None, metavar="S",
-                   help="unplug time [s]")
-    j.add_argument("--joystick-replug", type=_finite, default=None, metavar="S",
-                   help="plug-in again time [s]")
-    j.add_argument("--joystick-nak-rate", type=_finite, default=None, metavar="F",
-                   help="fraction of interrupt polls NAKed")
+    j.add_argument("--joystick-plug", type=_within(0, math.inf), default=None, metavar="S",
+                   help="plug-in time [s], >= 0 (default 0)")
+    j.add_argument("--joystick-unplug", type=_within(0, math.inf), default=None,
+                   metavar="S", help="unplug time [s], >= 0")
+    j.add_argument("--joystick-replug", type=_within(0, math.inf), default=None,
+                   metavar="S", help="plug-in again time [s], >= 0")
+    j.add_argument("--joystick-nak-rate", type=_within(0, 1, hi_open=True), default=None,
+                   metavar="F", help="fraction of interrupt polls NAKed, in [0, 1)")
     j.add_argument("--joystick-stall-set-idle", action="store_true",
                    help="the device STALLs SET_IDLE")
     j.add_argument("--duration", type=_positive(float), default=None,
@@ -278,16 +305,17 @@ def build_parser() -> argparse.ArgumentParser:
                     "(= K_tau), samples used, RMS residual and the dwt::Params defaults. "
                     "Exit 1 when a log is unusable or has too few usable samples.")
     p.add_argument("csv", type=Path, nargs="+", help="firmware log CSV(s) (dwt log / dwt hil)")
-    p.add_argument("--battery", type=_positive(float), default=None,
-                   help="battery voltage [V] (default: params.h, 22.2)")
+    p.add_argument("--battery", type=_within(1, 60), default=None,
+                   help="battery voltage [V], 1..60 (default: params.h, 22.2)")
     p.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
     p.add_argument("--sense", choices=("instant", "filtered"), default="instant",
                    help="what a current reading is: |i| at that instant (instant, the "
                         "default), or duty x |i| behind an RC filter on VPROPI (filtered; "
                         "readings under 10 %% duty are left out). The residual does not tell "
                         "them apart reliably: know your shield (sim/README.md)")
-    p.add_argument("--current-offset", type=_finite, default=None, metavar="A",
-                   help="added to each |i| reading [A] (default: the mean truncation of the "
+    p.add_argument("--current-offset", type=_within(-0.1, 0.1), default=None, metavar="A",
+                   help="added to each |i| reading [A], within +-0.1 (20 ADC steps; default: "
+                        "the mean truncation of the "
                         "firmware's reading, half an ADC LSB + 0.5 mA = 2.94 mA)")
     p.add_argument("--timing", action="append", default=None,
                    metavar="OFFSET,before|after",
@@ -332,10 +360,13 @@ def cmd_sim(args: argparse.Namespace) -> int:
         res = sim.simulate(opts)
     except sim.SimError as e:
         raise UsageError(str(e)) from None
-    csvlog.write_array(args.out, res.data)
-    if args.plot is not None:
-        from . import plot
-        plot.plot_run(args.out, args.plot, title=f"simulation: {res.label()}")
+    # Both files or neither: the CSV replaces one already at --out only once the figure
+    # is written (a figure that fails leaves the earlier CSV as it was).
+    with csvlog.replacing(args.out) as csv_tmp:
+        csvlog.write_array(csv_tmp, res.data)
+        if args.plot is not None:
+            from . import plot
+            plot.plot_run(csv_tmp, args.plot, title=f"simulation: {res.label()}")
     # Where the files went on stderr: stdout is the one summary line.
     print(f"wrote {args.out}" + (f" and {args.plot}" if args.plot is not None else ""),
           file=sys.stderr)
@@ -349,6 +380,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     from .csvlog import read_run
     run = read_run(args.csv)  # fails fast, before matplotlib is imported
+    if len(run.data) == 0:
+        _err(f"{args.csv}: no rows to plot (only a header)")
+        return EXIT_ERROR
     _check_figure(args.out)
     from . import plot
     plot.plot_run(run, args.out, title=args.title)
@@ -370,9 +404,13 @@ def cmd_log(args: argparse.Namespace) -> int:
             pass
     try:  # the CSV is complete: a closed stderr must not turn that into a failure
         print(res.message(), file=sys.stderr)
+        if res.rows == 0 and res.reason != logger.REASON_INTERRUPTED:
+            _err(logger.no_frame(args.duration, res.counters))
     except (OSError, ValueError):
         pass
-    return EXIT_ERROR if res.reason == logger.REASON_PORT_LOST else EXIT_OK
+    if res.reason == logger.REASON_PORT_LOST or res.rows == 0:
+        return EXIT_ERROR
+    return EXIT_OK
 
 
 def _check_period_and_gain(period_ms: int, rho: Optional[float]) -> None:
@@ -421,9 +459,18 @@ def cmd_hil(args: argparse.Namespace) -> int:
                 raise UsageError(f"no such file: {f}")
     elif args.duration is not None:
         raise UsageError("--duration is for joystick runs (a reference input ends by itself)")
+    # Given explicitly, they must be there: only the defaults are built when missing.
+    for name in ("elf", "simulator"):
+        f = getattr(args, name)
+        if f is not None and not f.is_file():
+            raise UsageError(f"--{name}: no such file: {f}")
+    if args.repo is not None and not (args.repo / "Makefile").is_file():
+        raise UsageError(f"--repo: {args.repo} is not the repository (no Makefile there)")
     _check_robot_run(args)
     try:
         return hil.run_cli(args)
+    except hil.ScriptError as e:
+        raise UsageError(str(e)) from None
     except hil.HilError as e:
         _err(str(e))
         return EXIT_ERROR
@@ -452,9 +499,53 @@ COMMANDS: Dict[str, Callable[[argparse.Namespace], int]] = {
 }
 
 
+def _parse(ap: argparse.ArgumentParser, argv: Optional[List[str]]) -> argparse.Namespace:
+    """parse_args, but an unknown option is reported by its subcommand's parser, with that
+    subcommand's usage (argparse's top-level parser would print the top-level one)."""
+    args, extra = ap.parse_known_args(argv)
+    if extra:
+        subparsers = next(a for a in ap._actions  # noqa: SLF001 (argparse keeps them here)
+                          if isinstance(a, argparse._SubParsersAction))
+        parser = subparsers.choices.get(args.command or "", ap)
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")  # exits 2
+    return args
+
+
+OUTPUT_ARGS = ("out", "plot", "json")
+INPUT_ARGS = ("csv", "script", "joystick_script", "joystick_descriptor", "elf", "simulator")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """No output may be an input of the same command (it would be replaced before or while
+    it is read) or another output (one would replace the other)."""
+    def paths(names: Sequence[str]) -> List[Tuple[str, Path]]:
+        out: List[Tuple[str, Path]] = []
+        for name in names:
+            v = getattr(args, name, None)
+            for p in v if isinstance(v, list) else [v]:
+                if isinstance(p, Path):
+                    out.append((name, p))
+        return out
+    outputs, inputs = paths(OUTPUT_ARGS), paths(INPUT_ARGS)
+    for i, (name, p) in enumerate(outputs):
+        for other, q in inputs + outputs[i + 1:]:
+            if _same_file(p, q):
+                label = "an input" if other == "csv" else f"--{other.replace('_', '-')}"
+                raise UsageError(f"--{name} {p} is also {label}: it would be overwritten")
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     ap = build_parser()
-    args = ap.parse_args(argv)  # exits 2 on bad usage
+    args = _parse(ap, argv)  # exits 2 on bad usage
     if args.version:
         from . import __version__
         print(f"dwt {__version__}")
@@ -463,16 +554,24 @@ def main(argv: Optional[List[str]] = None) -> int:
         ap.print_help(sys.stderr)
         return EXIT_USAGE
     from ._native import NativeLibraryError
-    from .csvlog import CsvFormatError
+    from .csvlog import CsvFormatError, PlotError
     from .logger import PortError
     if args.command in ("log", "run", "drive", "check", "hil"):
         signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
-        return COMMANDS[args.command](args)
+        _check_outputs(args)
+        code = COMMANDS[args.command](args)
+        sys.stdout.flush()  # here, so that a reader gone away is seen below, not at exit
+        return code
+    except BrokenPipeError:
+        # `dwt fit ... | head -1`: the reader has what it wanted; no error text for it.
+        # Standard output goes to /dev/null so that the exit's flush does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_ERROR
     except UsageError as e:
         print(f"dwt {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except (PortError, NativeLibraryError, CsvFormatError) as e:
+    except (PortError, NativeLibraryError, CsvFormatError, PlotError) as e:
         _err(str(e))
         return EXIT_ERROR
     except OSError as e:

@@ -1,12 +1,14 @@
 """The CSV schema of docs/design.md (host logs and simulations), reading and writing."""
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, List, Sequence, TextIO, Union
+from typing import Dict, Iterator, List, Optional, Sequence, TextIO, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -34,27 +36,41 @@ def _fmt(v: Number) -> str:
 
 
 class CsvWriter:
-    """Row-at-a-time writer; flushes every `flush_every` rows so a crash loses little."""
+    """Row-at-a-time writer; flushes every `flush_every` rows so a crash loses little.
+    lazy: the file is created with the first row, so a run that logs nothing leaves a
+    file already at `path` (an earlier log, say) as it was."""
 
     def __init__(self, path: Union[str, Path], columns: Sequence[str],
-                 flush_every: int = 1) -> None:
+                 flush_every: int = 1, lazy: bool = False) -> None:
         self.path = Path(path)
         self.columns = list(columns)
-        self._f: TextIO = open(self.path, "w", newline="", encoding="ascii")
-        self._f.write(",".join(self.columns) + "\n")
+        self._f: Optional[TextIO] = None
         self._flush_every = max(1, flush_every)
         self.rows = 0
+        if not lazy:
+            self._open()
+
+    def _open(self) -> TextIO:
+        f = open(self.path, "w", newline="", encoding="ascii")
+        f.write(",".join(self.columns) + "\n")
+        self._f = f
+        return f
+
+    @property
+    def created(self) -> bool:
+        return self._f is not None
 
     def write(self, row: Sequence[Number]) -> None:
         if len(row) != len(self.columns):
             raise ValueError(f"row of {len(row)} values for {len(self.columns)} columns")
-        self._f.write(",".join(_fmt(v) for v in row) + "\n")
+        f = self._f if self._f is not None else self._open()
+        f.write(",".join(_fmt(v) for v in row) + "\n")
         self.rows += 1
         if self.rows % self._flush_every == 0:
-            self._f.flush()
+            f.flush()
 
     def close(self) -> None:
-        if not self._f.closed:
+        if self._f is not None and not self._f.closed:
             self._f.flush()
             self._f.close()
 
@@ -72,9 +88,33 @@ def write_array(path: Union[str, Path], data: npt.NDArray[np.float64],
         raise ValueError(f"data of shape {data.shape} for {len(columns)} columns")
     buf = io.StringIO()
     np.savetxt(buf, data, delimiter=",", fmt="%.10g")
-    with open(path, "w", newline="", encoding="ascii") as f:
+    with replacing(path) as tmp, open(tmp, "w", newline="", encoding="ascii") as f:
         f.write(",".join(columns) + "\n")
         f.write(buf.getvalue())
+
+
+@contextlib.contextmanager
+def replacing(path: Union[str, Path]) -> Iterator[Path]:
+    """A temporary path beside `path` that replaces it when the block succeeds; on an error
+    (a full disk, say) it is removed and `path` stays as it was."""
+    dest = Path(path)
+    # The suffix stays last: what writes it may go by the extension (savefig does).
+    tmp = dest.with_name(f".{dest.stem}.{os.getpid()}.tmp{dest.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, dest)
+    except OSError as e:
+        if e.filename is not None and Path(e.filename) == tmp:  # name the file meant
+            raise OSError(e.errno, e.strerror, str(dest)) from None
+        raise
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+class PlotError(ValueError):
+    """The figure of a run cannot be drawn (a bad title, values no axis can scale to).
+    Raised by plot.py; defined here so that the CLI catches it without matplotlib."""
 
 
 class CsvFormatError(ValueError):

@@ -291,7 +291,11 @@ def run_cli(args: argparse.Namespace) -> int:
     script = None
     if args.script is not None:
         try:
-            text = Path(args.script).read_text()
+            text = Path(args.script).read_text(encoding="utf-8")
+        except UnicodeDecodeError as e:
+            print(f"dwt drive: error: {args.script}: not a text file ({e.reason} at byte "
+                  f"{e.start})", file=sys.stderr)
+            return 2
         except OSError as e:
             print(f"dwt drive: error: cannot read {args.script}: {e.strerror or e}",
                   file=sys.stderr)
@@ -334,8 +338,8 @@ def run_cli(args: argparse.Namespace) -> int:
     if res.reason == logger.REASON_INTERRUPTED:
         return 130
     if drv.phase == "no-robot":
-        print(f"dwt drive: error: no telemetry frame within {args.timeout:g} s (is it the "
-              "robot's port, the firmware flashed, the baud rate right?)", file=sys.stderr)
+        print(f"dwt drive: error: {logger.no_frame(args.timeout, res.counters)}",
+              file=sys.stderr)
         return 1
     if drv.phase == "refused":
         print("dwt drive: error: the firmware refused the commands (kFaultBadFrame)",

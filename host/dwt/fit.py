@@ -245,6 +245,9 @@ def load_rows(paths: Sequence[Union[str, Path]], battery: float,
             run = csvlog.read_run(p)
         except csvlog.CsvFormatError as e:
             raise FitError(str(e)) from None
+        if run.truncated:  # as dwt plot says it: the rows fitted are not all the file's
+            print(f"dwt fit: note: {p}: its last line was cut off and is left out",
+                  file=sys.stderr)
         for m, r in enumerate(rows_from_run(run, battery, current_offset, current_max)):
             acc[m] = acc[m].extend(r)
     return acc
@@ -515,6 +518,10 @@ def run_cli(args: argparse.Namespace) -> int:
     timing: Optional[List[Optional[Timing]]] = None
     if parsed:
         timing = list(parsed) * (2 if len(parsed) == 1 else 1)
+    problem = _check_json_path(args.json)
+    if problem:
+        print(f"dwt fit: error: --json: {problem}", file=sys.stderr)
+        return 2
     try:
         res = fit_runs(args.csv, battery=args.battery, current_offset=offset, timing=timing,
                        sense=args.sense)
@@ -522,6 +529,45 @@ def run_cli(args: argparse.Namespace) -> int:
         print(f"dwt: error: {e}", file=sys.stderr)
         return 1
     print(format_table(res))
+    for m in res.motors:
+        warning = _far_from_defaults(m, res.defaults)
+        if warning:
+            print(f"dwt fit: warning: {warning}", file=sys.stderr)
     if args.json is not None:
         args.json.write_text(json.dumps(res.as_json(), indent=2) + "\n", encoding="utf-8")
     return 0
+
+
+FAR_FACTOR = 5.0  # a fitted constant this many times off the default is worth a second look
+
+
+def _far_from_defaults(m: MotorFit, defaults: Dict[str, float]) -> Optional[str]:
+    """A warning when a fit lands far from the params.h defaults: usually a wrong
+    --battery or --current-offset, or a log of another robot, rather than the motor."""
+    far = [f"{name} = {value:.4g} is {value / default:.3g}x the default {default:g}"
+           for name, value, default in (("R", m.resistance, defaults["resistance"]),
+                                        ("K_emf", m.k_emf, defaults["k_emf"]))
+           if default > 0 and not 1 / FAR_FACTOR <= value / default <= FAR_FACTOR]
+    if not far:
+        return None
+    return (f"motor {m.motor}: {'; '.join(far)}: check --battery, --current-offset and "
+            "that the log is of this robot before putting them in params.h")
+
+
+def _check_json_path(out: Optional[Path]) -> Optional[str]:
+    """Why `out` cannot be written (None if it can): it is a directory, its directory does
+    not exist. Checked before the fit, not after the table (the CLI refuses an input)."""
+    if out is None:
+        return None
+    if out.is_file():
+        # `dwt fit --json run1.csv run2.csv` names a log as the JSON: only an earlier
+        # result (JSON) is replaced.
+        try:
+            json.loads(out.read_text(encoding="utf-8"))
+        except (ValueError, OSError):
+            return f"{out} exists and is not a JSON file (a log?): it would be overwritten"
+    if out.is_dir():
+        return f"{out} is a directory"
+    if not out.parent.resolve().is_dir():
+        return f"no such directory: {out.parent}"
+    return None

@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 from typing import IO, List, Optional, Sequence
 
-from . import runner
+from . import logger, runner
+from .logger import PortError
 
 SIM_BINARY = Path("build/dwt-robot-sim")
 FIRMWARE_ELF = Path(".pio/build/uno/firmware.elf")
@@ -83,10 +84,15 @@ class Simulator:
         self.cmd = simulator_command(simulator, elf, link_path, duration, extra)
         self.lines: "queue.Queue[Optional[str]]" = queue.Queue()
         self.tail: List[str] = []
-        self.proc = subprocess.Popen(self.cmd, cwd=repo, stdout=subprocess.PIPE,
+        self.errors: List[str] = []  # its stderr, which is also passed on as it comes
+        # In the caller's directory, like every other command: relative paths among the
+        # --sim-arg options (--summary, --trace-csv, ...) mean what the caller meant.
+        self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      stdin=subprocess.DEVNULL, text=True, bufsize=1)
         self._t = threading.Thread(target=self._drain, daemon=True)
         self._t.start()
+        self._te = threading.Thread(target=self._drain_errors, daemon=True)
+        self._te.start()
 
     def _drain(self) -> None:
         assert self.proc.stdout is not None
@@ -94,6 +100,39 @@ class Simulator:
             self.tail = (self.tail + [line.rstrip()])[-20:]
             self.lines.put(line.rstrip())
         self.lines.put(None)
+
+    def _drain_errors(self) -> None:
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            self.errors = (self.errors + [line.rstrip()])[-40:]
+            try:
+                sys.stderr.write(line)
+            except (OSError, ValueError):  # our stderr closed: keep draining
+                pass
+
+    def why(self) -> str:
+        """The simulator's own reason, for an error message: the first line of its stderr
+        that is not its usage text (the usage follows a bad option)."""
+        self._te.join(timeout=2)
+        for line in self.errors:
+            if line and not line.startswith(("usage:", " ")):
+                return line
+        return ""
+
+    def wait_exit(self, seconds: float) -> None:
+        """Gives the process up to `seconds` to exit by itself."""
+        try:
+            self.proc.wait(timeout=seconds)
+        except subprocess.TimeoutExpired:
+            pass
+
+    def exited(self) -> str:
+        """'the simulator exited (code N): why', if it has exited, else ''."""
+        code = self.proc.poll()
+        if code is None:
+            return ""
+        why = self.why()
+        return f"the simulator exited (code {code})" + (f": {why}" if why else "")
 
     def wait_pty(self, timeout: float) -> str:
         """The pty path from the line `pty: /dev/pts/N`."""
@@ -107,8 +146,10 @@ class Simulator:
             except queue.Empty:
                 continue
             if line is None:
-                raise HilError(f"the simulator exited (code {self.proc.wait()}) before its pty "
-                               "was ready" + (": " + " | ".join(self.tail) if self.tail else ""))
+                self.proc.wait()
+                why = self.why() or " | ".join(self.tail)
+                raise HilError(f"the simulator exited (code {self.proc.returncode}) before its "
+                               "pty was ready" + (f": {why}" if why else ""))
             pty = pty_of(line)
             if pty is not None:
                 return pty
@@ -117,8 +158,10 @@ class Simulator:
         """Stops the process, waits for the drain thread and closes the pipe."""
         code = stop_process(self.proc)
         self._t.join(timeout=5)
-        if self.proc.stdout is not None:
-            self.proc.stdout.close()
+        self._te.join(timeout=5)
+        for f in (self.proc.stdout, self.proc.stderr):
+            if f is not None:
+                f.close()
         return code
 
 
@@ -139,16 +182,27 @@ def joystick_sim_args(args: argparse.Namespace) -> List[str]:
     return out
 
 
+class ScriptError(ValueError):
+    """A joystick script that cannot be read or parsed (a usage error: exit 2)."""
+
+
 def script_end(path: Path) -> float:
     """The time of a joystick script's last line (docs/usb.md), 0 if it has none."""
     end = 0.0
-    for raw in path.read_text().splitlines():
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise ScriptError(f"{path}: not a text file ({e.reason} at byte {e.start})") from None
+    except OSError as e:
+        raise ScriptError(f"cannot read {path}: {e.strerror or e}") from None
+    for raw in text.splitlines():
         words = raw.split("#", 1)[0].split()
         if words:
             try:
                 end = max(end, float(words[0]))
             except ValueError:
-                raise HilError(f"{path}: not a joystick script line: {raw.strip()!r}") from None
+                raise ScriptError(f"{path}: not a joystick script line: {raw.strip()!r}") \
+                    from None
     return end
 
 
@@ -156,10 +210,7 @@ def joystick_seconds(args: argparse.Namespace) -> float:
     """How long a joystick run is logged: --duration, else the script's end + 2 s."""
     if args.duration is not None:
         return float(args.duration)
-    try:
-        return script_end(Path(args.joystick_script)) + 2.0
-    except OSError as e:
-        raise HilError(f"cannot read {args.joystick_script}: {e.strerror or e}") from None
+    return script_end(Path(args.joystick_script)) + 2.0
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -175,7 +226,7 @@ def run_cli(args: argparse.Namespace) -> int:
     timeout = runner.timeout_of(args, observe)
     simulator = (simulator_arg or repo / SIM_BINARY).resolve()
     elf = (elf_arg or repo / FIRMWARE_ELF).resolve()
-    ensure_built(repo, simulator, elf)
+    ensure_built(repo, simulator, elf)  # the CLI has checked the paths given explicitly
     with tempfile.TemporaryDirectory(prefix="dwt-hil-") as tmp:
         # simulated time budget: generous, the run is stopped by us (SIGTERM) when done;
         # the simulator may run faster than real time. --sim-arg --duration S overrides.
@@ -183,6 +234,21 @@ def run_cli(args: argparse.Namespace) -> int:
                         joystick_sim_args(args) + list(args.sim_arg))
         try:
             outcome = runner.run_on_port(sim.wait_pty(timeout=30), args, observe=observe)
+        except PortError as e:
+            # The pty vanished before it could be opened: the simulator died at once (an
+            # ELF it cannot run, say). Its exit says more than the port does.
+            sim.wait_exit(2.0)
+            raise HilError(sim.exited() or str(e)) from None
+        else:
+            # A pty that vanished mid-run: the simulator is on its way out; its own exit
+            # code and reason, not our SIGTERM's, are what to report.
+            if outcome.log.reason == logger.REASON_PORT_LOST:
+                sim.wait_exit(2.0)
+            died = sim.exited()
         finally:
             code = sim.stop()
-    return runner.report("hil", args, outcome, f", simulator exit {code}")
+    if died and code != 0:
+        print(outcome.log.message(), file=sys.stderr)
+        raise HilError(died)
+    return runner.report("hil", args, outcome, f", simulator exit {code}",
+                         hint=f"from {elf} in the simulator")

@@ -124,6 +124,14 @@ class FrameError(ValueError):
     """A frame that fails COBS, CRC, length or version checks."""
 
 
+class SchemaVersionError(FrameError):
+    """A sound telemetry frame of another schema version: firmware and host do not match."""
+
+    def __init__(self, version: int) -> None:
+        super().__init__(f"telemetry schema version {version}, expected {SCHEMA_VERSION}")
+        self.version = version
+
+
 # ---- CRC and COBS --------------------------------------------------------------------------
 
 def crc16(data: bytes) -> int:
@@ -198,7 +206,7 @@ def decode_telemetry(payload: bytes) -> Telemetry:
     if t.type != TYPE_TELEMETRY:
         raise FrameError(f"not a telemetry frame (type 0x{t.type:02x})")
     if t.version != SCHEMA_VERSION:
-        raise FrameError(f"telemetry schema version {t.version}, expected {SCHEMA_VERSION}")
+        raise SchemaVersionError(t.version)
     return t
 
 
@@ -237,6 +245,19 @@ class LinkCounters:
     other: int = 0     # good frames of another type (ignored)
     bytes: int = 0
     restarts: int = 0  # robot resets seen (step went back; seq restarted uncounted)
+    wrong_version: int = 0   # of the corrupt: sound frames of another schema version
+    last_version: int = 0    # the version they carried
+
+    def diagnosis(self) -> str:
+        """Why no (or few) frames were decoded, when the counters tell: '' otherwise."""
+        if self.wrong_version:
+            return (f"{self.wrong_version} frames of telemetry schema {self.last_version}, "
+                    f"this host reads schema {SCHEMA_VERSION}: flash the firmware of this "
+                    "checkout or use the host of the firmware's")
+        if self.good == 0 and self.bytes:
+            return (f"{self.bytes} bytes received but no frame in them (a wrong baud rate, "
+                    "or not this project's firmware?)")
+        return ""
 
 
 class StreamDecoder:
@@ -288,6 +309,11 @@ class StreamDecoder:
                 c.other += 1
                 return None
             t = decode_telemetry(payload)
+        except SchemaVersionError as e:
+            c.corrupt += 1
+            c.wrong_version += 1
+            c.last_version = e.version
+            return None
         except FrameError:
             c.corrupt += 1
             return None

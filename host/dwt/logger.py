@@ -52,6 +52,10 @@ def open_port(path: str, baud: int = 500000, timeout: float = 0.1) -> "serial.Se
             msg = "busy: another program has it open"
         elif code == errno.EACCES or "Permission denied" in text:
             msg = "permission denied (is the user in the dialout group?)"
+        elif code == errno.ENOTTY or "Inappropriate ioctl" in text:
+            msg = "not a serial device"
+        elif code == errno.EISDIR or "Is a directory" in text:
+            msg = "a directory, not a serial device"
         else:
             msg = text.splitlines()[0] if text else type(e).__name__
         raise PortError(f"cannot open serial port {path}: {msg}") from None
@@ -89,14 +93,28 @@ class LogResult:
     error: Optional[str] = None   # the port error when reason == REASON_PORT_LOST
 
     def message(self) -> str:
+        """How the log ended and what it holds; whether the run itself did what it should
+        is for the caller to say (REASON_FINISHED only means the caller ended the log)."""
         c = self.counters
-        why = {REASON_DURATION: "duration reached", REASON_INTERRUPTED: "interrupted",
-               REASON_FINISHED: "run finished",
-               REASON_PORT_LOST: f"serial port lost ({self.error})"}[self.reason]
+        why = {REASON_DURATION: "duration reached: ", REASON_INTERRUPTED: "interrupted: ",
+               REASON_FINISHED: "",
+               REASON_PORT_LOST: f"serial port lost ({self.error}): "}[self.reason]
         restarts = f", {c.restarts} robot restarts" if c.restarts else ""
-        return (f"{why}: wrote {self.rows} rows to {self.path} "
-                f"({c.good} frames, {c.dropped} dropped, {c.corrupt} corrupt{restarts}, "
-                f"{self.elapsed:.1f} s)")
+        wrote = (f"wrote {self.rows} rows to {self.path}" if self.rows else
+                 f"no rows: {self.path} not written (a file already there is left as it was)")
+        diagnosis = c.diagnosis()
+        return (f"{why}{wrote} ({c.good} frames, {c.dropped} dropped, {c.corrupt} corrupt"
+                f"{restarts}, {self.elapsed:.1f} s)" + (f"; {diagnosis}" if diagnosis else ""))
+
+
+NO_FRAME_HINT = "is it the robot's port, the firmware flashed, the baud rate right?"
+
+
+def no_frame(seconds: Optional[float], counters: LinkCounters, hint: str = NO_FRAME_HINT) -> str:
+    """'no telemetry frame within S s (why)': what the counters tell (another schema
+    version, bytes without frames) before the general hint."""
+    within = f" within {seconds:g} s" if seconds is not None else ""
+    return f"no telemetry frame{within} ({counters.diagnosis() or hint})"
 
 
 class StatusLine:
@@ -216,7 +234,7 @@ class Logger:
             # The signal guard first: a signal while the CSV is being created must not leave
             # it without its header.
             with _StopOnSignal() as stop, \
-                    CsvWriter(self.out, LOG_COLUMNS, flush_every=20) as w:
+                    CsvWriter(self.out, LOG_COLUMNS, flush_every=20, lazy=True) as w:
                 try:
                     reason, error = self._loop(w, stop, start, serial.SerialException)
                 except KeyboardInterrupt:

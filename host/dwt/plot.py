@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .csvlog import Run, read_run  # noqa: E402
+from .csvlog import PlotError, Run, read_run, replacing  # noqa: E402
 
 # Report §3.6 limits (the library's defaults; used when the binding is not available).
 WHEEL_RATE_LIMIT = 25.0     # rad/s
@@ -105,7 +105,8 @@ def figure(run: Run, title: Optional[str] = None) -> "matplotlib.figure.Figure":
 
     for a in fig.axes:
         a.tick_params(labelsize=7)
-    fig.suptitle(title or run.path.name, fontsize=11)
+    # A file name is shown as it is: a '$' in it must not start matplotlib's mathtext.
+    fig.suptitle(title or run.path.name.replace("$", r"\$"), fontsize=11)
     return fig
 
 
@@ -133,7 +134,17 @@ def plot_run(run: Union[Run, str, Path], out: Union[str, Path],
     r = run if isinstance(run, Run) else read_run(run)
     fig = figure(r, title)
     try:
-        fig.savefig(out, dpi=100)
+        # Drawn to a temporary file first: a figure that fails half-way (or a full disk)
+        # leaves an earlier one at `out` as it was.
+        with replacing(out) as tmp:
+            fig.savefig(tmp, dpi=100, format=Path(out).suffix.lstrip(".").lower() or None)
+    except (ValueError, RuntimeError, np.linalg.LinAlgError) as e:
+        # matplotlib's mathtext errors (a title such as '$\\foo$') are ValueErrors; so are
+        # axes that cannot scale to values such as 1e308 (LinAlgError for the equal aspect).
+        first = str(e).strip().splitlines()
+        raise PlotError(f"cannot draw the figure of {r.path}: {first[-1] if first else e} "
+                        "(a title with '$' is read as mathtext; values near 1e308 cannot "
+                        "be drawn)") from None
     finally:
         plt.close(fig)
     return Path(out)

@@ -176,13 +176,13 @@ def run_on_port(port_path: str, args: argparse.Namespace, baud: int = 500000,
     else:
         drv = RunDriver(reader, args.period_ms, kind=model.TRAJECTORIES[args.trajectory],
                         mode=model.CONTROLLERS[args.controller], rho=rho_of(args))
+    timeout = timeout_of(args, observe)
     try:
-        res = logger.Logger(reader, args.out, duration=timeout_of(args, observe),
-                            on_frame=drv.on_frame,
+        res = logger.Logger(reader, args.out, duration=timeout, on_frame=drv.on_frame,
                             keep=drv.keep, until=drv.until).run()
     finally:
         stop_and_close(reader, port)
-    return Outcome(res, drv)
+    return Outcome(res, drv, timeout)
 
 
 def stop_and_close(reader: link.Reader, port: "serial.Serial") -> None:
@@ -201,11 +201,14 @@ def stop_and_close(reader: link.Reader, port: "serial.Serial") -> None:
 class Outcome:
     log: logger.LogResult
     driver: SessionDriver
+    timeout: float  # [s] the session was given
 
 
-def report(tool: str, args: argparse.Namespace, o: Outcome, where: str) -> int:
+def report(tool: str, args: argparse.Namespace, o: Outcome, where: str,
+           hint: str = logger.NO_FRAME_HINT) -> int:
     """Prints how the run ended, writes the figure and the summary line of `dwt sim`; the
-    exit code: 0 finished, 1 refused / not finished, 130 interrupted."""
+    exit code: 0 finished, 1 refused / not finished, 130 interrupted. hint: what to check
+    when no frame came at all."""
     from .csvlog import read_run
     from .sim import summarize
 
@@ -221,8 +224,8 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str) -> int:
         print(f"dwt {tool}: error: {RESTARTED}", file=sys.stderr)
         return 1
     if res.reason == logger.REASON_DURATION and drv.phase == "boot":
-        print(f"dwt {tool}: error: no telemetry frame within {timeout_of(args):g} s (is it "
-              "the robot's port, the firmware flashed, the baud rate right?)", file=sys.stderr)
+        print(f"dwt {tool}: error: {logger.no_frame(o.timeout, res.counters, hint + where)}",
+              file=sys.stderr)
         return 1
     if res.reason != logger.REASON_FINISHED:
         print(f"dwt {tool}: error: the run did not finish (phase {drv.phase}{where}, commands "

@@ -105,6 +105,12 @@ def simulate(opts: SimOptions) -> SimResult:
         raise SimError("the integration step must be in (0, 1] ms")
     if opts.period_ms is None:
         per_control = 1
+        # Continuous: the law is evaluated at every integration step, so the step is the
+        # period that must stay well inside the closed loop's time constant 1/rho.
+        if rho * opts.dt_ms / 1000.0 >= 1.0:
+            raise SimError(f"rho x integration step = {rho * opts.dt_ms / 1000:g} >= 1: the "
+                           "continuous law is evaluated every --dt-ms (use a smaller rho "
+                           "or --dt-ms)")
     else:
         if not opts.period_ms > 0:
             raise SimError("the control period must be > 0")
@@ -120,6 +126,9 @@ def simulate(opts: SimOptions) -> SimResult:
     if not duration > 0:
         raise SimError("the duration must be > 0")
     dt = opts.dt_ms / 1000.0
+    if duration < dt:
+        raise SimError(f"the duration {duration:g} s is shorter than one integration step "
+                       f"({opts.dt_ms:g} ms)")
     steps = duration / dt - 1e-9
     if not steps <= INT32_MAX:   # also inf
         raise SimError(f"the duration {duration:g} s is {steps:.4g} integration steps of "

@@ -2,6 +2,7 @@
 something has happened, and never leave it running when a test fails."""
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
@@ -30,3 +31,19 @@ def reap(proc: "subprocess.Popen") -> None:
     if proc.poll() is None:
         proc.kill()
         proc.wait()
+
+
+def has_open(pid: int, path: str) -> bool:
+    """Whether process `pid` holds `path` open (Linux: /proc/PID/fd). A logging command's
+    CSV appears only with the first frame, so this is how a test knows it is listening."""
+    try:
+        fds = os.listdir(f"/proc/{pid}/fd")
+    except OSError:
+        return False
+    for fd in fds:
+        try:
+            if os.readlink(f"/proc/{pid}/fd/{fd}") == path:
+                return True
+        except OSError:
+            continue
+    return False

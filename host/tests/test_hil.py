@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from conftest import HOST, run_dwt
-from procwait import signal_when
+from procwait import has_open, signal_when
 import numpy as np
 
 from dwt import csvlog, hil, model
@@ -83,17 +83,18 @@ def test_hil_real_simulator_straight(tmp_path: Path) -> None:
 
 
 def test_sigterm_to_dwt_hil_stops_the_simulator(tmp_path: Path) -> None:
-    """`kill` of `dwt hil` must not leave the simulator running (nor lose the CSV)."""
+    """`kill` of `dwt hil` must not leave the simulator running."""
     import signal
     import subprocess
     import time
-    pidfile = tmp_path / "sim.pid"
+    pidfile, ptyfile = tmp_path / "sim.pid", tmp_path / "sim.pty"
     stub = tmp_path / "silent-sim"
     stub.write_text(
         f"#!{sys.executable}\n"
         "import os, sys, time\n"
         f"open({str(pidfile)!r}, 'w').write(str(os.getpid()))\n"
         "m, s = os.openpty()\n"
+        f"open({str(ptyfile)!r}, 'w').write(os.ttyname(s))\n"
         "print('pty:', os.ttyname(s), flush=True)\n"
         "while True:\n"
         "    time.sleep(0.1)\n")
@@ -107,8 +108,10 @@ def test_sigterm_to_dwt_hil_stops_the_simulator(tmp_path: Path) -> None:
                              "--timeout", "60"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
     try:
-        stderr = signal_when(proc, lambda: bool(out.exists() and pidfile.exists() and
-                                                pidfile.read_text()),
+        # Listening: dwt hil has the simulator's pty open (no frame comes, so no CSV).
+        stderr = signal_when(proc, lambda: bool(pidfile.exists() and pidfile.read_text() and
+                                                ptyfile.exists() and
+                                                has_open(proc.pid, ptyfile.read_text())),
                              "dwt hil did not start", sig=signal.SIGTERM)
     finally:
         left = pidfile.exists() and pidfile.read_text()
@@ -123,7 +126,9 @@ def test_sigterm_to_dwt_hil_stops_the_simulator(tmp_path: Path) -> None:
     # 130 like any interrupted command (SIGTERM is handled as Ctrl-C), not "did not finish"
     assert proc.returncode == 130 and "Traceback" not in stderr, stderr
     assert "interrupted" in stderr and "did not finish" not in stderr
-    assert csvlog.header_of(out)[0] == "t_s"
+    # The stub never sends a frame: nothing was logged, so no CSV was made (a SIGTERM
+    # with frames logged keeps them all: test_logger's Ctrl-C test).
+    assert not out.exists() and "not written" in stderr
 
 
 @pytest.mark.parametrize("figure", ["h.xyz", "a-directory", "no-such-dir/h.png"])

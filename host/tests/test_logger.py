@@ -15,6 +15,7 @@ from typing import Iterator, List
 import pytest
 
 from conftest import HOST
+from procwait import has_open
 from dwt import csvlog, link, logger
 from test_link import sample
 
@@ -36,7 +37,8 @@ class PtyLog:
     def __init__(self, out: Path, *extra: str) -> None:
         self.master, self.slave_fd = os.openpty()
         tty.setraw(self.slave_fd)  # no echo / CR translation before pyserial takes over
-        self.proc = start_log(os.ttyname(self.slave_fd), out, *extra)
+        self.slave = os.ttyname(self.slave_fd)
+        self.proc = start_log(self.slave, out, *extra)
 
     def vanish(self) -> None:
         """The port disappears: both ends of the pty closed."""
@@ -61,10 +63,11 @@ def pty_log(out: Path, *extra: str) -> Iterator[PtyLog]:
                 os.close(fd)
 
 
-def wait_for(path: Path, proc: subprocess.Popen, timeout: float = 20.0) -> None:
+def wait_for(log: PtyLog, timeout: float = 20.0) -> None:
+    """Until the logger has the port open (its CSV only appears with the first frame)."""
     end = time.monotonic() + timeout
-    while not path.exists():
-        assert proc.poll() is None, proc.communicate()
+    while not has_open(log.proc.pid, log.slave):
+        assert log.proc.poll() is None, log.proc.communicate()
         assert time.monotonic() < end, "logger did not start"
         time.sleep(0.02)
 
@@ -87,7 +90,7 @@ def test_lost_port_leaves_complete_csv(tmp_path: Path) -> None:
     out = tmp_path / "log.csv"
     with pty_log(out) as log:
         proc = log.proc
-        wait_for(out, proc)
+        wait_for(log)
         time.sleep(0.2)
         bad = bytearray(frame(3))
         bad[20] ^= 0x10
@@ -119,7 +122,7 @@ def test_duration_ends_with_exit_0(tmp_path: Path) -> None:
     out = tmp_path / "d.csv"
     with pty_log(out, "--duration", "1.5") as log:
         proc = log.proc
-        wait_for(out, proc)
+        wait_for(log)
         os.write(log.master, b"\x00" + b"".join(frame(s) for s in range(10)))
         stdout, stderr = proc.communicate(timeout=20)
     assert proc.returncode == 0, stderr
@@ -210,7 +213,7 @@ def test_ctrl_c_leaves_complete_csv_and_exit_0(tmp_path: Path, sig: str) -> None
     out = tmp_path / "c.csv"
     with pty_log(out) as log:
         proc = log.proc
-        wait_for(out, proc)
+        wait_for(log)
         os.write(log.master, b"\x00" + b"".join(frame(s) for s in range(5)))
         wait_drained(log.slave_fd)
         proc.send_signal(getattr(signal, sig))
@@ -312,10 +315,11 @@ def test_a_huge_baud_rate_is_a_port_error(tmp_path: Path) -> None:
     try:
         with pytest.raises(logger.PortError, match="baud rate 4000000000 out of range"):
             logger.open_port(os.ttyname(slave_fd), 4000000000)
+        # The CLI refuses it before opening anything: a usage error.
         r = run_dwt(["log", "--port", os.ttyname(slave_fd), "--out", str(tmp_path / "b.csv"),
                      "--baud", "4000000000"])
-        assert r.returncode == 1 and "Traceback" not in r.stderr
-        assert r.stderr.startswith("dwt: error: cannot open serial port")
+        assert r.returncode == 2 and "Traceback" not in r.stderr
+        assert "argument --baud: must be in [50, 4000000]" in r.stderr
     finally:
         os.close(slave_fd)
         os.close(master)
@@ -331,3 +335,36 @@ def test_robot_restarts_show_only_when_there_are_some() -> None:
         assert ("robot restarts 2" in buf.getvalue()) is shown
         assert ("2 robot restarts" in msg) is shown
         assert shown or "restart" not in buf.getvalue() + msg
+
+
+def test_a_silent_port_leaves_an_earlier_log_as_it_was(tmp_path: Path) -> None:
+    # No frame in the whole --duration: exit 1, and the file already at --out (an earlier
+    # run's log) is not replaced by an empty one.
+    out = tmp_path / "earlier.csv"
+    out.write_text("an earlier log\n")
+    with pty_log(out, "--duration", "1.0") as log:
+        wait_for(log)
+        os.write(log.master, b"\x00\x13\x37")  # bytes, but no frame
+        stdout, stderr = log.proc.communicate(timeout=20)
+    assert log.proc.returncode == 1, stderr
+    assert "no telemetry frame" in stderr and "not written" in stderr
+    assert out.read_text() == "an earlier log\n"
+
+
+def test_frames_of_another_schema_version_are_named(tmp_path: Path) -> None:
+    # Sound frames (COBS and CRC good) of schema version 2: the host says the firmware and
+    # the host do not match, not "is it the robot's port?".
+    out = tmp_path / "v.csv"
+    with pty_log(out, "--duration", "1.0") as log:
+        wait_for(log)
+        os.write(log.master, b"\x00" + b"".join(frame(s, version=2) for s in range(6)))
+        stdout, stderr = log.proc.communicate(timeout=20)
+    assert log.proc.returncode == 1, stderr
+    assert "frames of telemetry schema 2, this host reads schema 1" in stderr, stderr
+    assert not out.exists()
+
+
+def test_bytes_without_frames_are_named() -> None:
+    c = link.LinkCounters(bytes=500)
+    assert "500 bytes received but no frame" in logger.no_frame(2.0, c)
+    assert logger.no_frame(2.0, link.LinkCounters()).endswith("the baud rate right?)")

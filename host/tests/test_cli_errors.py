@@ -1,0 +1,198 @@
+"""Bad input to the `dwt` commands: a clear error and the right exit code, and nothing the
+user had is lost (an input or an earlier output replaced by a command that failed)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import List
+
+import pytest
+
+from conftest import HOST, run_dwt
+
+
+def sim_csv(path: Path, trajectory: str = "straight") -> Path:
+    r = run_dwt(["sim", "--trajectory", trajectory, "--out", str(path)])
+    assert r.returncode == 0, r.stderr
+    return path
+
+
+@pytest.mark.parametrize("args", [
+    ["fit", "{a}", "--json", "{a}"],
+    ["fit", "--json", "{a}", "{b}"],          # --json takes the first log's name
+    ["plot", "{a}", "--out", "{a}"],
+    ["sim", "--trajectory", "step", "--out", "{a}", "--plot", "{a}"],
+    ["drive", "--port", "/dev/null", "--script", "{a}", "--out", "{a}"],
+    ["hil", "--out", "{a}", "--joystick-script", "{a}", "--joystick-descriptor", "{b}"],
+])
+def test_an_output_that_is_an_input_is_refused(tmp_path: Path, args: List[str]) -> None:
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_text("precious\n")
+    b.write_text("also precious\n")
+    r = run_dwt([x.format(a=a, b=b) for x in args], cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert "would be overwritten" in r.stderr and "Traceback" not in r.stderr
+    assert a.read_text() == "precious\n" and b.read_text() == "also precious\n"
+
+
+def test_a_figure_that_fails_leaves_the_earlier_csv(tmp_path: Path) -> None:
+    # /proc takes no new files: the figure fails after the simulation, and the CSV of the
+    # earlier run at --out must still be there as it was.
+    out = sim_csv(tmp_path / "run.csv")
+    before = out.read_bytes()
+    r = run_dwt(["sim", "--trajectory", "circle", "--out", str(out), "--plot", "/proc/x.png"])
+    assert r.returncode == 1 and "/proc/x.png" in r.stderr and "Traceback" not in r.stderr
+    assert out.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["run.csv"]  # no temporary file left
+
+
+def test_plot_titles_and_file_names_with_dollars(tmp_path: Path) -> None:
+    # A '$' in a file name is shown as it is; a title that is broken mathtext is an error
+    # that says so (matplotlib raised a parser traceback for both).
+    src = sim_csv(tmp_path / "r_$^$.csv")
+    r = run_dwt(["plot", str(src), "--out", str(tmp_path / "a.png")])
+    assert r.returncode == 0, r.stderr
+    r = run_dwt(["plot", str(src), "--out", str(tmp_path / "b.png"), "--title", r"$\foo$"])
+    assert r.returncode == 1 and "cannot draw the figure" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "b.png").exists()
+
+
+def test_an_unknown_option_shows_the_subcommands_usage() -> None:
+    r = run_dwt(["fit", "x.csv", "--bogus"])
+    assert r.returncode == 2
+    assert r.stderr.startswith("usage: dwt fit") and "unrecognized arguments: --bogus" in r.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["fit", "x.csv", "--battery", "1e300"], "--battery: must be in [1, 60]"),
+    (["fit", "x.csv", "--current-offset", "1"], "--current-offset: must be in [-0.1, 0.1]"),
+    (["log", "--port", "p", "--out", "o.csv", "--baud", "9.6"], "--baud: not an integer"),
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-nak-rate", "5"],
+     "--joystick-nak-rate: must be in [0, 1)"),
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-plug=-5"],
+     "--joystick-plug: must be in [0, inf]"),
+])
+def test_values_out_of_range_are_usage_errors(tmp_path: Path, args: List[str],
+                                              message: str) -> None:
+    r = run_dwt(args, cwd=tmp_path)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+
+
+def test_a_broken_pipe_is_not_an_error_message() -> None:
+    # `dwt info | head -0`: the reader is gone before dwt writes; no "Broken pipe" error
+    # (nor Python's "Exception ignored" at exit) on stderr.
+    import os
+    env = dict(os.environ, PYTHONPATH=str(HOST))
+    p = subprocess.Popen([sys.executable, "-m", "dwt", "info"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, env=env)
+    assert p.stdout is not None
+    p.stdout.close()
+    _, err = p.communicate(timeout=60)
+    text = err.decode()
+    assert "Broken pipe" not in text and "Traceback" not in text, text
+    assert "Exception ignored" not in text, text
+
+
+def silent_sim(tmp_path: Path, stderr_line: str = "", exit_code: int = -1) -> Path:
+    """A stand-in simulator that prints its pty line and then sends nothing (or, with
+    exit_code >= 0, prints stderr_line and exits at once)."""
+    exe = tmp_path / "silent-sim"
+    body = ("import os, sys, time\n"
+            "m, s = os.openpty()\n"
+            "print('pty:', os.ttyname(s), flush=True)\n")
+    if exit_code >= 0:
+        body += (f"print({stderr_line!r}, file=sys.stderr, flush=True)\n"
+                 "os.close(s); os.close(m)\n"
+                 f"sys.exit({exit_code})\n")
+    else:
+        body += "while True:\n    time.sleep(0.1)\n"
+    exe.write_text(f"#!{sys.executable}\n" + body)
+    exe.chmod(0o755)
+    return exe
+
+
+def joystick_files(tmp_path: Path) -> List[str]:
+    desc, script = tmp_path / "d.hex", tmp_path / "s.txt"
+    desc.write_text("00\n")
+    script.write_text("0.0 0 0 0 0 c 1\n")
+    return ["--joystick-descriptor", str(desc), "--joystick-script", str(script)]
+
+
+def test_hil_joystick_run_without_telemetry_is_a_clear_error(tmp_path: Path) -> None:
+    # No frame before the time-out on a joystick run (no --trajectory): this crashed in
+    # the report, which asked the trajectory for the time-out.
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    r = run_dwt(["hil", "--out", str(tmp_path / "j.csv"), *joystick_files(tmp_path),
+                 "--simulator", str(silent_sim(tmp_path)), "--elf", str(elf),
+                 "--timeout", "1"], cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "no telemetry frame within 1 s" in r.stderr and "in the simulator" in r.stderr
+
+
+def test_hil_says_why_the_simulator_died(tmp_path: Path) -> None:
+    # It printed its pty and exited at once: the port then fails to open, but what the
+    # user needs is the simulator's own reason.
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    sim = silent_sim(tmp_path, "dwt-robot-sim: not an AVR ELF file", exit_code=2)
+    r = run_dwt(["hil", "--trajectory", "step", "--out", str(tmp_path / "x.csv"),
+                 "--simulator", str(sim), "--elf", str(elf)], cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "the simulator exited (code 2): dwt-robot-sim: not an AVR ELF file" in r.stderr
+
+
+@pytest.mark.parametrize("which", ["--elf", "--simulator"])
+def test_hil_explicit_paths_must_exist(tmp_path: Path, which: str) -> None:
+    # Given explicitly and missing: a usage error, and no `make` is started for it.
+    other = tmp_path / "other"
+    other.write_bytes(b"x")
+    paths = {"--elf": str(other), "--simulator": str(other)}
+    paths[which] = str(tmp_path / "missing")
+    r = run_dwt(["hil", "--trajectory", "step", "--out", str(tmp_path / "x.csv"),
+                 "--elf", paths["--elf"], "--simulator", paths["--simulator"]], cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert f"{which}: no such file" in r.stderr and "make" not in r.stderr
+
+
+def test_scripts_that_are_not_text_are_usage_errors(tmp_path: Path) -> None:
+    garbage = tmp_path / "garbage.txt"
+    garbage.write_bytes(bytes(range(128, 256)))
+    r = run_dwt(["drive", "--port", "/dev/null", "--out", str(tmp_path / "d.csv"),
+                 "--script", str(garbage)])
+    assert r.returncode == 2 and "not a text file" in r.stderr, r.stderr
+    desc = tmp_path / "d.hex"
+    desc.write_text("00\n")
+    r = run_dwt(["hil", "--out", str(tmp_path / "j.csv"), "--joystick-descriptor", str(desc),
+                 "--joystick-script", str(garbage)])
+    assert r.returncode == 2 and "not a text file" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_plot_of_a_header_only_csv_is_an_error(tmp_path: Path) -> None:
+    src = sim_csv(tmp_path / "r.csv")
+    header = tmp_path / "h.csv"
+    header.write_text(src.read_text().splitlines()[0] + "\n")
+    r = run_dwt(["plot", str(header), "--out", str(tmp_path / "h.png")])
+    assert r.returncode == 1 and "no rows to plot" in r.stderr, r.stderr
+    assert not (tmp_path / "h.png").exists()
+
+
+def test_sim_refuses_what_it_would_silently_round_away(tmp_path: Path) -> None:
+    out = tmp_path / "x.csv"
+    r = run_dwt(["sim", "--trajectory", "straight", "--out", str(out), "--duration=1e-300"])
+    assert r.returncode == 2 and "shorter than one integration step" in r.stderr, r.stderr
+    r = run_dwt(["sim", "--trajectory", "straight", "--out", str(out), "--continuous",
+                 "--rho", "2000"])
+    assert r.returncode == 2 and "rho x integration step" in r.stderr, r.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("port, why", [("file", "not a serial device"),
+                                        ("dir", "a directory, not a serial device")])
+def test_a_port_that_is_not_a_tty_is_named(tmp_path: Path, port: str, why: str) -> None:
+    path = tmp_path / port
+    path.write_text("x") if port == "file" else path.mkdir()
+    r = run_dwt(["log", "--port", str(path), "--out", str(tmp_path / "o.csv")])
+    assert r.returncode == 1 and why in r.stderr, r.stderr
