@@ -25,7 +25,12 @@ struct Board {
   uint64_t cycle() const { return base + avr->cycle; }
   double freq() const { return double(avr->frequency); }
   double seconds() const { return double(cycle()) / freq(); }
-  uint64_t cycles_of(double s) const { return uint64_t(s * freq() + 0.5); }
+  // Clamped to [0, 2^62] (NaN: 0): out of range, the cast would be undefined. The CLI
+  // refuses such times; 2^62 leaves room for sums with the clock.
+  uint64_t cycles_of(double s) const {
+    const double c = s * freq() + 0.5;
+    return c >= 0 ? (c < 0x1p62 ? uint64_t(c) : uint64_t(1) << 62) : 0;
+  }
 
   uint8_t data(uint16_t addr) const { return avr->data[addr]; }
   // Output level the firmware drives on a pin (PORT bit with DDR set), else -1 (input).

@@ -15,4 +15,9 @@ struct ElfInfo {
 
 bool read_elf_info(const std::string& path, ElfInfo& out);
 
+// Whether the file is an ELF simavr can load: a regular file, 32-bit little-endian,
+// e_machine EM_AVR, every header, section and segment inside the file. libsimavr's
+// loader trusts all of that (an x86-64 ELF crashes it). Else false with *why.
+bool check_avr_elf(const std::string& path, std::string* why);
+
 }  // namespace sim

@@ -1,5 +1,7 @@
 #include "hid_device.h"
 
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -22,23 +24,34 @@ std::vector<uint8_t> string_desc(const char* s) {
   return d;
 }
 
-// `# usb: maxpkt0=64 ep_mps=8 interval=4 ...` inside a descriptor file.
+// `# usb: maxpkt0=64 ep_mps=8 interval=4 ...` inside a descriptor file. Each value must
+// fit its descriptor field: a wider one would be cut (maxpkt0=264 would become 8).
 bool apply_config(const std::string& text, UsbDeviceConfig* c, std::string* bad) {
   std::istringstream in(text);
   std::string kv;
   while (in >> kv) {
     size_t eq = kv.find('=');
-    if (eq == std::string::npos) return *bad = kv, false;
+    if (eq == std::string::npos) return *bad = "unknown usb setting " + kv, false;
     std::string k = kv.substr(0, eq);
-    unsigned long v = std::strtoul(kv.c_str() + eq + 1, nullptr, 0);
+    // The largest value each setting's field holds; 0: no such setting.
+    const unsigned long max = k == "vid" || k == "pid" ? 0xFFFF
+                              : k == "maxpkt0" || k == "ep" || k == "ep_mps" || k == "interval"
+                                  ? 0xFF
+                              : k == "extra_iface" ? 1
+                                                   : 0;
+    if (!max) return *bad = "unknown usb setting " + kv, false;
+    const char* s = kv.c_str() + eq + 1;
+    char* end = nullptr;
+    unsigned long v = std::strtoul(s, &end, 0);  // strtoul takes "-1" as ULONG_MAX
+    if (end == s || *end || *s == '-' || v > max)
+      return *bad = "usb setting " + kv + ": not a number in 0.." + std::to_string(max), false;
     if (k == "vid") c->vid = uint16_t(v);
     else if (k == "pid") c->pid = uint16_t(v);
     else if (k == "maxpkt0") c->maxpkt0 = uint8_t(v);
     else if (k == "ep") c->ep = uint8_t(v);
     else if (k == "ep_mps") c->ep_mps = uint8_t(v);
     else if (k == "interval") c->interval = uint8_t(v);
-    else if (k == "extra_iface") c->extra_iface = v != 0;
-    else return *bad = kv, false;
+    else c->extra_iface = v != 0;
   }
   return true;
 }
@@ -47,6 +60,9 @@ bool apply_config(const std::string& text, UsbDeviceConfig* c, std::string* bad)
 
 bool HidDevice::load(const std::string& descriptor_file, const std::string& script_file,
                      std::string* err) {
+  struct stat st;
+  if (::stat(descriptor_file.c_str(), &st) == 0 && !S_ISREG(st.st_mode))
+    return *err = "joystick descriptor " + descriptor_file + ": not a regular file", false;
   std::ifstream f(descriptor_file);
   if (!f) return *err = "cannot read joystick descriptor " + descriptor_file, false;
   report_desc_.clear();  // a second load() replaces the device, it does not append
@@ -59,7 +75,7 @@ bool HidDevice::load(const std::string& descriptor_file, const std::string& scri
       size_t u = c.find("usb:");
       std::string bad;
       if (u != std::string::npos && !apply_config(c.substr(u + 4), &cfg_, &bad))
-        return *err = descriptor_file + ": unknown usb setting " + bad, false;
+        return *err = descriptor_file + ": " + bad, false;
       line.resize(h);
     }
     std::istringstream in(line);

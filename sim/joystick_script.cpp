@@ -1,5 +1,7 @@
 #include "joystick_script.h"
 
+#include <sys/stat.h>
+
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -35,26 +37,44 @@ void put_bits(std::vector<uint8_t>& r, size_t base, unsigned off, unsigned size,
 
 void put_axis(std::vector<uint8_t>& r, size_t base, const dwt::hid::Field& f, double v) {
   if (!f.present()) return;
+  if (std::isnan(v)) v = 0;  // load() refuses NaN; never cast one to an integer
   if (v < -1) v = -1;
   if (v > 1) v = 1;
   double lo = f.logical_min(), hi = f.logical_max();
   // Round half up: 0.0 on 0..1023 gives 512, on 0..255 gives 128 (the Freedom's centres).
-  int32_t x = int32_t(std::floor(lo + (v + 1) / 2 * (hi - lo) + 0.5));
+  int64_t x = int64_t(std::floor(lo + (v + 1) / 2 * (hi - lo) + 0.5));
   put_bits(r, base, f.offset(), f.size(), uint32_t(x));
 }
 
 void put_hat(std::vector<uint8_t>& r, size_t base, const dwt::hid::Field& f, int hat) {
   if (!f.present()) return;
-  int32_t lo = f.logical_min(), hi = f.logical_max();
-  int32_t v;
+  // 64 bits: hi + 1 or hi - lo + 1 of a range such as INT32_MIN..0x10000 (the parser
+  // takes it) and a 32-bit field's 1 << size overflow 32.
+  const int64_t lo = f.logical_min(), hi = f.logical_max();
+  int64_t v;
   if (hat < 0) {
-    // Centred is a value outside the logical range: above it if it fits, else below.
-    v = (uint32_t(hi + 1) < (1u << f.size())) ? hi + 1 : lo - 1;
+    // Centred is a value outside the logical range: above it if the field holds it, else
+    // below. One step of the decoder's shift (Field::shift): hi + 1 would read as hi.
+    // What the field holds: two's complement when the range is signed, and never past
+    // INT32_MAX (the decoder reads 32 bits as int32).
+    const unsigned n = f.size();
+    const int64_t step = int64_t(1) << f.shift();
+    const int64_t top = f.is_signed() || n == 32 ? (int64_t(1) << (n - 1)) - 1
+                                                 : (int64_t(1) << n) - 1;
+    const int64_t bottom = f.is_signed() ? -(int64_t(1) << (n - 1)) : 0;
+    v = hi + step <= top ? hi + step : lo - step >= bottom ? lo - step : lo - 1;
   } else {
-    int32_t steps = hi - lo + 1;  // 8 positions, or 4 for a 4-way hat
+    const int64_t steps = hi - lo + 1;  // 8 positions, or 4 for a 4-way hat
     v = lo + (steps >= 8 ? hat : hat * steps / 8);
   }
-  put_bits(r, base, f.offset(), f.size(), uint32_t(v));
+  put_bits(r, base, f.offset(), f.size(), uint32_t(uint64_t(v)));
+}
+
+// A whole token as a finite number (strtod alone takes "abc" as 0 and "nan", "inf").
+bool finite_number(const std::string& w, double* out) {
+  char* end = nullptr;
+  *out = std::strtod(w.c_str(), &end);
+  return end != w.c_str() && !*end && std::isfinite(*out);
 }
 
 }  // namespace
@@ -62,6 +82,11 @@ void put_hat(std::vector<uint8_t>& r, size_t base, const dwt::hid::Field& f, int
 bool JoystickScript::load(const std::string& file, std::string* err) {
   lines_.clear();
   if (file.empty()) return true;
+  struct stat st;
+  if (::stat(file.c_str(), &st) == 0 && !S_ISREG(st.st_mode)) {
+    *err = "joystick script " + file + ": not a regular file";  // a directory reads as empty
+    return false;
+  }
   std::ifstream f(file);
   if (!f) {
     *err = "cannot read joystick script " + file;
@@ -92,14 +117,15 @@ bool JoystickScript::load(const std::string& file, std::string* err) {
         j.raw = true;
         if (!parse_hex_bytes(in, &j.bytes) || j.bytes.empty() || j.bytes.size() > 64) goto bad;
       } else {
-        j.x = std::strtod(w.c_str(), nullptr);
+        if (!finite_number(w, &j.x)) {
+          *err = file + ":" + std::to_string(no) + ": x is not a finite number: " + w;
+          return false;
+        }
         std::string hat, buttons;
         if (!(in >> j.y >> j.rz >> j.throttle >> hat >> buttons)) goto bad;
         if (hat == "c" || hat == "-1") j.hat = -1;
-        else {
-          j.hat = std::atoi(hat.c_str());
-          if (j.hat < 0 || j.hat > 7) goto bad;
-        }
+        else if (hat.size() == 1 && hat[0] >= '0' && hat[0] <= '7') j.hat = hat[0] - '0';
+        else goto bad;
         char* end = nullptr;
         j.buttons = uint32_t(std::strtoul(buttons.c_str(), &end, 16));
         if (*end) goto bad;
@@ -129,6 +155,7 @@ std::vector<uint8_t> encode_report(const JoystickInput& in, const dwt::hid::Layo
   if (in.raw) return in.bytes;
   std::vector<uint8_t> r(l.report_bytes, 0);
   size_t base = 0;
+  if (r.empty()) return r;  // a refused descriptor (report_id may be set): no layout
   if (l.report_id) {
     r[0] = l.report_id;
     base = 1;

@@ -5,6 +5,7 @@
 // Prints `pty: /dev/pts/N` once the serial port is up, runs until --duration simulated
 // seconds (as fast as it can, or paced with --realtime), then prints the JSON summary as
 // the last line of stdout. simavr's own chatter goes to stderr, so stdout stays parseable.
+#include <errno.h>
 #include <signal.h>
 #include <time.h>
 #include <unistd.h>
@@ -15,7 +16,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <memory>
+#include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 extern "C" {
@@ -79,9 +82,37 @@ void usage() {
       "  [--joystick-chipres-clears-pinctl] [--profile FILE]\n");
 }
 
+// Simulated times: finite and at most ~32 years (1.6e16 cycles, far from uint64's end).
+constexpr double kMaxSeconds = 1e9;
+
+[[noreturn]] void bad_value(const std::string& opt, const std::string& why, const char* v) {
+  std::fprintf(stderr, "dwt-robot-sim: %s: %s: %s\n", opt.c_str(), why.c_str(), v);
+  std::exit(2);
+}
+
+enum Kind { kReal, kAboveLo, kInteger };  // [lo, hi]; (lo, hi]; an integer in [lo, hi]
+
+// The whole of `s` as a finite number in range (atof took "abc" as 0), else exit 2.
+double number(const std::string& opt, const char* s, double lo, double hi, Kind kind) {
+  char* end = nullptr;
+  const double v = std::strtod(s, &end);
+  if (end == s || *end) bad_value(opt, "not a number", s);
+  if (!std::isfinite(v)) bad_value(opt, "not finite", s);
+  if (kind == kInteger && v != std::floor(v)) bad_value(opt, "not an integer", s);
+  if (!(kind == kAboveLo ? v > lo : v >= lo) || !(v <= hi)) {
+    char range[96];
+    std::snprintf(range, sizeof range, "must be in %c%.10g, %.10g]",
+                  kind == kAboveLo ? '(' : '[', lo, hi);
+    bad_value(opt, range, s);
+  }
+  return v;
+}
+
 bool parse(int argc, char** argv, Options& o) {
+  std::set<std::string> seen;  // options given, for the ones that need another
   for (int i = 1; i < argc; i++) {
     const std::string a = argv[i];
+    seen.insert(a);
     auto val = [&](void) -> const char* {
       if (i + 1 >= argc) {
         std::fprintf(stderr, "dwt-robot-sim: %s needs a value\n", a.c_str());
@@ -89,55 +120,67 @@ bool parse(int argc, char** argv, Options& o) {
       }
       return argv[++i];
     };
-    auto num = [&](void) { return std::atof(val()); };
+    auto num = [&](double lo, double hi, Kind kind = kReal) {
+      return number(a, val(), lo, hi, kind);
+    };
+    auto seconds = [&] { return num(0, kMaxSeconds); };
+    auto wheel = [&] { return int(num(1, 2, kInteger)); };  // motor/encoder 1 or 2
     if (a == "--elf") o.elf = val();
     else if (a == "--pty-link") o.pty_link = val();
-    else if (a == "--duration") o.duration = num();
+    else if (a == "--duration") o.duration = num(0, kMaxSeconds, kAboveLo);
     else if (a == "--realtime") o.realtime = true;
     else if (a == "--summary") o.summary = val();
-    else if (a == "--ls7184-mode") o.ls7184_mode = int(num());
-    else if (a == "--plant-hz") o.plant_hz = num();
+    else if (a == "--ls7184-mode") {
+      const char* v = val();
+      o.ls7184_mode = int(number(a, v, 1, 4, kInteger));
+      if (o.ls7184_mode == 3) bad_value(a, "must be 1, 2 or 4", v);
+    }
+    else if (a == "--plant-hz") o.plant_hz = num(10000, 1e6);
     else if (a == "--trace-csv") o.trace_csv = val();
     else if (a == "--profile") o.profile = val();
-    else if (a == "--trace-hz") o.trace_hz = num();
-    else if (a == "--stall-wheel") o.faults.stall_wheel = int(num());
-    else if (a == "--stall-at") o.faults.stall_at = num();
-    else if (a == "--encoder-glitch-at") o.faults.glitch_at = num();
-    else if (a == "--encoder-glitch-count") o.faults.glitch_count = int(num());
-    else if (a == "--encoder-glitch-spacing-us") o.faults.glitch_spacing_us = num();
-    else if (a == "--serial-garbage-at") o.faults.garbage_at = num();
-    else if (a == "--serial-garbage-bytes") o.faults.garbage_bytes = int(num());
-    else if (a == "--serial-truncated-at") o.faults.truncated_at = num();
-    else if (a == "--hang-at") o.faults.hang_at = num();
-    else if (a == "--miswire-encoder") o.miswire_encoder = int(num());
-    else if (a == "--cut-sense") o.cut_sense = int(num());
+    else if (a == "--trace-hz") o.trace_hz = num(0.01, 1e6);
+    else if (a == "--stall-wheel") o.faults.stall_wheel = wheel();
+    else if (a == "--stall-at") o.faults.stall_at = seconds();
+    else if (a == "--encoder-glitch-at") o.faults.glitch_at = seconds();
+    else if (a == "--encoder-glitch-count") o.faults.glitch_count = int(num(0, 1e6, kInteger));
+    // The LS7184's shortest pulse + gap (faults.cpp would raise a shorter one silently).
+    else if (a == "--encoder-glitch-spacing-us") o.faults.glitch_spacing_us = num(1.5, 1e6);
+    else if (a == "--serial-garbage-at") o.faults.garbage_at = seconds();
+    else if (a == "--serial-garbage-bytes") o.faults.garbage_bytes = int(num(0, 1e7, kInteger));
+    else if (a == "--serial-truncated-at") o.faults.truncated_at = seconds();
+    else if (a == "--hang-at") o.faults.hang_at = seconds();
+    else if (a == "--miswire-encoder") o.miswire_encoder = wheel();
+    else if (a == "--cut-sense") o.cut_sense = wheel();
     else if (a == "--sense-model") {
-      const std::string m = val();
-      if (m != "instant" && m != "filtered") {
-        std::fprintf(stderr, "dwt-robot-sim: --sense-model is instant or filtered\n");
-        return false;
-      }
-      o.sense_filtered = m == "filtered";
+      const char* m = val();
+      if (std::strcmp(m, "instant") && std::strcmp(m, "filtered"))
+        bad_value(a, "must be instant or filtered", m);
+      o.sense_filtered = !std::strcmp(m, "filtered");
     }
-    else if (a == "--seed") o.faults.seed = uint32_t(num());
-    else if (a == "--tick-test") o.tick_test_hz = num();
-    else if (a == "--tick-test-phase-us") o.tick_test_phase_us = num();
-    else if (a == "--tick-test-commands-hz") o.tick_test_commands_hz = num();
-    else if (a == "--log") o.log_level = int(num());
-    else if (a == "--battery") o.battery = num();
-    else if (a == "--motor-resistance") o.resistance = num();
-    else if (a == "--motor-k-tau") o.k_tau = num();  // K_emf follows: equal in SI units
-    else if (a == "--motor-viscous") o.viscous = num();
-    else if (a == "--motor-coulomb") o.coulomb = num();
-    else if (a == "--rotor-inertia") o.rotor_inertia = num();
+    else if (a == "--seed") o.faults.seed = uint32_t(num(0, 4294967295.0, kInteger));
+    else if (a == "--tick-test") o.tick_test_hz = num(0, 1e6, kAboveLo);
+    else if (a == "--tick-test-phase-us") o.tick_test_phase_us = num(0, 1e9);
+    else if (a == "--tick-test-commands-hz") o.tick_test_commands_hz = num(0.1, 1000);
+    else if (a == "--log") o.log_level = int(num(LOG_NONE, LOG_DEBUG, kInteger));
+    // Motor and supply: what dwt::validate asks (> 0 or >= 0), bounded for the plant.
+    else if (a == "--battery") o.battery = num(0, 100, kAboveLo);
+    else if (a == "--motor-resistance") o.resistance = num(0, 1e6, kAboveLo);
+    else if (a == "--motor-k-tau") o.k_tau = num(0, 100, kAboveLo);  // K_emf = K_tau (SI)
+    else if (a == "--motor-viscous") o.viscous = num(0, 100);
+    else if (a == "--motor-coulomb") o.coulomb = num(0, 100);
+    else if (a == "--rotor-inertia") o.rotor_inertia = num(0, 100);
     else if (a == "--no-usb-chip") o.joy.chip_present = false;
     else if (a == "--joystick-descriptor") o.joy.descriptor_file = val();
     else if (a == "--joystick-script") o.joy.script_file = val();
     else if (a == "--joystick-low-speed") o.joy.low_speed = true;
-    else if (a == "--joystick-plug") o.joy.plug_s = num();
-    else if (a == "--joystick-unplug") o.joy.unplug_s = num();
-    else if (a == "--joystick-replug") o.joy.replug_s = num();
-    else if (a == "--joystick-nak-rate") o.joy.nak_rate = num();
+    else if (a == "--joystick-plug") o.joy.plug_s = seconds();
+    else if (a == "--joystick-unplug") o.joy.unplug_s = seconds();
+    else if (a == "--joystick-replug") o.joy.replug_s = seconds();
+    else if (a == "--joystick-nak-rate") {
+      const char* v = val();
+      o.joy.nak_rate = number(a, v, 0, 1, kReal);
+      if (o.joy.nak_rate == 1) bad_value(a, "must be in [0, 1)", v);  // 1: never a report
+    }
     else if (a == "--joystick-stall-set-idle") o.joy.stall_set_idle = true;
     else if (a == "--joystick-chipres-clears-pinctl") o.joy.chipres_clears_pinctl = true;
     else if (a == "-h" || a == "--help") {
@@ -150,20 +193,53 @@ bool parse(int argc, char** argv, Options& o) {
     }
   }
   if (o.elf.empty()) {
+    std::fprintf(stderr, "dwt-robot-sim: --elf is required\n");
     usage();
     return false;
   }
-  if (o.ls7184_mode != 1 && o.ls7184_mode != 2 && o.ls7184_mode != 4) {
-    std::fprintf(stderr, "dwt-robot-sim: --ls7184-mode must be 1, 2 or 4\n");
+  // Options that mean nothing without another: refused, not ignored.
+  const char* const needs[][2] = {
+      {"--encoder-glitch-count", "--encoder-glitch-at"},
+      {"--encoder-glitch-at", "--encoder-glitch-count"},
+      {"--encoder-glitch-spacing-us", "--encoder-glitch-at"},
+      {"--serial-garbage-bytes", "--serial-garbage-at"},
+      {"--serial-garbage-at", "--serial-garbage-bytes"},
+      {"--stall-at", "--stall-wheel"},
+      {"--tick-test-phase-us", "--tick-test"},
+      {"--tick-test-commands-hz", "--tick-test"},
+      {"--trace-hz", "--trace-csv"},
+      {"--joystick-script", "--joystick-descriptor"},
+      {"--joystick-replug", "--joystick-unplug"},
+  };
+  for (const auto& n : needs) {
+    if (seen.count(n[0]) && !seen.count(n[1])) {
+      std::fprintf(stderr, "dwt-robot-sim: %s: needs %s\n", n[0], n[1]);
+      return false;
+    }
+  }
+  if (seen.count("--joystick-descriptor") && !o.joy.chip_present) {
+    std::fprintf(stderr, "dwt-robot-sim: --joystick-descriptor: no device without the chip "
+                         "(--no-usb-chip)\n");
     return false;
   }
-  if (!(o.plant_hz >= 10000)) {
-    std::fprintf(stderr, "dwt-robot-sim: --plant-hz must be at least 10000\n");
+  if (seen.count("--joystick-unplug") && !(o.joy.unplug_s > o.joy.plug_s)) {
+    std::fprintf(stderr, "dwt-robot-sim: --joystick-unplug: not after --joystick-plug (%g s): "
+                         "%g\n", o.joy.plug_s, o.joy.unplug_s);
     return false;
   }
-  if (o.faults.stall_wheel != 0 && o.faults.stall_wheel != 1 && o.faults.stall_wheel != 2) {
-    std::fprintf(stderr, "dwt-robot-sim: --stall-wheel must be 1 or 2\n");
+  if (seen.count("--joystick-replug") && !(o.joy.replug_s > o.joy.unplug_s)) {
+    std::fprintf(stderr, "dwt-robot-sim: --joystick-replug: not after --joystick-unplug "
+                         "(%g s): %g\n", o.joy.unplug_s, o.joy.replug_s);
     return false;
+  }
+  if (o.tick_test_hz > 0) {
+    const double need = sim::TickTest::min_duration(o.tick_test_phase_us * 1e-6);
+    if (o.duration < need) {
+      std::fprintf(stderr, "dwt-robot-sim: --tick-test: its window (settle, phase, counting, "
+                           "pause, 0.25 s tail) needs --duration >= %g s, not %g: %g\n",
+                   need, o.duration, o.tick_test_hz);
+      return false;
+    }
   }
   return true;
 }
@@ -206,6 +282,30 @@ int main(int argc, char** argv) {
   Options o;
   if (!parse(argc, argv, o)) return 2;
   g_log_level = o.log_level;
+  // Refused before the run, not found wrong after it: an ELF libsimavr cannot load (it
+  // crashes on some), outputs that cannot be written, a --pty-link that is not ours.
+  std::string why;
+  if (!sim::check_avr_elf(o.elf, &why)) {
+    std::fprintf(stderr, "dwt-robot-sim: --elf: %s: %s\n", why.c_str(), o.elf.c_str());
+    return 2;
+  }
+  const std::pair<const char*, const std::string*> outputs[] = {
+      {"--summary", &o.summary}, {"--trace-csv", &o.trace_csv}, {"--profile", &o.profile}};
+  for (const auto& w : outputs) {
+    if (w.second->empty()) continue;
+    FILE* f = std::fopen(w.second->c_str(), "w");  // the run writes it again from the start
+    if (!f) {
+      std::fprintf(stderr, "dwt-robot-sim: %s: cannot write %s: %s\n", w.first,
+                   w.second->c_str(), std::strerror(errno));
+      return 2;
+    }
+    std::fclose(f);
+  }
+  if (!o.pty_link.empty() && !sim::link_path_ok(o.pty_link, &why)) {
+    std::fprintf(stderr, "dwt-robot-sim: --pty-link: %s: %s\n", why.c_str(),
+                 o.pty_link.c_str());
+    return 2;
+  }
 
   // stdout belongs to us (pty line, summary); libsimavr prints to fd 1 here and there.
   const int out_fd = dup(1);
@@ -246,9 +346,11 @@ int main(int argc, char** argv) {
   if (!std::isnan(o.viscous)) params.motor.viscous = o.viscous;
   if (!std::isnan(o.coulomb)) params.motor.coulomb = o.coulomb;
   if (!std::isnan(o.rotor_inertia)) params.motor.rotor_inertia = o.rotor_inertia;
-  if (dwt::validate(params) != dwt::Status::Ok) {
-    std::fprintf(stderr, "dwt-robot-sim: parameters refused by dwt::validate\n");
-    return 1;
+  const dwt::Status valid = dwt::validate(params);
+  if (valid != dwt::Status::Ok) {  // the ranges in parse() should prevent it
+    std::fprintf(stderr, "dwt-robot-sim: --battery/--motor-*/--rotor-inertia: refused by "
+                         "dwt::validate (status %d)\n", int(valid));
+    return 2;
   }
 
   sim::Probes probes(b);
@@ -298,7 +400,7 @@ int main(int argc, char** argv) {
   faults.start();
   if (o.faults.stall_wheel) faults.note("stalled_wheel", o.faults.stall_at, o.faults.stall_wheel);
 
-  if (!sim::attach_usb(b, o.joy)) return 1;
+  if (!sim::attach_usb(b, o.joy)) return 2;  // a descriptor or script refused (it said why)
 
   Pacer pacer{&b, wall_now(), 0.0, b.cycles_of(0.005)};
   if (o.realtime) {
@@ -339,6 +441,8 @@ int main(int argc, char** argv) {
         if (hist[i]) std::fprintf(f, "%zx %llu %llu\n", i * 2, (unsigned long long)hist[i],
                           (unsigned long long)hits[i]);
       std::fclose(f);
+    } else {
+      std::fprintf(stderr, "dwt-robot-sim: cannot write %s\n", o.profile.c_str());
     }
   }
 

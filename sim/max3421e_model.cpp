@@ -525,7 +525,7 @@ bool attach_usb(Board& b, const JoystickOptions& opt) {
   if (!device) g->opt.plug_s = g->opt.unplug_s = g->opt.replug_s = -1;
   const double at_s[3] = {g->opt.plug_s, g->opt.unplug_s, g->opt.replug_s};
   for (int k = 0; k < 3; ++k)
-    if (at_s[k] >= 0) arm(gp->slots[kPlug + k], b.cycle() + uint64_t(at_s[k] * f) + 1);
+    if (at_s[k] >= 0) arm(gp->slots[kPlug + k], b.cycle() + b.cycles_of(at_s[k]) + 1);
   // simavr's avr_reset() drops every cycle timer; the chip and the device live on.
   b.rearm.push_back([gp] {
     for (Slot& s : gp->slots)

@@ -3,6 +3,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <pty.h>
+#include <sys/stat.h>
 #include <termios.h>
 #include <unistd.h>
 
@@ -19,6 +20,16 @@ namespace sim {
 // FIFO, and cheap (one non-blocking read per poll).
 static constexpr double kPollSeconds = 100e-6;
 static constexpr size_t kMaxPending = 1 << 16;  // to-host backlog kept while the pty is full
+
+bool link_path_ok(const std::string& link, std::string* why) {
+  struct stat st;
+  if (::lstat(link.c_str(), &st) != 0) {
+    if (errno == ENOENT) return true;
+    return *why = std::strerror(errno), false;
+  }
+  if (!S_ISLNK(st.st_mode)) return *why = "exists and is not a symlink", false;
+  return true;
+}
 
 SerialLink::~SerialLink() {
   if (!link_.empty()) ::unlink(link_.c_str());
@@ -47,6 +58,11 @@ bool SerialLink::open(const std::string& link) {
   slave_keep_ = s;
   name_ = name;
   if (!link.empty()) {
+    std::string why;
+    if (!link_path_ok(link, &why)) {  // main checked it too; unlink only a symlink
+      std::fprintf(stderr, "dwt-robot-sim: --pty-link: %s: %s\n", why.c_str(), link.c_str());
+      return false;
+    }
     ::unlink(link.c_str());
     if (::symlink(name, link.c_str()) != 0) {
       std::fprintf(stderr, "dwt-robot-sim: cannot create %s: %s\n", link.c_str(),

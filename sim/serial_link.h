@@ -18,11 +18,16 @@
 
 namespace sim {
 
+// Whether `link` may become the pty's symlink: nothing there yet, or a symlink (a
+// previous run's), which is replaced; never a file or directory. Else false with *why.
+bool link_path_ok(const std::string& link, std::string* why);
+
 class SerialLink {
  public:
   explicit SerialLink(Board& b) : b_(b) {}
   ~SerialLink();
-  // Opens the pty and connects it to UART0; `link` (optional) becomes a symlink to it.
+  // Opens the pty and connects it to UART0; `link` (optional, see link_path_ok) becomes a
+  // symlink to it.
   bool open(const std::string& link);
   const std::string& name() const { return name_; }
 

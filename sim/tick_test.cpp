@@ -1,5 +1,7 @@
 #include "tick_test.h"
 
+#include <cstdio>
+
 #include "avr_regs.h"
 #include "faults.h"
 
@@ -8,6 +10,11 @@ namespace sim {
 static constexpr double kSettle = 0.010;  // after EIMSK is set, let init finish
 static constexpr double kTail = 0.25;     // quiet time before the end for the last frame
 static constexpr double kPause = 0.10;    // quiet time at the reversal for the peak frame
+static constexpr double kCounting = 0.10; // at least this long counting, up and down
+
+double TickTest::min_duration(double phase_s) {
+  return kSettle + phase_s + kCounting + kPause + kTail;
+}
 
 void TickTest::start() {
   b_.at(b_.cycle() + b_.cycles_of(1e-3), on_wait, this);
@@ -22,9 +29,15 @@ avr_cycle_count_t TickTest::on_wait(avr_t*, avr_cycle_count_t when, void* param)
   const uint8_t both = (1u << 0) | (1u << 1);  // INT0, INT1 in EIMSK
   if ((t.b_.data(reg::kEimsk) & both) != both) return when + t.b_.cycles_of(1e-3);
   if (!t.opened_) {
+    const double start = t.b_.seconds() + kSettle + t.phase_, end = t.duration_ - kTail;
+    if (end - start < kPause) {  // the firmware came up too late (main checks the rest)
+      std::fprintf(stderr, "dwt-robot-sim: --tick-test: no room for the window before "
+                           "--duration: not run\n");
+      return 0;
+    }
     t.opened_ = true;
-    t.t_start_ = t.b_.seconds() + kSettle + t.phase_;
-    t.t_end_ = t.duration_ - kTail;
+    t.t_start_ = start;
+    t.t_end_ = end;
     t.t_rev_ = 0.5 * (t.t_start_ + t.t_end_ - kPause);
     t.rev_cycle_ = t.b_.cycles_of(t.t_rev_);
     t.resume_cycle_ = t.b_.cycles_of(t.t_rev_ + kPause);

@@ -27,6 +27,9 @@ class TickTest {
       : b_(b), hz_(hz), duration_(duration_s), phase_(phase_s), e1_(e1), e2_(e2),
         link_(link), commands_hz_(commands_hz) {}
   void start();
+  // The shortest --duration whose window holds the settle time, the phase, some counting
+  // either way, the pause and the tail (the firmware's boot before EIMSK comes on top).
+  static double min_duration(double phase_s);
   double window_start() const { return t_start_; }
   double window_end() const { return t_end_; }
   double reversal() const { return t_rev_; }

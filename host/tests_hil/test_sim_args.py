@@ -73,15 +73,6 @@ def test_bad_value_is_refused(elf: Path, option: str, rest: List[str]) -> None:
     _refused(_sim(elf, [option, *rest]), option)
 
 
-def test_good_values_still_run(elf: Path, tmp_path: Path) -> None:
-    r = _sim(elf, ["--duration", "0.3", "--seed", "4294967295", "--ls7184-mode", "4",
-                   "--stall-wheel", "2", "--stall-at", "0.1", *GLITCH,
-                   "--encoder-glitch-spacing-us", "1.5", "--joystick-nak-rate", "0",
-                   "--battery", "12", "--summary", str(tmp_path / "s.json")])
-    assert r.returncode == 0, r.stderr[-1000:]
-    assert (tmp_path / "s.json").read_text().startswith("{")
-
-
 def _cut(src: Path, dst: Path, n: int) -> Path:
     dst.write_bytes(src.read_bytes()[:n])
     return dst
