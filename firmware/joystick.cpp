@@ -35,11 +35,6 @@ hid::Report& g_last = g_mem.run.last;
 dwt::JoystickDriver g_driver;
 bool g_have = false;      // g_last is from the device attached now (never while parsing)
 bool g_attached = false;  // usb_state was kRunning at the previous update()
-// SET_IDLE(100 ms) accepted: a report at least every 100 ms, so a NAK keeps the last
-// report but does not prove the link (a device that NAKs for good, hung firmware or its
-// SIE NAKing for it, is lost 200 ms after its last report). Without it, reports come on
-// change only and a NAK is the device saying "nothing new" (JoystickDriver's `fresh`).
-bool g_idle_rate = false;
 uint16_t g_tick = 0;      // now_us >> 10 at the last timeout check
 
 // Staged for the control step (written here with interrupts off, read by the step).
@@ -98,9 +93,8 @@ void disarm() {
   g_taken = 0;
 }
 
-void descriptor_begin(uint16_t length, bool idle_rate) {
+void descriptor_begin(uint16_t length) {
   g_have = false;  // the parser overwrites g_last
-  g_idle_rate = idle_rate;
   g_parser = new (g_mem.parser) hid::Parser(g_layout, length);
 }
 void descriptor_byte(uint8_t b) { g_parser->feed(b); }
@@ -113,10 +107,13 @@ uint8_t report_size() { return g_layout.report_bytes; }
 uint8_t report_id() { return g_layout.report_id; }
 uint8_t* report_buffer() { return g_mem.run.rep; }
 
-// A NAK: the device is there and nothing changed, so the last report still holds
-// (JoystickDriver: "feed the previous report again on a NAK").
+// A NAK: nothing new, so the last report still holds (JoystickDriver: "feed the previous
+// report again on a NAK"). It never proves the link, idle rate or not: a receiver whose
+// firmware hung NAKs every poll, and it must not drive on with the last stick and button
+// 1 it reported. Only reports do (200 ms); a device that refused SET_IDLE reports on
+// change only, so held still it stops the robot 200 ms after its last report.
 void alive(uint32_t now_us) {
-  if (g_have) feed(&g_last, now_us, !g_idle_rate);
+  if (g_have) feed(&g_last, now_us, false);
 }
 
 void report(const uint8_t* data, uint8_t n, uint32_t now_us) {

@@ -10,9 +10,8 @@ namespace joystick {
 
 const uint8_t kMaxReport = 16;  // report bytes kept (X52: 14); larger reports are cut
 
-// The report descriptor, byte by byte (length = wDescriptorLength). idle_rate: the device
-// accepted SET_IDLE(100 ms), so it reports at least every 100 ms while it is working.
-void descriptor_begin(uint16_t length, bool idle_rate);
+// The report descriptor, byte by byte (length = wDescriptorLength).
+void descriptor_begin(uint16_t length);
 void descriptor_byte(uint8_t b);
 // True if the layout has what the robot needs (X, Y, button 1) within kMaxReport bytes.
 bool descriptor_end();

@@ -73,7 +73,6 @@ struct Host {
   uint8_t maxpkt0, cfg_value, iface, ep, ep_mps, interval;
   uint16_t total, rep_len;
   uint8_t toggle;       // interrupt-IN data toggle (0/1)
-  bool idle_stalled;    // the device STALLed SET_IDLE: it reports on change only
   uint16_t poll_due;
   // Configuration descriptor walker (streaming: the descriptor is never stored).
   uint8_t w_idx, w_len, w_type, w_cur_iface, w_hid, w_ep_addr, w_ep_attr, w_ep_mps;
@@ -170,7 +169,7 @@ struct Host {
     w_idx = 0;
     set_state(kEnumerating | step);
     if (step == kGetCfg9) total = cfg_value = 0;  // not the previous device's values
-    if (step == kGetReport) joystick::descriptor_begin(rep_len, !idle_stalled);
+    if (step == kGetReport) joystick::descriptor_begin(rep_len);
     send_setup();
   }
 
@@ -227,7 +226,6 @@ struct Host {
   void control_done(uint8_t result) {
     phase = kIdle;
     if (result == m::kHrStall && step != kSetIdle) return fail(kError);
-    if (step == kSetIdle) idle_stalled = result == m::kHrStall;
     switch (step) {
       case kGetDev8:
         if (maxpkt0 != 8 && maxpkt0 != 16 && maxpkt0 != 32 && maxpkt0 != 64)

@@ -163,6 +163,15 @@ def test_joystick_hung_device_naking_stops(elf: Path) -> None:
                 early=0.100 + POLL_S)
 
 
+def test_joystick_only_naking_without_an_idle_rate_stops_200ms_later(elf: Path) -> None:
+    # SET_IDLE STALLed (so no idle rate), then only NAKs from T_EVENT on: a NAK never
+    # proves the link, so the robot stops 200 ms after the last report. It used to take a
+    # NAK for "nothing changed" here and drove on with the last stick and button 1 for as
+    # long as the receiver hung. Until T_EVENT the device reports on every poll.
+    _drive_then(elf, _joy("freedom24-synthetic", "drive_nak", ["--joystick-stall-set-idle"]),
+                JOY_TIMEOUT_S, F_LOST, early=POLL_S)
+
+
 def test_host_stop_is_not_undone_by_the_joystick(elf: Path) -> None:
     # Button 1 held and the stick forward throughout: after the host's Stop the robot
     # stays stopped (the joystick needs a fresh press), it does not drive on by itself.

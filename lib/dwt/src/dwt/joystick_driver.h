@@ -35,9 +35,8 @@
 // USB task or control step) so that the timeout can fire. A HID device NAKs an interrupt
 // poll when nothing changed: feed the previous report again on a NAK, else a stick held
 // still looks like a lost link. Whether that NAK also proves the link is the caller's
-// word (`fresh`): without an idle rate (SET_IDLE stalled) it does, the device reports on
-// change only; with one, reports must keep coming, and a device that only NAKs is lost
-// timeout_us after its last real report.
+// word (`fresh`); the firmware's is no: reports must keep coming, and a device that only
+// NAKs (a receiver whose firmware hung) is lost timeout_us after its last real report.
 //
 // disarm(): someone else took control (the host's Stop, a command timeout, a fault):
 // stop driving and need a fresh press of button 1, as after a loss, without the fault.
