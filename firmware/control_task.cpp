@@ -234,7 +234,9 @@ void step() {
     motor::safe_stop();
   }
   g_idle = !run;
-  if (commands::take_bad_frame()) g_pending |= kFaultBadFrame;
+  // A byte lost to the full RX ring counts as a refused frame: it may have been a whole
+  // one (the host resends its Stop until it sees Idle).
+  if (commands::take_bad_frame() || telemetry::take_rx_lost()) g_pending |= kFaultBadFrame;
 
   motor::sense_poll();
   if (Telemetry* f = telemetry::acquire()) {

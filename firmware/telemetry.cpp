@@ -23,6 +23,7 @@ static_assert((kRxSize & (kRxSize - 1)) == 0, "ring index masks");
 uint8_t g_rx[kRxSize];
 volatile uint8_t g_rx_head = 0;  // written by the ISR
 volatile uint8_t g_rx_tail = 0;  // written by loop()
+volatile bool g_rx_lost = false;  // set by the ISR, taken by the control step
 
 // U2X: 16 MHz / (8 * 500,000) - 1 = 3, exact (0 % error).
 constexpr uint16_t kUbrr = uint16_t(F_CPU / (8UL * pins::kBaud) - 1);
@@ -55,6 +56,12 @@ void task() {
   UCSR0B |= _BV(UDRIE0);
 }
 
+bool take_rx_lost() {
+  const bool lost = g_rx_lost;  // one byte: read and cleared without a race that matters
+  if (lost) g_rx_lost = false;
+  return lost;
+}
+
 bool receive(uint8_t& byte) {
   const uint8_t tail = g_rx_tail;
   if (tail == g_rx_head) return false;
@@ -83,7 +90,10 @@ ISR(USART_UDRE_vect) {
 ISR(USART_RX_vect) {
   const uint8_t b = UDR0;
   const uint8_t head = g_rx_head, next = uint8_t((head + 1) & (kRxSize - 1));
-  if (next == g_rx_tail) return;  // full: drop (the frame's CRC will fail)
+  if (next == g_rx_tail) {  // full: drop (the frame's CRC will fail), and say so
+    g_rx_lost = true;
+    return;
+  }
   g_rx[head] = b;
   g_rx_head = next;
 }

@@ -24,5 +24,8 @@ void task();  // loop(): encode and start sending a committed frame
 // Next received byte; false if none. For loop() only. A byte lost to a full ring breaks
 // its frame, which the decoder then refuses (bad CRC): it is counted there.
 bool receive(uint8_t& byte);
+// Whether a byte was lost to a full ring since the last call. A whole frame can be lost
+// that way (a Stop behind a burst) without any refusal to show for it.
+bool take_rx_lost();
 
 }  // namespace telemetry

@@ -175,12 +175,21 @@ class ManualDriver(SessionDriver):
     _sent_at: float = -math.inf
     _step0: int = 0
     _began: Optional[float] = None
+    _moved: bool = False  # a frame has shown our Manual running
 
     def on_frame(self, t: link.Telemetry) -> None:
         self.last = t
         if self.setup(t):
             self.enter("driving")
             self._step0 = t.step
+        if self.phase == "driving":
+            if t.state == link.STATE_MANUAL:
+                self._moved = True
+            elif self._moved and t.faults & link.FAULT_COMMAND_TIMEOUT:
+                # A Manual came too late (this PC stalled for over 200 ms): the robot
+                # stopped. Sending set-points again would set it going by itself, with
+                # nobody having asked; the session ends instead.
+                self.phase = "timed-out"
         if self.phase == "driving" and self.script is not None:
             sp = self.script.at((t.step - self._step0) * t.period_us * 1e-6)
             if sp is None:
@@ -205,13 +214,13 @@ class ManualDriver(SessionDriver):
             sp = self.setpoint
             self.send(link.manual_command(self.mode, self.rho, sp.v5, sp.w5), "manual")
             self._sent, self._sent_at = sp, now
-        return self.phase in ("done", "refused", "no-robot", "restarted")
+        return self.phase in ("done", "refused", "no-robot", "restarted", "timed-out")
 
     def keep(self, t: link.Telemetry) -> bool:
         return self.phase in ("driving", "done")
 
     def until(self, t: link.Telemetry) -> bool:
-        return self.phase in ("done", "refused", "restarted")
+        return self.phase in ("done", "refused", "restarted", "timed-out")
 
 
 class DriveStatus:
@@ -347,5 +356,10 @@ def run_cli(args: argparse.Namespace) -> int:
         return 1
     if drv.phase == "restarted":
         print(f"dwt drive: error: {RESTARTED}", file=sys.stderr)
+        return 1
+    if drv.phase == "timed-out":
+        print("dwt drive: error: the robot stopped on its command time-out (a Manual came "
+              "more than 200 ms after the last: did this PC stall?); not resumed: start "
+              "dwt drive again", file=sys.stderr)
         return 1
     return 1 if res.reason == logger.REASON_PORT_LOST else 0

@@ -35,6 +35,7 @@ FAULTS = {
     1 << 7: "usb", 1 << 8: "hid-layout", 1 << 9: "deadman", 1 << 10: "tx-overflow",
 }
 
+FAULT_COMMAND_TIMEOUT = 1 << 0
 FAULT_BAD_FRAME = 1 << 1
 
 # Telemetry.usb_state: firmware/usb_host.h UsbState (0x10 | n: enumeration step n).
@@ -355,8 +356,11 @@ class Reader:
         return self.decoder.feed(data) if data else []
 
     def write_command(self, payload: bytes) -> None:
+        """Sends one command frame, after a 0x00: should the last write have been cut off
+        mid-frame (Ctrl-C), the firmware drops that part instead of merging it with this
+        one (a 0x00 with nothing before it is not a frame there, and is not counted)."""
         write = getattr(self.port, "write")
-        write(encode_frame(payload))
+        write(b"\x00" + encode_frame(payload))
         flush = getattr(self.port, "flush", None)
         if flush is not None:
             flush()

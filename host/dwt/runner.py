@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, List, Optional, Tuple
@@ -185,16 +186,32 @@ def run_on_port(port_path: str, args: argparse.Namespace, baud: int = 500000,
     return Outcome(res, drv, timeout)
 
 
-def stop_and_close(reader: link.Reader, port: "serial.Serial") -> None:
-    """The end of every session: Stop, then the port closed; neither may fail the exit."""
+STOP_RESEND_S = 0.1    # the Stop at a session's end is sent again this often
+STOP_CONFIRM_S = 0.5   # ... until a frame shows Idle, for at most this long
+
+
+def stop_and_close(reader: link.Reader, port: "serial.Serial",
+                   confirm_s: float = STOP_CONFIRM_S) -> None:
+    """The end of every session: Stop until a frame shows Idle (a Stop sent once can be
+    lost without a trace, e.g. to the firmware's full receive ring), then the port closed;
+    none of it may fail the exit (the port may be gone)."""
+    end = time.monotonic() + confirm_s
     try:
-        reader.write_command(link.stop_command())
+        while True:
+            reader.write_command(link.stop_command())
+            resend = min(time.monotonic() + STOP_RESEND_S, end)
+            while time.monotonic() < resend:
+                if any(t.state == link.STATE_IDLE for t in reader.poll()):
+                    return
+            if time.monotonic() >= end:
+                return
     except Exception:  # the port is gone: nothing can be sent to it any more
         pass
-    try:
-        port.close()
-    except Exception:
-        pass
+    finally:
+        try:
+            port.close()
+        except Exception:
+            pass
 
 
 @dataclass

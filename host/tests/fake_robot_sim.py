@@ -32,6 +32,8 @@ def main() -> int:
     ap.add_argument("--pty-link", required=True)
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--ignore-first-start", action="store_true")
+    ap.add_argument("--lose-stops", type=int, default=0,
+                    help="the first N Stop frames are lost (received and recorded, no effect)")
     ap.add_argument("--speed", type=float, default=10.0, help="simulated / wall time")
     ap.add_argument("--record", default=None, help="append received command names here")
     ap.add_argument("--restart-at", type=float, default=None,
@@ -89,6 +91,9 @@ def main() -> int:
                     t_run = 0.0
                 state, kind, manual, manual_at = 2, 0, (v5, w5), sim_t
             elif p[0] == link.TYPE_STOP:
+                if a.lose_stops > 0:
+                    a.lose_stops -= 1
+                    continue
                 state = 0
         if a.restart_at is not None and sim_t >= a.restart_at:
             a.restart_at = None

@@ -178,7 +178,7 @@ def test_logger_until_keep_and_commands(tmp_path: Path) -> None:
     assert list(csvlog.read_run(tmp_path / "u.csv")["seq"]) == [3, 4, 5, 6]
     r.write_command(link.stop_command())
     assert link.StreamDecoder().feed(b"\x00" + bytes(port.written)) == []  # a non-telemetry frame
-    assert bytes(port.written) == link.encode_frame(b"\x12")
+    assert bytes(port.written) == b"\x00" + link.encode_frame(b"\x12")  # resync first
 
 
 class DeadWritePort(FakePort):

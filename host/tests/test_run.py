@@ -111,3 +111,24 @@ def test_a_robot_that_restarts_mid_run_is_not_a_finished_run(tmp_path: Path) -> 
     assert "Traceback" not in r.stderr
     run = csvlog.read_run(out)
     assert (run["state"] == 1).all() and run["t_s"][-1] < 2.0
+
+
+def test_a_lost_stop_is_sent_again_until_the_robot_is_idle(tmp_path: Path) -> None:
+    # The stand-in loses the first two Stops (as the firmware's full receive ring could):
+    # the session's end sends Stop every 0.1 s until a frame shows Idle, then no more. Sent
+    # once, as before, the robot would have gone on with its input.
+    robot = StandIn(tmp_path, 1.0, "--lose-stops", "2")  # real time: the run lasts seconds
+    try:
+        env = dict(os.environ, PYTHONPATH=str(HOST))
+        proc = subprocess.Popen([sys.executable, "-m", "dwt",
+                                 *dwt_run(robot, tmp_path / "l.csv", "--trajectory", "parking")],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=env, cwd=tmp_path)
+        stderr = signal_when(proc, lambda: "start" in robot.commands(), "no Start sent",
+                             settle=0.5)
+        assert proc.returncode == 130, stderr
+        time.sleep(0.3)  # the stand-in reads its pty once a period
+        stops = robot.commands().count("stop")
+    finally:
+        robot.close()
+    assert 3 <= stops <= 4, robot.commands()

@@ -106,3 +106,34 @@ def test_drive_ends_when_the_firmware_restarts(elf: Path, tmp_path: Path) -> Non
     assert summ["watchdog_resets"] == 1
     assert p.returncode == 1 and "the robot restarted" in stderr, stderr
     assert frames and all(f.state == link.STATE_IDLE for f in frames)
+
+
+def test_drive_ends_when_a_stall_of_this_pc_stopped_the_robot(elf: Path, tmp_path: Path) -> None:
+    """`dwt drive` frozen for 0.5 s (SIGSTOP, as a PC that stalls): no Manual for longer
+    than the firmware's 200 ms, so the robot stops on its command time-out. When dwt drive
+    runs again it must not set the robot going by itself with its next keep-alive: it ends
+    (exit 1, said why), and the robot stays Idle with PWM 0."""
+    import signal
+    import time
+    script = tmp_path / "s.txt"
+    script.write_text("0 0.2 0\n6 stop\n")
+    out = tmp_path / "d.csv"
+    with SimRobot(elf, ["--realtime"], duration=600) as robot:
+        robot.release()
+        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(script)])
+        deadline = time.monotonic() + 30
+        while not (out.exists() and len(out.read_text().splitlines()) > 20):
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+            time.sleep(0.05)
+        p.send_signal(signal.SIGSTOP)
+        time.sleep(0.5)
+        p.send_signal(signal.SIGCONT)
+        _, stderr = p.communicate(timeout=60)
+        robot.reopen()
+        frames = list(robot.frames(wall_timeout=0.5))
+    assert p.returncode == 1 and "command time-out" in stderr, stderr
+    run = csvlog.read_run(out)
+    assert (run["state"] == link.STATE_MANUAL).any()
+    assert run["t_s"][-1] < 4.0, "it drove on until the script's end"
+    assert frames and all(f.state == link.STATE_IDLE and f.pwm1 == 0 and f.pwm2 == 0
+                          for f in frames)

@@ -174,3 +174,33 @@ def test_watchdog_is_fed_well_inside_its_time_out(elf: Path) -> None:
     assert summ["watchdog_timeout_us"] == WDT_TIMEOUT_US
     feed = summ["watchdog_feed_max_us"]
     assert 50000 <= feed <= WDT_GUARD * WDT_TIMEOUT_US, feed
+
+
+def test_bytes_lost_to_the_full_receive_ring_are_flagged(elf: Path) -> None:
+    # 3,000 0x00 bytes (60 ms of line at 500 kbaud, more than a 50 ms period) while a
+    # trajectory runs: the control step holds loop() off for milliseconds, over 64 bytes
+    # arrive meanwhile, and the 64-byte ring drops some. Zeros are no frames (nothing is
+    # refused), so only the lost-byte flag can show it; a Stop in such a burst would be
+    # lost without it (the host resends its Stop until it sees Idle).
+    import os
+    sent_at: Optional[int] = None
+    rejects = 0
+    frames: List[link.Telemetry] = []
+    with simrobot.SimRobot(elf, duration=3.0) as s:
+        for t in s.frames():
+            frames.append(t)
+            if len(frames) == 2:
+                s.send(link.start_command(2, 0, 10.0))  # straight (B.2), paper law
+            if sent_at is None and t.state == link.STATE_TRAJECTORY and t.step > 5:
+                rejects = t.rx_rejects
+                data = b"\x00" * 3000
+                while data:  # the pty takes what fits
+                    try:
+                        data = data[os.write(s.fd, data):]
+                    except BlockingIOError:
+                        pass
+                sent_at = t.step
+    assert sent_at is not None, "the trajectory never ran"
+    after = [f for f in frames if f.step > sent_at]
+    assert any(f.faults & link_fault("bad-frame") for f in after), "the loss was not flagged"
+    assert all(f.rx_rejects == rejects for f in after)  # no frame was refused for it

@@ -215,6 +215,10 @@ TEST_CASE("start, manual and configure refuse bad requests and change nothing") 
   ControlLoop loop = configured();
   CHECK(loop.start(TrajectoryKind::Straight, ControllerMode::Paper, 20) == Status::BadGain);  // 20 * 0.05 = 1
   CHECK(loop.start(TrajectoryKind::Straight, ControllerMode::Paper, 0) == Status::BadGain);
+  // A gain that is feedback in name only: a denormal, and just under kRhoMin (0.1 1/s).
+  CHECK(loop.start(TrajectoryKind::Straight, ControllerMode::Paper, 1.4e-45) == Status::BadGain);
+  CHECK(loop.manual({0.1, 0}, ControllerMode::Paper, 0.0999) == Status::BadGain);
+  CHECK(loop.state() == LoopState::Idle);
   CHECK(loop.start(TrajectoryKind::None, ControllerMode::Paper, 10) == Status::BadTrajectory);
   CHECK(loop.start(static_cast<TrajectoryKind>(6), ControllerMode::Paper, 10) == Status::BadTrajectory);
   CHECK(loop.start(TrajectoryKind::Straight, static_cast<ControllerMode>(3), 10) == Status::BadMode);

@@ -388,7 +388,7 @@ namespace joystick {
 static dwt::hid::Layout g_layout;
 static dwt::hid::Parser* g_parser;
 static uint8_t g_buf[kMaxReport];
-void descriptor_begin(uint16_t length, bool) {
+void descriptor_begin(uint16_t length) {
   delete g_parser;
   g_parser = new dwt::hid::Parser(g_layout, length);
 }

@@ -57,7 +57,7 @@ Status ControlLoop::set_period(real period_s) {
 Status ControlLoop::check_gain(ControllerMode mode, real rho) const {
   if (phid_per_count_ == 0) return Status::BadPeriod;  // never configured
   if (static_cast<uint8_t>(mode) >= kControllerModeCount) return Status::BadMode;
-  if (!(rho > 0) || !(rho * period_ < 1)) return Status::BadGain;
+  if (!(rho >= kRhoMin) || !(rho * period_ < 1)) return Status::BadGain;
   return Status::Ok;
 }
 

@@ -34,6 +34,9 @@ struct LoopOutput {
 // been below kHoldStillRate for kHoldStillTime, or kHoldMaxTime has passed; only then does
 // it cut the motors (Idle, finished). Cutting them while the robot still moves would leave
 // it coasting off the path.
+// The smallest closed-loop pole accepted [1/s]: below it the law is feedback in name only
+// (a 10 s time constant; a denormal rho was accepted and ran with no gain at all).
+const real kRhoMin = real(0.1);
 const real kHoldStillRate = real(0.2);  // [rad/s] per wheel
 const real kHoldStillTime = real(0.5);  // [s]
 const real kHoldMaxTime = real(2.0);    // [s]

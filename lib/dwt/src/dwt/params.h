@@ -12,7 +12,8 @@ enum class Status : uint8_t {
   BadGear,      // a gear ratio <= 0
   BadLimit,     // a limit <= 0 (limits are magnitudes)
   BadMotor,     // R, K_tau or K_emf <= 0, or friction < 0
-  BadGain,      // rho <= 0, or rho * period >= 1 (discrete loop would ring or go unstable)
+  BadGain,      // rho < kRhoMin (0.1), or rho * period >= 1 (the discrete loop would ring
+                // or go unstable)
   BadPeriod,    // control period outside [1 ms, 100 ms]
   BadEncoder,   // counts per turn == 0 or LS7184 mode not 1, 2 or 4
   BadTrajectory, // unknown kind or a trajectory parameter <= 0
