@@ -7,7 +7,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
-from typing import List
+from typing import List, Tuple
 
 import pytest
 
@@ -22,6 +22,15 @@ def dwt(args: List[str]) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(HOST))
     return subprocess.Popen([sys.executable, "-m", "dwt", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
+
+
+def start_drive(robot: SimRobot, tmp_path: Path, script: str) -> Tuple[subprocess.Popen, Path]:
+    """`dwt drive --script` (the lines given) on the simulated robot's pty, released to it;
+    returns the process and its CSV path."""
+    path, out = tmp_path / "s.txt", tmp_path / "d.csv"
+    path.write_text(script)
+    robot.release()
+    return dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(path)]), out
 
 
 def test_run_drives_the_firmware_through_the_straight_input(elf: Path, tmp_path: Path) -> None:
@@ -70,12 +79,8 @@ def test_drive_script_moves_the_firmware_and_stops_it(elf: Path, tmp_path: Path)
     covers 0.3 x 2 m less the lag of the wheel-rate loop, v / rho = 0.03 m (a first-order
     response with pole -rho, rho = 10); 0.05 m allows for the 50 ms period and the torque
     limit at the start. No command time-out on the way, Idle with PWM 0 after the Stop."""
-    script = tmp_path / "s.txt"
-    script.write_text("0 0.3 0\n2.0 stop\n")
-    out = tmp_path / "d.csv"
     with SimRobot(elf, ["--realtime"], duration=600) as robot:
-        robot.release()
-        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(script)])
+        p, out = start_drive(robot, tmp_path, "0 0.3 0\n2.0 stop\n")
         _, stderr = p.communicate(timeout=60)
         robot.reopen()
         frames = list(robot.frames(wall_timeout=0.5))
@@ -93,12 +98,8 @@ def test_drive_ends_when_the_firmware_restarts(elf: Path, tmp_path: Path) -> Non
     """The firmware hangs 1.5 s in (--hang-at: interrupts off for good) and its watchdog
     resets it; it comes back Idle. `dwt drive` must end there (exit 1, said why) rather than
     set the rebooted robot moving again with its next keep-alive."""
-    script = tmp_path / "s.txt"
-    script.write_text("0 0.2 0\n6 stop\n")
-    out = tmp_path / "d.csv"
     with SimRobot(elf, ["--realtime", "--hang-at", "1.5"], duration=600) as robot:
-        robot.release()
-        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(script)])
+        p, out = start_drive(robot, tmp_path, "0 0.2 0\n6 stop\n")
         _, stderr = p.communicate(timeout=60)
         robot.reopen()
         frames = list(robot.frames(wall_timeout=0.5))
@@ -115,12 +116,8 @@ def test_drive_ends_when_a_stall_of_this_pc_stopped_the_robot(elf: Path, tmp_pat
     (exit 1, said why), and the robot stays Idle with PWM 0."""
     import signal
     import time
-    script = tmp_path / "s.txt"
-    script.write_text("0 0.2 0\n6 stop\n")
-    out = tmp_path / "d.csv"
     with SimRobot(elf, ["--realtime"], duration=600) as robot:
-        robot.release()
-        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(script)])
+        p, out = start_drive(robot, tmp_path, "0 0.2 0\n6 stop\n")
         deadline = time.monotonic() + 30
         while not (out.exists() and len(out.read_text().splitlines()) > 20):
             assert p.poll() is None and time.monotonic() < deadline, p.communicate()
