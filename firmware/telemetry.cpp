@@ -3,6 +3,7 @@
 #include <avr/interrupt.h>
 #include <avr/io.h>
 
+#include "atomic.h"
 #include "pins.h"
 
 namespace telemetry {
@@ -56,11 +57,7 @@ void task() {
   UCSR0B |= _BV(UDRIE0);
 }
 
-bool take_rx_lost() {
-  const bool lost = g_rx_lost;  // one byte: read and cleared without a race that matters
-  if (lost) g_rx_lost = false;
-  return lost;
-}
+bool take_rx_lost() { return atomic_take(g_rx_lost); }
 
 bool receive(uint8_t& byte) {
   const uint8_t tail = g_rx_tail;

@@ -190,12 +190,11 @@ STOP_RESEND_S = 0.1    # the Stop at a session's end is sent again this often
 STOP_CONFIRM_S = 0.5   # ... until a frame shows Idle, for at most this long
 
 
-def stop_and_close(reader: link.Reader, port: "serial.Serial",
-                   confirm_s: float = STOP_CONFIRM_S) -> None:
+def stop_and_close(reader: link.Reader, port: "serial.Serial") -> None:
     """The end of every session: Stop until a frame shows Idle (a Stop sent once can be
     lost without a trace, e.g. to the firmware's full receive ring), then the port closed;
     none of it may fail the exit (the port may be gone)."""
-    end = time.monotonic() + confirm_s
+    end = time.monotonic() + STOP_CONFIRM_S
     try:
         while True:
             reader.write_command(link.stop_command())
