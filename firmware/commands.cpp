@@ -41,6 +41,11 @@ uint8_t g_last_status = 0;
 
 // Step-side state.
 Source g_source = Source::None;
+// Host motion (Start, Manual) needs a Stop first: set by a command time-out and at boot
+// after a watchdog reset, cleared by a Stop. Otherwise the next keep-alive of a host that
+// stalled, or that did not notice the reset, would set the stopped robot going by itself
+// (the joystick's equivalent is its fresh press of button 1).
+bool g_need_stop = false;
 // Arrival of the Manual in force. The 200 ms run from there in real time, not from the
 // step that applied it nor in steps (skipped ones would not count).
 uint32_t g_manual_us = 0;
@@ -48,7 +53,7 @@ uint32_t g_manual_us = 0;
 bool mode_ok(uint8_t m) { return m < dwt::kControllerModeCount; }
 // Written so that NaN fails every test.
 bool rho_ok(float rho, uint16_t period_us) {
-  return rho > 0 && rho * (float(period_us) * 1e-6f) < 1.0f;
+  return rho >= dwt::kRhoMin && rho * (float(period_us) * 1e-6f) < 1.0f;
 }
 bool within(float x, float limit) { return x >= -limit && x <= limit; }
 
@@ -128,6 +133,7 @@ __attribute__((noinline)) dwt::Status run_start(dwt::ControlLoop& loop, uint8_t 
 void apply_host(dwt::ControlLoop& loop, Applied& r, uint16_t period_us) {
   switch (g_cmd[0]) {
     case kStart: {
+      if (g_need_stop) return refuse(dwt::Status::NotArmed);
       StartCommand c;
       memcpy(&c, g_cmd, sizeof c);
       const dwt::Status s = run_start(loop, c.kind, c.mode, c.rho);
@@ -138,6 +144,7 @@ void apply_host(dwt::ControlLoop& loop, Applied& r, uint16_t period_us) {
       break;
     }
     case kManual: {
+      if (g_need_stop) return refuse(dwt::Status::NotArmed);
       ManualCommand c;
       memcpy(&c, g_cmd, sizeof c);
       const dwt::Status s = run_manual(loop, c.v5, c.w5, c.mode, c.rho);
@@ -213,6 +220,7 @@ Applied apply(dwt::ControlLoop& loop, uint16_t period_us) {
   Applied r = {0, false, 0};
   if (g_stop) {
     g_stop = false;
+    g_need_stop = false;
     take_from_joystick(loop);
   }
   if (g_has_cmd) {
@@ -225,12 +233,15 @@ Applied apply(dwt::ControlLoop& loop, uint16_t period_us) {
   if (g_source == Source::HostManual &&
       uint32_t(time_base::now_us() - g_manual_us) > kManualTimeoutUs) {
     r.faults |= kFaultCommandTimeout;
+    g_need_stop = true;
     take_from_joystick(loop);
   }
   if (loop.state() == dwt::LoopState::Idle) g_source = Source::None;  // a run finished
   apply_joystick(loop, r);
   return r;
 }
+
+void require_stop() { g_need_stop = true; }
 
 void forget_source() {
   g_source = Source::None;

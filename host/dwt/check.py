@@ -219,8 +219,9 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
     if not first:
         say([Item(FAIL, "link", logger.no_frame(boot_timeout, reader.counters))])
         return items
-    if first[-1].state != link.STATE_IDLE:
-        reader.write_command(link.stop_command())
+    # Stop in any case: motors off for the checks at rest, and the firmware's NotArmed
+    # (after a command time-out or a watchdog reset) cleared for the motion test.
+    reader.write_command(link.stop_command())
     seconds = 1.0
     reader.counters.dropped = reader.counters.corrupt = 0
     frames = _frames(reader, seconds)

@@ -80,8 +80,10 @@ class SessionDriver:
                 self.phase = "refused"
                 return False
         if self.phase == "boot":
+            # Stop first in any case: the firmware refuses motion (NotArmed) after a command
+            # time-out or a watchdog reset until it has had one.
+            self.send(link.stop_command(), "stop")
             if t.state != link.STATE_IDLE:
-                self.send(link.stop_command(), "stop")
                 return False
             self.send(link.config_command(self.period_ms), "config")
             self.enter("config")

@@ -92,8 +92,9 @@ def test_the_set_point_is_sent_on_change_and_kept_alive() -> None:
     d = ManualDriver(r, 50, keys=lambda: typed.pop(0) if typed else b"",  # type: ignore[arg-type]
                      clock=lambda: now[0])
     d.on_poll()
-    d.on_frame(frame(0))                     # the firmware is up: Config
-    assert [p[0] for p in r.sent] == [link.TYPE_CONFIG] and d.on_poll() is False
+    d.on_frame(frame(0))                     # the firmware is up: Stop (re-arms), Config
+    assert [p[0] for p in r.sent] == [link.TYPE_STOP, link.TYPE_CONFIG]
+    assert d.on_poll() is False
     d.on_frame(frame(1))                     # the period shows: driving
     assert d.phase == "driving"
     sent_at = []
@@ -133,7 +134,7 @@ def test_drive_from_a_script(robot: StandIn, tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert robot.last_command() == "stop"
     got = robot.commands()
-    assert got[0] == "config"
+    assert got[:2] == ["stop", "config"]
     manuals = [g for g in " ".join(got).split("manual")[1:]]
     values = {tuple(m.split()[:2]) for m in manuals}
     assert values == {("0.300", "0.000"), ("0.000", "1.000")}

@@ -30,7 +30,7 @@ def test_run_commands_the_input_and_logs_it(robot: StandIn, tmp_path: Path) -> N
     line = r.stdout.strip()
     assert "\n" not in line and line.startswith("circle feedforward run rho=10 20 ms")
     assert robot.last_command() == "stop"
-    assert robot.commands()[:2] == ["config", "start"]
+    assert robot.commands()[:3] == ["stop", "config", "start"]  # Stop first: re-arms
     run = csvlog.read_run(out)
     state = run["state"]
     assert state[0] == 1 and state[-1] == 0       # from the start until Idle again (+1 s)

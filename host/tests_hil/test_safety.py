@@ -10,6 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import List, Optional
 
+import pytest
+
 from dwt import link
 
 import simrobot
@@ -204,3 +206,42 @@ def test_bytes_lost_to_the_full_receive_ring_are_flagged(elf: Path) -> None:
     after = [f for f in frames if f.step > sent_at]
     assert any(f.faults & link_fault("bad-frame") for f in after), "the loss was not flagged"
     assert all(f.rx_rejects == rejects for f in after)  # no frame was refused for it
+
+
+NOT_ARMED = 11  # dwt::Status::NotArmed, in Telemetry.reserved (the last refused command)
+
+
+@pytest.mark.parametrize("cause", ["command-timeout", "watchdog-reset"])
+def test_motion_after_a_loss_of_control_needs_a_stop_first(elf: Path, cause: str) -> None:
+    # After the robot stopped because the host fell silent (command time-out) or rebooted
+    # on its watchdog, a host that just carries on sending Manual must not set it going
+    # again: Manual is refused (NotArmed) until a Stop; after the Stop it is accepted.
+    args = ["--hang-at", f"{T_CUT:g}"] if cause == "watchdog-reset" else []
+    phase, frames = "driving", []
+    stop_step = None
+    with simrobot.SimRobot(elf, args, duration=T_CUT + 2.0) as s:
+        for t in s.frames():
+            rebooted = bool(frames) and t.step < frames[-1].step
+            frames.append(t)
+            tf = t.step * t.period_us * 1e-6
+            if phase == "driving":
+                if tf >= T_DRIVE and tf < T_CUT:
+                    s.send(_manual())
+                elif rebooted or (cause == "command-timeout" and tf >= T_CUT + 0.3):
+                    phase = "refused"
+            elif phase == "refused":
+                s.send(_manual())  # a host that did not notice
+                if t.reserved == NOT_ARMED and len([f for f in frames[-5:]
+                                                    if f.state == link.STATE_IDLE]) == 5:
+                    s.send(link.stop_command())
+                    stop_step, phase = t.step, "rearmed"
+            else:
+                s.send(_manual())
+        summ = s.summary()
+    assert _moving([f for f in frames if f.step * 0.05 < T_CUT])
+    assert stop_step is not None, "Manual was never refused as NotArmed"
+    refused = [f for f in frames if f.reserved == NOT_ARMED and f.step <= stop_step]
+    assert refused and all(f.state == link.STATE_IDLE and f.pwm1 == 0 for f in refused)
+    after = [f for f in frames if f.step > stop_step + 3]
+    assert after and any(f.state == link.STATE_MANUAL for f in after), "the Stop did not re-arm"
+    assert summ["watchdog_resets"] == (1 if cause == "watchdog-reset" else 0)

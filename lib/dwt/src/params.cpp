@@ -17,6 +17,7 @@ const char* status_name(Status s) {
     case Status::BadTrajectory: return "bad trajectory";
     case Status::BadMode: return "bad controller mode";
     case Status::BadReference: return "bad reference";
+    case Status::NotArmed: return "not armed (send Stop first)";
   }
   return "unknown";
 }

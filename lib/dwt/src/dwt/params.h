@@ -18,7 +18,9 @@ enum class Status : uint8_t {
   BadEncoder,   // counts per turn == 0 or LS7184 mode not 1, 2 or 4
   BadTrajectory, // unknown kind or a trajectory parameter <= 0
   BadMode,       // unknown ControllerMode
-  BadReference   // manual reference beyond the wheel-rate limit (|v5| > r wr, |w5| > 2 r wr / l5)
+  BadReference,  // manual reference beyond the wheel-rate limit (|v5| > r wr, |w5| > 2 r wr / l5)
+  NotArmed       // firmware: motion refused until a Stop, after a command time-out or a
+                 // watchdog reset (the host must say it is in charge again)
 };
 
 struct Geometry {
