@@ -249,6 +249,9 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str,
         print(f"dwt {tool}: error: the run did not finish (phase {drv.phase}{where}, commands "
               f"sent: {' '.join(drv.log) or 'none'})", file=sys.stderr)
         return 1
+    if res.rows == 0:  # finished, but no frame of the run was kept: nothing to summarize
+        print(f"dwt {tool}: error: the run ended without a frame of it logged", file=sys.stderr)
+        return 1
     run = read_run(args.out)
     if args.trajectory is None:  # an observed (joystick) run
         what = f"joystick {Path(args.joystick_script).stem}"
