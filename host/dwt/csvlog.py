@@ -56,10 +56,6 @@ class CsvWriter:
         self._f = f
         return f
 
-    @property
-    def created(self) -> bool:
-        return self._f is not None
-
     def write(self, row: Sequence[Number]) -> None:
         if len(row) != len(self.columns):
             raise ValueError(f"row of {len(row)} values for {len(self.columns)} columns")

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Callable, List, Optional, TextIO, Tuple
 
 from . import link, logger, model
-from .runner import RESTARTED, SessionDriver, stop_and_close
+from .runner import RESTARTED, SessionDriver, read_script, stop_and_close
 
 KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware waits 200 ms)
 V_STEP, W_STEP = 0.1, 0.5   # one key press [m/s], [rad/s]
@@ -300,14 +300,9 @@ def run_cli(args: argparse.Namespace) -> int:
     script = None
     if args.script is not None:
         try:
-            text = Path(args.script).read_text(encoding="utf-8")
-        except UnicodeDecodeError as e:
-            print(f"dwt drive: error: {args.script}: not a text file ({e.reason} at byte "
-                  f"{e.start})", file=sys.stderr)
-            return 2
-        except OSError as e:
-            print(f"dwt drive: error: cannot read {args.script}: {e.strerror or e}",
-                  file=sys.stderr)
+            text = read_script(Path(args.script))
+        except ValueError as e:
+            print(f"dwt drive: error: {e}", file=sys.stderr)
             return 2
         try:
             script = Script.parse(text, args.v_max, args.w_max)

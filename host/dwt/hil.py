@@ -190,11 +190,9 @@ def script_end(path: Path) -> float:
     """The time of a joystick script's last line (docs/usb.md), 0 if it has none."""
     end = 0.0
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as e:
-        raise ScriptError(f"{path}: not a text file ({e.reason} at byte {e.start})") from None
-    except OSError as e:
-        raise ScriptError(f"cannot read {path}: {e.strerror or e}") from None
+        text = runner.read_script(path)
+    except ValueError as e:
+        raise ScriptError(str(e)) from None
     for raw in text.splitlines():
         words = raw.split("#", 1)[0].split()
         if words:

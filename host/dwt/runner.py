@@ -188,6 +188,17 @@ def run_on_port(port_path: str, args: argparse.Namespace, baud: int = 500000,
     return Outcome(res, drv, timeout)
 
 
+def read_script(path: Path) -> str:
+    """A script's text (UTF-8); ValueError with a one-line reason if it cannot be read or
+    is not text (drive's set-points, hil's joystick script)."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a text file ({e.reason} at byte {e.start})") from None
+    except OSError as e:
+        raise ValueError(f"cannot read {path}: {e.strerror or e}") from None
+
+
 STOP_RESEND_S = 0.1    # the Stop at a session's end is sent again this often
 STOP_CONFIRM_S = 0.5   # ... until a frame shows Idle, for at most this long
 
