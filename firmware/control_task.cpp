@@ -3,6 +3,7 @@
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <dwt/control_loop.h>
+#include <dwt/feedback_monitor.h>
 #include <dwt/link.h>
 #include <dwt/validate.h>
 #include <stddef.h>
@@ -41,6 +42,11 @@ static_assert(offsetof(dwt::Pose, y5) == 4 && offsetof(dwt::Pose, th5) == 8 &&
 constexpr dwt::Params kParams{};
 static_assert(dwt::validate(kParams) == dwt::Status::Ok, "the default Params are valid");
 dwt::ControlLoop g_loop(kParams);
+dwt::FeedbackMonitor g_monitor(kParams);
+static_assert(dwt::kTripSilent1 == kFaultSilent1 >> 11 && dwt::kTripSilent2 == kFaultSilent2 >> 11 &&
+                  dwt::kTripReversed1 == kFaultReversed1 >> 11 &&
+                  dwt::kTripReversed2 == kFaultReversed2 >> 11,
+              "trip bits are the fault bits from 11 on");
 bool g_ok = false;                // set_period() accepted the period
 uint8_t g_status = 0;             // its Status if not
 volatile uint32_t g_steps = 0;
@@ -48,7 +54,8 @@ volatile bool g_idle = true;
 uint16_t g_seq = 0;
 int16_t g_last1 = 0, g_last2 = 0;  // 16-bit ISR counts at the previous step
 int32_t g_total1 = 0, g_total2 = 0;
-uint16_t g_latched = 0;            // kFaultWatchdogReset, kFaultCommandTimeout: until a start
+uint16_t g_latched = 0;            // kFaultWatchdogReset, kFaultCommandTimeout and the
+                                   // feedback monitor's: until a start
 uint16_t g_pending = 0;            // raised but not yet in a queued frame
 uint16_t g_overruns = 0;
 uint16_t g_cycles = 0;             // of the previous step
@@ -161,6 +168,7 @@ joystick::State snapshot_joystick() {
 
 bool init(uint16_t period_us, uint16_t boot_faults) {
   const dwt::Status s = g_loop.set_period(float(period_us) * 1e-6f);
+  g_monitor.set_period(float(period_us) * 1e-6f);
   g_ok = s == dwt::Status::Ok;
   g_status = uint8_t(s);
   set_limits(period_us);
@@ -210,6 +218,7 @@ void step() {
   if (a.new_period_us && g_ok) {
     const dwt::Status s = g_loop.set_period(float(a.new_period_us) * 1e-6f);
     if (s == dwt::Status::Ok) {
+      g_monitor.set_period(float(a.new_period_us) * 1e-6f);
       time_base::set_period(a.new_period_us);
       set_limits(a.new_period_us);
     } else {
@@ -227,7 +236,20 @@ void step() {
   if (!g_ok) g_loop.stop();
 
   const dwt::LoopOutput out = g_loop.step(d1, d2, kParams.motor.battery);
-  const bool run = g_ok && g_loop.state() != dwt::LoopState::Idle;
+  bool run = g_ok && g_loop.state() != dwt::LoopState::Idle;
+  if (!run) {
+    g_monitor.reset();
+  } else if (const uint8_t trip = g_monitor.update(out)) {
+    // The feedback cannot be right: stop as for bad counts, and like a command time-out
+    // ask for a Stop (host) or a fresh press of button 1 (joystick) before moving again.
+    const uint16_t f = uint16_t(trip) << 11;
+    faults |= f;
+    g_latched |= f;
+    g_loop.stop();
+    commands::forget_source();
+    commands::require_stop();
+    run = false;
+  }
   if (run) {
     motor::drive(out.duty.a, out.duty.b);
     if (saturated(out)) faults |= kFaultSaturated;

@@ -42,6 +42,10 @@ void Ls7184::advance(double phi0, double phi1, uint64_t c0, uint64_t c1) {
   }
   const int64_t target = int64_t(std::floor(phi1 * counts_per_rad_));
   if (target == position_) return;
+  if (c1 > cut_from_) {  // cut: the count moves on, no pulse reaches the firmware
+    position_ = target;
+    return;
+  }
   const double x0 = phi0 * counts_per_rad_, x1 = phi1 * counts_per_rad_;
   const double span = x1 - x0;
   const bool up = target > position_;

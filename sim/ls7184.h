@@ -33,6 +33,8 @@ class Ls7184 {
   // A wiring fault: UP/DN reaches the firmware inverted (A and B swapped at the encoder,
   // or the encoder mounted the other way), so every count goes the wrong way.
   void set_miswired(bool on) { miswired_ = on; }
+  // A cut cable: from cycle c on the chip sends no more pulses (the rotor still turns).
+  void cut_from(uint64_t c) { cut_from_ = c; }
 
   int64_t sent_up() const { return up_; }
   int64_t sent_down() const { return down_; }
@@ -59,6 +61,7 @@ class Ls7184 {
   bool timer_armed_ = false, clk_high_ = false;
   bool updn_level_ = true;  // the UP/DN level driven last (start() drives it high)
   bool miswired_ = false;
+  uint64_t cut_from_ = UINT64_MAX;
   uint64_t armed_for_ = 0, next_free_ = 0;
   int64_t up_ = 0, down_ = 0, glitches_ = 0;
   uint64_t late_ = 0, max_queue_ = 0;

@@ -60,6 +60,9 @@ struct Options {
          rotor_inertia = NAN;
   // Wiring faults, for `dwt check`: encoder N's UP/DN inverted, motor N's VPROPI cut.
   int miswire_encoder = 0, cut_sense = 0;
+  // Encoder N's cable cut at a time: no more pulses from it.
+  int cut_encoder = 0;
+  double cut_encoder_at = 0;
   bool sense_filtered = false;  // --sense-model filtered (plant.h)
 };
 
@@ -71,6 +74,7 @@ void usage() {
       "  [--encoder-glitch-at S --encoder-glitch-count N [--encoder-glitch-spacing-us US]]\n"
       "  [--serial-garbage-at S --serial-garbage-bytes N] [--serial-truncated-at S]\n"
       "  [--hang-at S] [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
+      "  [--cut-encoder 1|2 [--cut-encoder-at S]]\n"
       "  [--sense-model instant|filtered]\n"
       "  [--seed N] [--tick-test HZ [--tick-test-phase-us US] [--tick-test-commands-hz HZ]]\n"
       "  [--log N]\n"
@@ -151,6 +155,8 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--hang-at") o.faults.hang_at = seconds();
     else if (a == "--miswire-encoder") o.miswire_encoder = wheel();
     else if (a == "--cut-sense") o.cut_sense = wheel();
+    else if (a == "--cut-encoder") o.cut_encoder = wheel();
+    else if (a == "--cut-encoder-at") o.cut_encoder_at = seconds();
     else if (a == "--sense-model") {
       const char* m = val();
       if (std::strcmp(m, "instant") && std::strcmp(m, "filtered"))
@@ -205,6 +211,7 @@ bool parse(int argc, char** argv, Options& o) {
       {"--serial-garbage-bytes", "--serial-garbage-at"},
       {"--serial-garbage-at", "--serial-garbage-bytes"},
       {"--stall-at", "--stall-wheel"},
+      {"--cut-encoder-at", "--cut-encoder"},
       {"--tick-test-phase-us", "--tick-test"},
       {"--tick-test-commands-hz", "--tick-test"},
       {"--trace-hz", "--trace-csv"},
@@ -372,6 +379,7 @@ int main(int argc, char** argv) {
   enc2.start();
   enc1.set_miswired(o.miswire_encoder == 1);
   enc2.set_miswired(o.miswire_encoder == 2);
+  if (o.cut_encoder) (o.cut_encoder == 1 ? enc1 : enc2).cut_from(b.cycles_of(o.cut_encoder_at));
 
   std::unique_ptr<sim::Plant> plant;
   std::unique_ptr<sim::TickTest> tick;
@@ -399,6 +407,7 @@ int main(int argc, char** argv) {
   sim::Faults faults(b, o.faults, &enc1, &link);
   faults.start();
   if (o.faults.stall_wheel) faults.note("stalled_wheel", o.faults.stall_at, o.faults.stall_wheel);
+  if (o.cut_encoder) faults.note("cut_encoder", o.cut_encoder_at, o.cut_encoder);
 
   if (!sim::attach_usb(b, o.joy)) return 2;  // a descriptor or script refused (it said why)
 

@@ -194,7 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "still ends by itself (Hold, then Idle). The joystick's button 1 does "
                     "not gate a run from the host, so stay by the robot. Exit 0 when the "
                     "run finished, 1 when it did not (missing or busy port, lost port, "
-                    "command refused, the robot restarted, time-out), 2 on bad arguments, "
+                    "command refused, the robot restarted, time-out, the firmware stopped "
+                    "the run on a fault of its encoders), 2 on bad arguments, "
                     "130 when interrupted (the CSV holds what was logged).")
     _add_port_option(p)
     _add_run_options(p)
@@ -266,7 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "simulated joystick drives instead: no Start is sent, and the run is "
                     "logged for --duration seconds (default: the script's last line + 2 s). "
                     "Exit 0 when the run finished, 1 when it did not (simulator failed, "
-                    "command refused, the robot restarted, timeout), 2 on bad arguments, "
+                    "command refused, the robot restarted, timeout, the firmware stopped "
+                    "the run on a fault of its encoders), 2 on bad arguments, "
                     "130 when interrupted (Ctrl-C or SIGTERM; the CSV holds what was "
                     "logged).")
     _add_run_options(p, trajectory_required=False)
@@ -504,14 +506,41 @@ COMMANDS: Dict[str, Callable[[argparse.Namespace], int]] = {
 }
 
 
+def _subparsers(ap: argparse.ArgumentParser) -> "argparse._SubParsersAction":
+    return next(a for a in ap._actions  # noqa: SLF001 (argparse keeps them here)
+                if isinstance(a, argparse._SubParsersAction))
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def _join_signed_values(ap: argparse.ArgumentParser, argv: List[str]) -> List[str]:
+    """`--rho -inf`, `--current-offset -1e-3`: argparse takes a value that starts with '-'
+    for an option unless it looks like a plain negative number, and then says "expected one
+    argument". Written as `--rho=-inf` it reaches the option's own range check."""
+    takes_value = {o for p in [ap, *_subparsers(ap).choices.values()] for a in p._actions
+                   if a.nargs != 0 for o in a.option_strings}
+    out: List[str] = []
+    for token in argv:
+        if out and out[-1] in takes_value and token.startswith("-") and _is_number(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def _parse(ap: argparse.ArgumentParser, argv: Optional[List[str]]) -> argparse.Namespace:
     """parse_args, but an unknown option is reported by its subcommand's parser, with that
     subcommand's usage (argparse's top-level parser would print the top-level one)."""
+    argv = _join_signed_values(ap, list(sys.argv[1:] if argv is None else argv))
     args, extra = ap.parse_known_args(argv)
     if extra:
-        subparsers = next(a for a in ap._actions  # noqa: SLF001 (argparse keeps them here)
-                          if isinstance(a, argparse._SubParsersAction))
-        parser = subparsers.choices.get(args.command or "", ap)
+        parser = _subparsers(ap).choices.get(args.command or "", ap)
         parser.error(f"unrecognized arguments: {' '.join(extra)}")  # exits 2
     return args
 

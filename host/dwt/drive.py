@@ -190,6 +190,9 @@ class ManualDriver(SessionDriver):
                 # stopped. Sending set-points again would set it going by itself, with
                 # nobody having asked; the session ends instead.
                 self.phase = "timed-out"
+            self.note_faults(t)
+            if self.stopped_by:  # the firmware stopped it on a fault: the same, with why
+                self.phase = "faulted"
         if self.phase == "driving" and self.script is not None:
             sp = self.script.at((t.step - self._step0) * t.period_us * 1e-6)
             if sp is None:
@@ -214,13 +217,14 @@ class ManualDriver(SessionDriver):
             sp = self.setpoint
             self.send(link.manual_command(self.mode, self.rho, sp.v5, sp.w5), "manual")
             self._sent, self._sent_at = sp, now
-        return self.phase in ("done", "refused", "no-robot", "restarted", "timed-out")
+        return self.phase in ("done", "refused", "no-robot", "restarted", "timed-out",
+                              "faulted")
 
     def keep(self, t: link.Telemetry) -> bool:
         return self.phase in ("driving", "done")
 
     def until(self, t: link.Telemetry) -> bool:
-        return self.phase in ("done", "refused", "restarted", "timed-out")
+        return self.phase in ("done", "refused", "restarted", "timed-out", "faulted")
 
 
 class DriveStatus:
@@ -356,5 +360,11 @@ def run_cli(args: argparse.Namespace) -> int:
         print("dwt drive: error: the robot stopped on its command time-out (a Manual came "
               "more than 200 ms after the last: did this PC stall?); not resumed: start "
               "dwt drive again", file=sys.stderr)
+        return 1
+    if drv.phase == "faulted":
+        for bit, why in link.STOP_FAULTS.items():
+            if drv.stopped_by & bit:
+                print(f"dwt drive: error: the firmware stopped the robot: {why}",
+                      file=sys.stderr)
         return 1
     return 1 if res.reason == logger.REASON_PORT_LOST else 0

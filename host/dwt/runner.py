@@ -45,6 +45,8 @@ class SessionDriver:
     log: List[str] = field(default_factory=list)
     acked_phases: Tuple[str, ...] = ("config",)
     last_step: Optional[int] = None
+    stopped_by: int = 0   # link.STOP_FAULTS bits seen while the run was on
+    _fault_base: Optional[int] = None  # of those, the ones an earlier run latched
 
     def send(self, payload: bytes, what: str) -> None:
         self.reader.write_command(payload)
@@ -59,6 +61,17 @@ class SessionDriver:
 
     def until(self, t: link.Telemetry) -> bool:
         return self.phase in ("refused", "restarted")
+
+    def note_faults(self, t: link.Telemetry, fresh: bool = False) -> None:
+        """Called by subclasses for the frames of the run itself. fresh: the run began with
+        a Start, which clears the latched bits, so every bit counts; otherwise the bits set
+        in the first frame seen are an earlier run's, and count only once they have been
+        cleared (by a start) and come back."""
+        mask = sum(link.STOP_FAULTS)
+        if self._fault_base is None:
+            self._fault_base = 0 if fresh else t.faults & mask
+        self._fault_base &= t.faults
+        self.stopped_by |= t.faults & mask & ~self._fault_base
 
     def enter(self, phase: str) -> None:
         self.phase, self.frames_in_phase = phase, 0
@@ -118,6 +131,7 @@ class RunDriver(SessionDriver):
                 self.send(link.start_command(self.kind, self.mode, self.rho), "start")
                 self.frames_in_phase = 0
         elif self.phase == "running":
+            self.note_faults(t, fresh=True)
             if t.state == link.STATE_IDLE:
                 self.phase, self.end_step = "linger", t.step
 
@@ -143,6 +157,8 @@ class ObserveDriver(SessionDriver):
         if self.setup(t):
             self.enter("observing")
             self.start_step = t.step
+        elif self.phase == "observing":
+            self.note_faults(t)
 
     def keep(self, t: link.Telemetry) -> bool:
         return self.phase == "observing"
@@ -277,6 +293,11 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str,
     s = summarize(run["t_s"], run["tau1_Nm"], run["tau2_Nm"], run["x5_m"], run["y5_m"],
                   run["x5_ref_m"], run["y5_ref_m"])
     print(s.line(label))
+    if drv.stopped_by:
+        for bit, why in link.STOP_FAULTS.items():
+            if drv.stopped_by & bit:
+                print(f"dwt {tool}: error: the firmware stopped the run: {why}", file=sys.stderr)
+        return 1
     return 0
 
 

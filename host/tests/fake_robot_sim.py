@@ -2,7 +2,9 @@
 line; answers Config/Start/Manual/Stop over the pty like the firmware's control loop would, with a
 robot that follows its reference exactly. Runs 10x faster than real time (--speed). With
 --record FILE it appends the name of each command it receives to FILE, one per line;
---restart-at S resets it (Idle, step from 0) at simulated time S; other options (the
+--restart-at S resets it (Idle, step from 0) at simulated time S; --trip-at S --trip-faults
+N stops a run at run time S with fault bits N latched until the next start, as the
+firmware's feedback monitor does; other options (the
 simulator's --joystick-* ...) are recorded as a line `args ...`."""
 from __future__ import annotations
 
@@ -38,6 +40,8 @@ def main() -> int:
     ap.add_argument("--record", default=None, help="append received command names here")
     ap.add_argument("--restart-at", type=float, default=None,
                     help="simulated time of a reset: Idle, default period, step from 0")
+    ap.add_argument("--trip-at", type=float, default=None, help="run time of a monitor trip")
+    ap.add_argument("--trip-faults", type=int, default=1 << 13, help="the bits it latches")
     a, passed = ap.parse_known_args()   # the rest: simulator options it does not model
     signal.signal(signal.SIGTERM, on_term)
     master, slave = os.openpty()
@@ -53,6 +57,7 @@ def main() -> int:
     t_run = 0.0
     pose = np.array(model.INITIAL_POSE)
     starts = 0
+    latched = 0
     manual, manual_at = (0.0, 0.0), 0.0
     buf = bytearray()
     sim_t = 0.0
@@ -83,7 +88,7 @@ def main() -> int:
                 if a.ignore_first_start and starts == 1:
                     continue
                 _, kind, mode, rho = struct.unpack("<BBBf", p)
-                state, t_run = 1, 0.0
+                state, t_run, latched = 1, 0.0, 0
                 pose = np.array(model.INITIAL_POSE)
             elif p[0] == link.TYPE_MANUAL:
                 _, mode, rho, v5, w5 = struct.unpack("<BBfff", p)
@@ -99,7 +104,10 @@ def main() -> int:
             a.restart_at = None
             period_us, state, step, seq = 20000, 0, 0, 0
         dt = period_us / 1e6
-        faults = 0
+        faults = latched
+        if state in (1, 2) and a.trip_at is not None and t_run >= a.trip_at:
+            state, latched = 0, a.trip_faults
+            faults |= latched
         if state == 2 and sim_t - manual_at > 0.2:   # the firmware's Manual time-out
             state, faults = 0, 1                      # kFaultCommandTimeout
         ref = model.trajectory_reference(kind, [t_run])[0] if state == 1 else np.zeros(4)

@@ -72,6 +72,10 @@ def test_an_unknown_option_shows_the_subcommands_usage() -> None:
      "--joystick-nak-rate: must be in [0, 1)"),
     (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-plug=-5"],
      "--joystick-plug: must be in [0, inf]"),
+    # Signed values argparse would take for options ("expected one argument"):
+    (["sim", "--trajectory", "step", "--rho", "-inf"], "--rho: must be finite"),
+    (["sim", "--trajectory", "step", "--rho", "-1e-3"], "--rho: must be finite and > 0"),
+    (["fit", "x.csv", "--current-offset", "-1e3"], "--current-offset: must be in [-0.1, 0.1]"),
 ])
 def test_values_out_of_range_are_usage_errors(tmp_path: Path, args: List[str],
                                               message: str) -> None:

@@ -124,6 +124,21 @@ def test_three_refusals_end_the_drive() -> None:
     assert d.phase == "refused" and d.until(frame(9))
 
 
+def test_a_stop_by_the_feedback_monitor_ends_the_drive_but_an_old_one_does_not() -> None:
+    """The monitor's bits are latched until a start: a bit already set when the session
+    begins is an earlier run's (the Manual clears it); one that comes while driving ends it."""
+    reversed1 = 1 << 13
+    d = ManualDriver(FakeReader(), 50, keys=lambda: b"")  # type: ignore[arg-type]
+    d.on_frame(frame(0, faults=reversed1))
+    d.on_frame(frame(1, faults=reversed1))                  # configured: driving
+    assert d.phase == "driving"
+    d.on_frame(frame(2, faults=reversed1))                  # still the old run's
+    d.on_frame(frame(3, link.STATE_MANUAL))                 # our Manual cleared it
+    assert d.phase == "driving" and not d.until(frame(3))
+    d.on_frame(frame(4, link.STATE_IDLE, faults=reversed1))  # tripped now
+    assert d.phase == "faulted" and d.until(frame(5)) and d.stopped_by == reversed1
+
+
 @pytest.mark.parametrize("robot", [1.0], indirect=True)
 def test_drive_from_a_script(robot: StandIn, tmp_path: Path) -> None:
     script = tmp_path / "s.txt"

@@ -55,6 +55,27 @@ def test_hil_with_a_stand_in_simulator(tmp_path: Path, extra: tuple,
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.parametrize("bits,why", [(1 << 13, "encoder 1 counts the wrong way"),
+                                      (1 << 12, "while encoder 2 counted nothing"),
+                                      (1 << 4, "implausible count jump")])
+def test_a_run_the_firmware_stopped_on_a_fault_is_not_finished(tmp_path: Path, bits: int,
+                                                              why: str) -> None:
+    """The firmware went Idle by itself with a stopping fault: the log and the figure are
+    written, but the run did not do what was asked (exit 1, and why)."""
+    elf = tmp_path / "firmware.elf"
+    elf.write_bytes(b"\x7fELF")
+    out, png = tmp_path / "h.csv", tmp_path / "h.png"
+    r = run_dwt(["hil", "--trajectory", "straight", "--out", str(out), "--plot", str(png),
+                 "--simulator", str(fake_sim(tmp_path, "--trip-at", "0.5", "--trip-faults",
+                                             str(bits))),
+                 "--elf", str(elf), "--timeout", "30"], cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    assert "the firmware stopped the run" in r.stderr and why in r.stderr, r.stderr
+    run = csvlog.read_run(out)
+    assert run["t_s"][run["state"] == 1].max() < 0.55   # it stopped at the trip
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
 def test_hil_reports_a_simulator_that_dies(tmp_path: Path) -> None:
     exe = tmp_path / "dead-sim"
     exe.write_text("#!/bin/sh\necho 'boom' >&2\nexit 3\n")

@@ -55,6 +55,8 @@ BAD = [
     ("--stall-wheel", ["abc"]), ("--stall-wheel", ["1e12"]), ("--stall-wheel", ["1.5"]),
     ("--ls7184-mode", ["1e20"]), ("--ls7184-mode", ["3"]),
     ("--miswire-encoder", ["abc"]), ("--cut-sense", ["1e12"]),
+    ("--cut-encoder", ["3"]), ("--cut-encoder-at", ["1.0"]),  # the latter without --cut-encoder
+    ("--cut-encoder-at", ["-1", "--cut-encoder", "1"]),
     ("--seed", ["-5"]), ("--log", ["1e12"]),
     ("--plant-hz", ["1e30"]), ("--trace-hz", ["0", "--trace-csv", os.devnull]),
     ("--battery", ["abc"]), ("--motor-resistance", ["0"]), ("--motor-k-tau", ["nan"]),

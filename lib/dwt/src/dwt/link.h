@@ -34,6 +34,13 @@ enum Fault : uint16_t {
   kFaultHidLayout = 1u << 8,       // joystick descriptor refused (no X/Y/button 1)
   kFaultDeadman = 1u << 9,         // joystick button 1 released while moving
   kFaultTxOverflow = 1u << 10,     // a telemetry frame could not be queued
+  // The feedback monitor stopped the motors (dwt/feedback_monitor.h); latched until a
+  // start. Silent: driven hard, the encoder still (unplugged, or the rotor blocked).
+  // Reversed: speeding up against its drive (the encoder counts the wrong way).
+  kFaultSilent1 = 1u << 11,
+  kFaultSilent2 = 1u << 12,
+  kFaultReversed1 = 1u << 13,
+  kFaultReversed2 = 1u << 14,
 };
 
 #if defined(__GNUC__)

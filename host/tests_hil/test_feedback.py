@@ -1,0 +1,111 @@
+"""The firmware's feedback monitor (lib/dwt/src/dwt/feedback_monitor.h) on the simulated
+robot: a reversed encoder (--miswire-encoder N) or an unplugged one (--cut-encoder N) stops
+a reference input with its motor's fault bit, `dwt hil` says why and exits 1, and motion
+needs a Stop before it is accepted again. The healthy runs of every trajectory and mode,
+elsewhere in this suite, are what shows that it does not trip when it should not."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import List, Optional, Sequence, Tuple
+
+import pytest
+
+from dwt import link
+from dwt.csvlog import read_run
+
+import simrobot
+
+SILENT = {1: 1 << 11, 2: 1 << 12}
+REVERSED = {1: 1 << 13, 2: 1 << 14}
+NOT_ARMED = 11  # dwt::Status::NotArmed, in Telemetry.reserved
+
+
+def hil(elf: Path, tmp: Path, sim_args: Sequence[str]) -> Tuple[subprocess.CompletedProcess,
+                                                                 dict, List[dict]]:
+    """A straight run under `dwt hil` with the plant traced; returns the process, the CSV
+    columns and the trace rows."""
+    csv, trace = tmp / "run.csv", tmp / "trace.csv"
+    extra = [f"--sim-arg={a}" for a in [*sim_args, "--trace-csv", str(trace)]]
+    r = subprocess.run([sys.executable, "-m", "dwt", "hil", "--trajectory", "straight",
+                        "--out", str(csv), "--elf", str(elf), "--simulator", str(simrobot.SIM),
+                        *extra], capture_output=True, text=True, cwd=simrobot.REPO, timeout=600)
+    rows = trace.read_text().strip().splitlines()
+    head = rows[0].split(",")
+    return r, read_run(csv), [dict(zip(head, map(float, x.split(",")))) for x in rows[1:]]
+
+
+def first_with(run: dict, bit: int) -> Optional[int]:
+    hits = [i for i, f in enumerate(run["faults"].astype(int)) if f & bit]
+    return hits[0] if hits else None
+
+
+def travel(trace: List[dict]) -> float:
+    return math.hypot(trace[-1]["x5_m"] - trace[0]["x5_m"], trace[-1]["y5_m"] - trace[0]["y5_m"])
+
+
+@pytest.mark.parametrize("motor", [1, 2])
+def test_a_reversed_encoder_stops_the_run_at_once(elf: Path, motor: int, tmp_path: Path) -> None:
+    r, run, trace = hil(elf, tmp_path, ["--miswire-encoder", str(motor)])
+    assert r.returncode == 1, r.stderr[-1500:]
+    assert f"encoder {motor} counts the wrong way" in r.stderr
+    i = first_with(run, REVERSED[motor])
+    assert i is not None, "no reversed fault in the log"
+    assert not int(run["faults"][i]) & REVERSED[3 - motor]
+    # Within a second of the start, and stopped from that frame on (state Idle, PWM 0).
+    assert run["t_s"][i] < 1.0
+    assert all(run["state"][i:] == link.STATE_IDLE)
+    assert all(run["pwm1"][i:] == 0) and all(run["pwm2"][i:] == 0)
+    # The straight reference covers 2 m; the robot itself moved a few centimetres.
+    assert travel(trace) < 0.1, travel(trace)
+
+
+@pytest.mark.parametrize("motor", [1, 2])
+def test_an_encoder_unplugged_mid_run_stops_it_after_a_quarter_second(
+        elf: Path, motor: int, tmp_path: Path) -> None:
+    cut_at = 2.0  # simulator time: the run is under way (it starts a few steps after boot)
+    r, run, _ = hil(elf, tmp_path, ["--cut-encoder", str(motor), "--cut-encoder-at", str(cut_at)])
+    assert r.returncode == 1, r.stderr[-1500:]
+    assert f"encoder {motor} counted nothing" in r.stderr
+    i = first_with(run, SILENT[motor])
+    assert i is not None, "no silent fault in the log"
+    # The firmware's own clock: steps of 50 ms from its boot, the simulator's time 0.
+    t_trip = run["step"][i] * 0.05
+    assert cut_at + 0.25 - 0.05 <= t_trip <= cut_at + 0.25 + 0.2, t_trip
+    assert all(run["pwm1"][i:] == 0) and all(run["pwm2"][i:] == 0)
+
+
+def test_after_a_trip_motion_needs_a_stop(elf: Path) -> None:
+    """Like a command time-out: the next Start is refused (NotArmed) until a Stop."""
+    start = link.start_command(2, 0, 10.0)  # straight, paper law
+    with simrobot.SimRobot(elf, ["--miswire-encoder", "1"], duration=8.0) as s:
+        phase, tripped_at = "start", None
+        refused = started_again = False
+        for t in s.frames():
+            if phase == "start":
+                s.send(start)
+                if t.state == link.STATE_TRAJECTORY:
+                    phase = "running"
+            elif phase == "running" and t.faults & REVERSED[1]:
+                assert t.state == link.STATE_IDLE and t.pwm1 == 0 and t.pwm2 == 0
+                phase, tripped_at = "again", t.step
+                s.send(start)
+            elif phase == "again" and t.step > tripped_at + 3:
+                assert t.state == link.STATE_IDLE
+                refused = t.reserved == NOT_ARMED
+                s.send(link.stop_command())
+                phase = "stopped"
+            elif phase == "stopped" and t.state == link.STATE_IDLE:
+                s.send(start)
+                phase = "restart"
+            elif phase == "restart" and t.state == link.STATE_TRAJECTORY:
+                started_again = True
+                # A new start clears the latched fault bit.
+                assert not t.faults & REVERSED[1]
+                break
+        s.stop()
+    assert tripped_at is not None, "the monitor never tripped"
+    assert refused, "a Start right after the trip was not refused with NotArmed"
+    assert started_again, "after a Stop the Start was not accepted"

@@ -1,0 +1,70 @@
+// A check on each motor's feedback while the loop drives, beyond the report: a reversed or
+// unplugged encoder makes the closed loop push ever harder (the robot runs away at full
+// voltage), and a blocked rotor takes its stall current for as long as the run lasts. The
+// monitor sees only what the step already has (the voltage it commands, the rotor speed it
+// measured) and says which motor's feedback cannot be right; the caller stops the motors.
+//
+// Two signatures, per motor, each held for a time before it trips (thresholds from the
+// Params: the voltage limit v_lim = min(limits.voltage, pwm x battery) and the no-load
+// speed it gives, w_top = v_lim / K_emf; 1,105 rad/s at the rotor by default):
+// - Silent: |V| >= 10 % of v_lim while |measured speed| < 2 % of w_top, for 0.25 s. From
+//   rest a healthy motor is past 2 % of w_top within a few tens of ms even at the torque
+//   limit (docs/design.md gives the margins measured on every trajectory). An unplugged
+//   encoder (the motor turns, nothing is counted) or a blocked rotor.
+// - Reversed: V and the measured speed of opposite signs, |V| >= 5 % of v_lim and
+//   |speed| >= 2 % of w_top, and the speed no lower than where that began, for 0.3 s. A
+//   motor that is driven against its motion slows down unless the counts go the wrong way
+//   (UP/DN swapped, the encoder or the motor wired the other way round): braking, which
+//   also drives against the motion, always lowers the speed.
+#pragma once
+#include "control_loop.h"
+
+namespace dwt {
+
+// Trip bits of FeedbackMonitor::update (per motor).
+enum FeedbackTrip : uint8_t {
+  kTripSilent1 = 1u << 0,
+  kTripSilent2 = 1u << 1,
+  kTripReversed1 = 1u << 2,
+  kTripReversed2 = 1u << 3,
+};
+
+const real kSilentTime = real(0.25);    // [s]
+const real kReversedTime = real(0.3);   // [s]
+
+class FeedbackMonitor {
+ public:
+  FeedbackMonitor() = default;
+  // The caller guarantees validate(p) == Status::Ok (K_emf > 0). The nominal battery sets
+  // the voltage limit, as it does the loop's.
+  constexpr explicit FeedbackMonitor(const Params& p)
+      : v_silent_(real(0.1) * v_limit_of(p.limits, p.motor.battery)),
+        v_reversed_(real(0.05) * v_limit_of(p.limits, p.motor.battery)),
+        w_min_(real(0.02) * v_limit_of(p.limits, p.motor.battery) / p.motor.k_emf) {}
+  // The times in steps of this period (at least one each); clears the counts.
+  void set_period(real period_s);
+  // Forgets what it saw: call whenever the loop does not drive.
+  void reset();
+  // One step that drives the motors: its commanded voltages (o.volts.v) against its
+  // measured rotor speeds (o.phid). Returns the FeedbackTrip bits that tripped (0: none);
+  // they stay tripped until reset().
+  uint8_t update(const LoopOutput& o);
+
+  real silent_voltage() const { return v_silent_; }
+  real reversed_voltage() const { return v_reversed_; }
+  real min_speed() const { return w_min_; }
+
+ private:
+  struct Watch {
+    uint16_t silent = 0, reversed = 0;  // steps the signature has held
+    real reversed_from = 0;             // |speed| where the reversed one began
+  };
+  uint8_t watch(Watch& w, real volts, real speed, uint8_t silent_bit, uint8_t reversed_bit);
+
+  real v_silent_ = 0, v_reversed_ = 0, w_min_ = 0;
+  uint16_t silent_steps_ = 5, reversed_steps_ = 6;  // 50 ms until set_period()
+  Watch m1_, m2_;
+  uint8_t tripped_ = 0;
+};
+
+}  // namespace dwt

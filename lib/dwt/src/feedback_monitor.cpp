@@ -1,0 +1,55 @@
+// Per-motor feedback signatures (see feedback_monitor.h for the physics).
+#include "dwt/feedback_monitor.h"
+
+namespace dwt {
+namespace {
+// Whole steps for a time, rounded, at least one; the caller's period is in (0, 0.1] s.
+uint16_t steps_for(real time_s, real period_s) {
+  const real n = time_s / period_s + real(0.5);
+  return n >= 1 ? uint16_t(n) : uint16_t(1);
+}
+}  // namespace
+
+void FeedbackMonitor::set_period(real period_s) {
+  silent_steps_ = steps_for(kSilentTime, period_s);
+  reversed_steps_ = steps_for(kReversedTime, period_s);
+  reset();
+}
+
+void FeedbackMonitor::reset() {
+  m1_ = m2_ = Watch();
+  tripped_ = 0;
+}
+
+uint8_t FeedbackMonitor::watch(Watch& w, real volts, real speed, uint8_t silent_bit,
+                               uint8_t reversed_bit) {
+  uint8_t trip = 0;
+  const bool slow = abs_below(speed, w_min_);  // false for NaN: a NaN speed is not "still"
+  if (!abs_below(volts, v_silent_) && slow) {
+    if (++w.silent >= silent_steps_) trip |= silent_bit;
+  } else {
+    w.silent = 0;
+  }
+  // Opposite sign bits, both beyond their thresholds (so neither is 0).
+  if (__builtin_signbit(volts) != __builtin_signbit(speed) &&
+      !abs_below(volts, v_reversed_) && !slow) {
+    const real s = abs_of(speed);
+    if (w.reversed == 0 || s < w.reversed_from) {  // begins, or the drive slowed it: again
+      w.reversed = 1;
+      w.reversed_from = s;
+    } else if (++w.reversed >= reversed_steps_) {
+      trip |= reversed_bit;
+    }
+  } else {
+    w.reversed = 0;
+  }
+  return trip;
+}
+
+uint8_t FeedbackMonitor::update(const LoopOutput& o) {
+  tripped_ |= watch(m1_, o.volts.v.a, o.phid.a, kTripSilent1, kTripReversed1);
+  tripped_ |= watch(m2_, o.volts.v.b, o.phid.b, kTripSilent2, kTripReversed2);
+  return tripped_;
+}
+
+}  // namespace dwt
