@@ -109,3 +109,26 @@ def test_after_a_trip_motion_needs_a_stop(elf: Path) -> None:
     assert tripped_at is not None, "the monitor never tripped"
     assert refused, "a Start right after the trip was not refused with NotArmed"
     assert started_again, "after a Stop the Start was not accepted"
+
+
+def test_joystick_after_a_trip_needs_a_fresh_press_of_button_1(elf: Path) -> None:
+    """Driving with the stick, button 1 held on: the trip stops the robot, and holding
+    button 1 and the stick does not set it going again; releasing and pressing it does."""
+    data = simrobot.REPO / "test" / "data" / "joystick"
+    with simrobot.SimRobot(elf, ["--miswire-encoder", "1", "--joystick-descriptor",
+                                 str(data / "freedom24-synthetic.hex"), "--joystick-script",
+                                 str(data / "forward_repress.txt")], duration=4.4) as s:
+        frames = list(s.frames())
+        s.summary()
+    t = [(f.step + 1) * f.period_us * 1e-6 for f in frames]  # simulated time of each frame
+    trips = [i for i, f in enumerate(frames) if f.faults & REVERSED[1]]
+    assert trips, "the monitor never tripped"
+    first = trips[0]
+    assert frames[first - 1].state == link.STATE_MANUAL  # the stick was driving it
+    assert t[first] < 3.0
+    held = [f for f, tf in zip(frames[first:], t[first:]) if tf < 3.2]
+    assert held and all(f.state == link.STATE_IDLE and f.pwm1 == 0 and f.pwm2 == 0
+                        for f in held), "it moved again with button 1 still held"
+    assert all(f.joy_buttons & 1 for f, tf in zip(frames[first:], t[first:]) if tf < 2.95)
+    again = [f for f, tf in zip(frames, t) if 3.2 < tf < 4.4]
+    assert any(f.state == link.STATE_MANUAL for f in again), "a fresh press did not re-arm"

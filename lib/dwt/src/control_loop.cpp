@@ -29,6 +29,11 @@ DWT_OUTLINE void report(Pose& out, const Pose& p, int16_t turns) {
 }
 }  // namespace
 
+DWT_OUTLINE uint16_t steps_of(real time_s, real period_s) {
+  const real n = time_s / period_s + real(0.5);
+  return n >= 1 ? uint16_t(n) : uint16_t(1);
+}
+
 Status ControlLoop::configure(const Params& p, real period_s) {
   const Status s = validate(p);
   if (s != Status::Ok) return s;
@@ -46,9 +51,8 @@ Status ControlLoop::set_period(real period_s) {
   half_period_ = real(0.5) * period_s;
   hs_per_sum_ = k_.ratios.half_r * real(0.5) * period_s;
   h_per_diff_ = k_.ratios.r_over_l5 * real(0.5) * period_s;
-  // Rounded to whole steps; at least one.
-  still_min_steps_ = uint16_t(kHoldStillTime / period_s + real(0.5));
-  hold_max_steps_ = uint16_t(kHoldMaxTime / period_s + real(0.5));
+  still_min_steps_ = steps_of(kHoldStillTime, period_s);
+  hold_max_steps_ = steps_of(kHoldMaxTime, period_s);
   k_.volt.dt = period_s;
   stop();
   return Status::Ok;

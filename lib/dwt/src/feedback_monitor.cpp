@@ -2,17 +2,10 @@
 #include "dwt/feedback_monitor.h"
 
 namespace dwt {
-namespace {
-// Whole steps for a time, rounded, at least one; the caller's period is in (0, 0.1] s.
-uint16_t steps_for(real time_s, real period_s) {
-  const real n = time_s / period_s + real(0.5);
-  return n >= 1 ? uint16_t(n) : uint16_t(1);
-}
-}  // namespace
 
 void FeedbackMonitor::set_period(real period_s) {
-  silent_steps_ = steps_for(kSilentTime, period_s);
-  reversed_steps_ = steps_for(kReversedTime, period_s);
+  silent_steps_ = steps_of(kSilentTime, period_s);
+  reversed_steps_ = steps_of(kReversedTime, period_s);
   reset();
 }
 
@@ -33,10 +26,9 @@ uint8_t FeedbackMonitor::watch(Watch& w, real volts, real speed, uint8_t silent_
   // Opposite sign bits, both beyond their thresholds (so neither is 0).
   if (__builtin_signbit(volts) != __builtin_signbit(speed) &&
       !abs_below(volts, v_reversed_) && !slow) {
-    const real s = abs_of(speed);
-    if (w.reversed == 0 || s < w.reversed_from) {  // begins, or the drive slowed it: again
+    if (w.reversed == 0 || abs_below(speed, w.reversed_from)) {  // begins, or it slowed
       w.reversed = 1;
-      w.reversed_from = s;
+      w.reversed_from = abs_of(speed);
     } else if (++w.reversed >= reversed_steps_) {
       trip |= reversed_bit;
     }

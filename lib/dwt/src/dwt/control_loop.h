@@ -41,6 +41,10 @@ const real kHoldStillRate = real(0.2);  // [rad/s] per wheel
 const real kHoldStillTime = real(0.5);  // [s]
 const real kHoldMaxTime = real(2.0);    // [s]
 
+// Whole control steps of period_s in time_s, rounded, at least one (0 < time_s <= 2 s,
+// 1 ms <= period_s <= 100 ms: the periods the loop accepts).
+uint16_t steps_of(real time_s, real period_s);
+
 // What the loop derives from the Params alone (neither the period nor the battery voltage):
 // constexpr, so that the firmware, whose Params are fixed, has the compiler fold it all.
 struct LoopConstants {
