@@ -19,6 +19,7 @@ using namespace dwt::link;
 // design.md command ranges.
 const float kMaxV5 = 1.0f;   // [m/s]
 const float kMaxW5 = 10.0f;  // [rad/s]
+const float kMaxW6 = 5.8f;   // [rad/s] chassis: 1.0 m/s / l0 (0.172 m)
 const uint32_t kManualTimeoutUs = 200000;
 
 // Joystick actions (lib/dwt JoystickDriver, run by joystick.cpp) use the Paper law's
@@ -66,12 +67,14 @@ bool valid(const uint8_t* p, size_t n) {
       memcpy(&c, p, sizeof c);
       return c.kind >= 1 && c.kind <= 5 && mode_ok(c.mode) && rho_ok(c.rho, period);
     }
-    case kManual: {
+    case kManual:
+    case kChassis: {  // the chassis only forward (dwt::ControlLoop::manual_chassis)
       ManualCommand c;
       if (n != sizeof c) return false;
       memcpy(&c, p, sizeof c);
+      const bool chassis = p[0] == kChassis;
       return mode_ok(c.mode) && rho_ok(c.rho, period) && within(c.v5, kMaxV5) &&
-             within(c.w5, kMaxW5);
+             !(chassis && c.v5 < 0.0f) && within(c.w5, chassis ? kMaxW6 : kMaxW5);
     }
     case kStop:
       return n == sizeof(StopCommand);
@@ -107,8 +110,9 @@ void take_from_joystick(dwt::ControlLoop& loop) {
 // One call site each for the two ControlLoop requests (host and joystick share them):
 // Vec2/float arguments cost many moves per call on the AVR.
 __attribute__((noinline)) dwt::Status run_manual(dwt::ControlLoop& loop, float v5, float w5,
-                                                 uint8_t mode, float rho) {
-  return loop.manual({v5, w5}, dwt::ControllerMode(mode), rho);
+                                                 uint8_t mode, float rho, bool chassis) {
+  const dwt::ControllerMode m = dwt::ControllerMode(mode);
+  return chassis ? loop.manual_chassis({v5, w5}, m, rho) : loop.manual({v5, w5}, m, rho);
 }
 // The five reference inputs of Appendix B, configured by the compiler (no trajectory
 // arithmetic in the firmware): index kind - 1.
@@ -143,11 +147,12 @@ void apply_host(dwt::ControlLoop& loop, Applied& r, uint16_t period_us) {
       r.started = true;
       break;
     }
-    case kManual: {
+    case kManual:
+    case kChassis: {
       if (g_need_stop) return refuse(dwt::Status::NotArmed);
       ManualCommand c;
       memcpy(&c, g_cmd, sizeof c);
-      const dwt::Status s = run_manual(loop, c.v5, c.w5, c.mode, c.rho);
+      const dwt::Status s = run_manual(loop, c.v5, c.w5, c.mode, c.rho, c.type == kChassis);
       if (s != dwt::Status::Ok) return refuse(s);
       joystick::disarm();
       if (g_source != Source::HostManual) r.started = true;
@@ -179,7 +184,7 @@ void apply_joystick(dwt::ControlLoop& loop, Applied& r) {
   const uint8_t mode = uint8_t(a.mode);
   const dwt::Status s = a.type == dwt::JoystickAction::Start
                             ? run_start(loop, uint8_t(a.kind), mode, kJoyRho)
-                            : run_manual(loop, a.v5, a.w5, mode, kJoyRho);
+                            : run_manual(loop, a.v5, a.w5, mode, kJoyRho, false);
   if (s != dwt::Status::Ok) {
     g_last_status = uint8_t(s);
     return;

@@ -204,7 +204,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "drive", help="drive the robot from the keyboard or a script over its serial port",
-        description="Drive the robot at --port with Manual (v5, w5) references and log it "
+        description="Drive the robot at --port with Manual (v5, w5) references (with "
+                    "--chassis: the chassis' (v6, w6)) and log it "
                     "like `dwt log`. From the keyboard (stdin a terminal): up/w faster, "
                     "down/s slower then backwards, left/a and right/d turn, space/x stop, q "
                     "quit; each press is 0.1 m/s or 0.5 rad/s. Or from --script FILE: lines "
@@ -223,6 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_controller_option(p)
     p.add_argument("--rho", type=_positive(float), default=10.0,
                    help="closed-loop pole -rho [1/s] (default 10, as the joystick's)")
+    p.add_argument("--chassis", action="store_true",
+                   help="the set-points are the chassis' (v6, w6) instead: chassis velocity "
+                        "control (report §5), forward only (v6 >= 0); the firmware steers "
+                        "the planet-carrier so that the chassis follows them")
     p.add_argument("--v-max", type=_positive(float), default=0.5,
                    help="largest |v5| [m/s] (default 0.5; the firmware's limit is 1.0)")
     p.add_argument("--w-max", type=_positive(float), default=2.5,

@@ -52,7 +52,8 @@ class Script:
     end: float
 
     @classmethod
-    def parse(cls, text: str, v_max: float, w_max: float) -> "Script":
+    def parse(cls, text: str, v_max: float, w_max: float,
+              forward_only: bool = False) -> "Script":
         times: List[float] = []
         points: List[Setpoint] = []
         end: Optional[float] = None
@@ -84,6 +85,10 @@ class Script:
             if abs(v5) > v_max or abs(w5) > w_max:
                 raise ScriptError(f"line {n}: |v5| <= {v_max:g} m/s and |w5| <= {w_max:g} "
                                   f"rad/s (--v-max, --w-max): {raw.strip()!r}")
+            if forward_only and v5 < 0:
+                raise ScriptError(f"line {n}: the chassis only goes forward (V6 >= 0: "
+                                  f"without an encoder on alpha it cannot reverse): "
+                                  f"{raw.strip()!r}")
             times.append(t)
             points.append(Setpoint(v5, w5))
         if end is None:
@@ -163,6 +168,7 @@ class ManualDriver(SessionDriver):
     rho: float = 10.0
     v_max: float = 0.5
     w_max: float = 2.5
+    chassis: bool = False  # set-points are the chassis' (v6 >= 0, w6): chassis velocity control
     script: Optional[Script] = None
     keys: Optional[Callable[[], bytes]] = None
     boot_timeout: float = 15.0
@@ -209,13 +215,15 @@ class ManualDriver(SessionDriver):
                 if action == "quit":
                     self.phase = "done"
                 elif self.phase == "driving":  # keys typed before would start it moving
-                    self.setpoint = apply_key(self.setpoint, action, self.v_max, self.w_max)
+                    sp = apply_key(self.setpoint, action, self.v_max, self.w_max)
+                    self.setpoint = Setpoint(max(sp.v5, 0.0), sp.w5) if self.chassis else sp
         if self.phase in ("boot", "config") and now - self._began > self.boot_timeout:
             self.phase = "no-robot"
         if self.phase == "driving" and (self.setpoint != self._sent or
                                         now - self._sent_at >= KEEPALIVE_S):
             sp = self.setpoint
-            self.send(link.manual_command(self.mode, self.rho, sp.v5, sp.w5), "manual")
+            command = link.chassis_command if self.chassis else link.manual_command
+            self.send(command(self.mode, self.rho, sp.v5, sp.w5), "manual")
             self._sent, self._sent_at = sp, now
         return self.phase in ("done", "refused", "no-robot", "restarted", "timed-out",
                               "faulted")
@@ -245,11 +253,15 @@ class DriveStatus:
         if t is None:
             text = "waiting for the robot's telemetry ..."
         else:
-            v5, w5 = self._h @ [t.thd1, t.thd2]
+            if drv.chassis:  # the chassis' own twist, from the carrier's and alpha
+                v5, w5 = model.chassis_twist(t.alpha, (t.thd1, t.thd2))
+            else:
+                v5, w5 = self._h @ [t.thd1, t.thd2]
+            name = "6" if drv.chassis else "5"
             state = {link.STATE_IDLE: "idle", link.STATE_TRAJECTORY: "trajectory",
                      link.STATE_MANUAL: "manual"}.get(t.state, str(t.state))
             faults = ",".join(link.fault_names(t.faults)) or "none"
-            text = (f"v5 {sp.v5:+.2f} m/s (robot {v5:+.2f})  w5 {sp.w5:+.2f} rad/s (robot "
+            text = (f"v{name} {sp.v5:+.2f} m/s (robot {v5:+.2f})  w{name} {sp.w5:+.2f} rad/s (robot "
                     f"{w5:+.2f})  {state}  faults {faults}  frames {counters.good}, dropped "
                     f"{counters.dropped}, corrupt {counters.corrupt}")
         try:
@@ -309,7 +321,7 @@ def run_cli(args: argparse.Namespace) -> int:
             print(f"dwt drive: error: {e}", file=sys.stderr)
             return 2
         try:
-            script = Script.parse(text, args.v_max, args.w_max)
+            script = Script.parse(text, args.v_max, args.w_max, forward_only=args.chassis)
         except ScriptError as e:
             print(f"dwt drive: error: {args.script}: {e}", file=sys.stderr)
             return 2
@@ -321,6 +333,7 @@ def run_cli(args: argparse.Namespace) -> int:
     reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
     drv = ManualDriver(reader, args.period_ms, mode=model.CONTROLLERS[args.controller],
                        rho=args.rho, v_max=args.v_max, w_max=args.w_max, script=script,
+                       chassis=args.chassis,
                        boot_timeout=args.timeout)
     status = DriveStatus(sys.stderr)
 

@@ -22,6 +22,7 @@ TYPE_START = 0x10
 TYPE_MANUAL = 0x11
 TYPE_STOP = 0x12
 TYPE_CONFIG = 0x13
+TYPE_CHASSIS = 0x14   # Manual's layout, carrying the chassis' (v6, w6)
 
 # Telemetry, field by field as in link.h (packed, little-endian).
 TELEMETRY_FORMAT = "<BBHIHBBBBHHHfiiffffffffffffffhhhhhhhhhhHbbBB"
@@ -233,6 +234,11 @@ def start_command(kind: int, mode: int, rho: float) -> bytes:
 
 def manual_command(mode: int, rho: float, v5: float, w5: float) -> bytes:
     return struct.pack("<BBfff", TYPE_MANUAL, mode, rho, v5, w5)
+
+
+def chassis_command(mode: int, rho: float, v6: float, w6: float) -> bytes:
+    """Manual reference of the chassis (chassis velocity control: v6 >= 0)."""
+    return struct.pack("<BBfff", TYPE_CHASSIS, mode, rho, v6, w6)
 
 
 def stop_command() -> bytes:

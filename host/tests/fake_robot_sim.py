@@ -75,9 +75,10 @@ def main() -> int:
                 continue
             if a.record is not None:
                 name = {link.TYPE_CONFIG: "config", link.TYPE_START: "start",
-                        link.TYPE_STOP: "stop", link.TYPE_MANUAL: "manual"}.get(p[0],
+                        link.TYPE_STOP: "stop", link.TYPE_MANUAL: "manual",
+                        link.TYPE_CHASSIS: "chassis"}.get(p[0],
                                                                              f"type{p[0]}")
-                if p[0] == link.TYPE_MANUAL:
+                if p[0] in (link.TYPE_MANUAL, link.TYPE_CHASSIS):
                     name += " %.3f %.3f" % struct.unpack("<BBfff", p)[3:]
                 with open(a.record, "a") as f:
                     f.write(name + "\n")
@@ -90,7 +91,7 @@ def main() -> int:
                 _, kind, mode, rho = struct.unpack("<BBBf", p)
                 state, t_run, latched = 1, 0.0, 0
                 pose = np.array(model.INITIAL_POSE)
-            elif p[0] == link.TYPE_MANUAL:
+            elif p[0] in (link.TYPE_MANUAL, link.TYPE_CHASSIS):  # the chassis' taken as y_d
                 _, mode, rho, v5, w5 = struct.unpack("<BBfff", p)
                 if state != 2:
                     t_run = 0.0

@@ -124,6 +124,25 @@ def test_three_refusals_end_the_drive() -> None:
     assert d.phase == "refused" and d.until(frame(9))
 
 
+def test_chassis_set_points_go_out_as_chassis_commands_and_only_forward() -> None:
+    """--chassis: the set-points are the chassis' (v6, w6): sent as TYPE_CHASSIS, a script
+    may not reverse (V6 < 0), and the keys stop at v6 = 0 rather than go backwards."""
+    with pytest.raises(ScriptError, match="only goes forward"):
+        Script.parse("0 -0.1 0\n1 stop\n", 0.5, 2.5, forward_only=True)
+    Script.parse("0 -0.1 0\n1 stop\n", 0.5, 2.5)  # the planet-carrier may reverse
+    typed = [b"s"]
+    r = FakeReader()
+    d = ManualDriver(r, 50, keys=lambda: typed.pop(0) if typed else b"",  # type: ignore[arg-type]
+                     chassis=True)
+    d.on_frame(frame(0))
+    d.on_frame(frame(1))                     # driving
+    d.on_poll()                              # "down" at v6 = 0: stays 0
+    assert d.setpoint.v5 == 0
+    sent = [p for p in r.sent if p[0] not in (link.TYPE_STOP, link.TYPE_CONFIG)]
+    assert sent and all(p[0] == link.TYPE_CHASSIS for p in sent)
+    assert link.struct.unpack("<BBfff", sent[-1])[3:] == (0.0, 0.0)
+
+
 def test_a_stop_by_the_feedback_monitor_ends_the_drive_but_an_old_one_does_not() -> None:
     """The monitor's bits are latched until a start: a bit already set when the session
     begins is an earlier run's (the Manual clears it); one that comes while driving ends it."""

@@ -110,6 +110,23 @@ Status ControlLoop::manual(Vec2 yd, ControllerMode mode, real rho) {
   if (state_ != LoopState::Manual) begin_run(mode, rho, LoopState::Manual);
   else if (mode != mode_ || rho != rho_) set_law(mode, rho);
   manual_yd_ = yd;
+  chassis_ = false;
+  return Status::Ok;
+}
+
+Status ControlLoop::manual_chassis(Vec2 chassis, ControllerMode mode, real rho) {
+  const Status s = check_gain(mode, rho);
+  if (s != Status::Ok) return s;
+  // Forward only (v6 >= 0): alpha is dead-reckoned from the counts, and reversing makes
+  // its estimate's error grow at |v5| / l0 (eq. 103), as alpha itself would jackknife.
+  // Reversing the chassis first needs an encoder on alpha (report §5).
+  if (!(chassis.a >= 0 && chassis.a <= k_.v_max) ||
+      !(abs_of(chassis.b) <= k_.v_max * k_.ratios.inv_l0))
+    return Status::BadReference;
+  if (state_ != LoopState::Manual) begin_run(mode, rho, LoopState::Manual);
+  else if (mode != mode_ || rho != rho_) set_law(mode, rho);
+  chassis_sp_ = chassis_setpoint(1 / k_.ratios.inv_l0, chassis, k_.v_max);
+  chassis_ = true;
   return Status::Ok;
 }
 
@@ -117,6 +134,7 @@ void ControlLoop::stop() {
   state_ = LoopState::Idle;
   hold_steps_ = 0;
   manual_yd_ = {0, 0};
+  chassis_ = false;
   last_yd_ = {0, 0};
   last_thdd_ = {0, 0};
   volt_.reset();
@@ -184,6 +202,9 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
     } else {
       o.ref = traj_.at(t_, mode_ != ControllerMode::Paper);
     }
+  } else if (chassis_) {
+    o.ref.yd = carrier_reference(chassis_sp_, k_.ratios.inv_l0, sin_cos_alpha_,
+                                 kChassisGain * rho_);
   } else {
     o.ref.yd = manual_yd_;
   }

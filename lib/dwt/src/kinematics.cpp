@@ -28,6 +28,21 @@ ChassisPose chassis_pose(const Geometry& g, const Pose& p) {
   return {p.x5 - g.l0 * real(cos(th6)), p.y5 - g.l0 * real(sin(th6)), th6};
 }
 
+ChassisSetpoint chassis_setpoint(real l0, Vec2 chassis, real v_max) {
+  const real q = l0 * chassis.b;  // l0 w6 = v5 sin(alpha_d)
+  const real h = real(sqrt(chassis.a * chassis.a + q * q));
+  if (!(h > 0)) return {0, {0, 0}};
+  const real sign = __builtin_signbit(chassis.a) ? real(-1) : real(1);
+  const real per_h = sign / h;
+  return {sign * min_of(h, v_max), {q * per_h, chassis.a * per_h}};
+}
+
+Vec2 carrier_reference(const ChassisSetpoint& c, real inv_l0, SinCos sa, real k) {
+  const real turn = c.v5 * inv_l0 * sa.s;                      // the chassis' own w6
+  const real pull = c.alpha_d.s * sa.c - c.alpha_d.c * sa.s;  // sin(alpha_d - alpha)
+  return {c.v5, turn + k * pull};
+}
+
 // With (v5, w5) held the carrier runs on an arc; its chord points along the mid-step
 // heading and has length v dt sin(h)/h, h = w dt / 2. Since (old + new heading) =
 // 2 cos(h) mid, the chord is (v dt / 2) (tan h / h) (old + new): only the new heading's

@@ -40,6 +40,9 @@ const real kRhoMin = real(0.1);
 const real kHoldStillRate = real(0.2);  // [rad/s] per wheel
 const real kHoldStillTime = real(0.5);  // [s]
 const real kHoldMaxTime = real(2.0);    // [s]
+// alpha's rate under chassis velocity control, as a fraction of rho: five times slower
+// than the wheel-rate loop it commands, so that loop follows its w5.
+const real kChassisGain = real(0.2);
 
 // Whole control steps of period_s in time_s, rounded, at least one (0 < time_s <= 2 s,
 // 1 ms <= period_s <= 100 ms: the periods the loop accepts).
@@ -94,6 +97,15 @@ class ControlLoop {
   // |w5| > 2 r wheel_rate / l5 (BadReference). Repeated calls while Manual only update the
   // reference (the joystick refreshes it); entering Manual restarts t, pose ref, integrator.
   Status manual(Vec2 yd, ControllerMode mode, real rho);
+  // Manual reference of the chassis instead (v6 [m/s], w6 [rad/s]), chassis velocity
+  // control (kinematics.h, chassis_setpoint): 0 <= v6 <= r wheel_rate, |w6| <= that / l0,
+  // else BadReference. Each step turns it into the planet-carrier's y_d at the estimated
+  // alpha, which settles at the rate kChassisGain x rho (v6 = 0: the chassis spins on its
+  // axle, the carrier running round it at alpha = +-pi/2). Not reversing: the dead-reckoned
+  // alpha would diverge (control_loop.cpp). Like manual(): calls while Manual (of either
+  // kind) only update the reference.
+  Status manual_chassis(Vec2 chassis, ControllerMode mode, real rho);
+  bool chassis() const { return chassis_; }  // the Manual reference is the chassis'
   void stop();                      // Idle, integrator cleared, duty 0
   void reset_pose(const Pose& p);   // e.g. back to Fig. 22
 
@@ -117,6 +129,8 @@ class ControlLoop {
   real rho_ = real(10.0);
   Trajectory traj_;
   Vec2 manual_yd_ = {0, 0};
+  bool chassis_ = false;          // Manual of the chassis: y_d from chassis_sp_ each step
+  ChassisSetpoint chassis_sp_ = {0, {0, 0}};
   real t_ = 0;
   Pose pose_, ref_pose_;             // th5 in [-pi, pi): the whole turns are counted apart
   int16_t turns_ = 0, ref_turns_ = 0;  // (wraps after 32,767 turns: 11 h at 5 rad/s)

@@ -49,6 +49,25 @@ struct GeometryRatios {
   }
 };
 
+// Chassis velocity control (beyond the report: its §5 proposes "a control block that inputs
+// the desired velocity and angular velocity of the chassis and outputs a corresponding
+// desired velocity and angular velocity of the planet-carrier"). In steady state
+// v6 = v5 cos(alpha) and w6 = (v5 / l0) sin(alpha) (chassis_twist), so alpha has to settle
+// at alpha_d = atan2(l0 w6, v6) with v5 = hypot(v6, l0 w6). Reversing (v6 < 0: the chassis
+// leads) takes the same solution with both signs turned, v5 < 0, so that |alpha_d| < pi/2.
+// v5 is held to v_max (alpha_d kept: the chassis then goes slower on the same curve);
+// (0, 0) gives v5 = 0 and no alpha_d (alpha_d.s = alpha_d.c = 0).
+struct ChassisSetpoint {
+  real v5;         // [m/s]
+  SinCos alpha_d;  // sin and cos of the alpha the chassis needs
+};
+ChassisSetpoint chassis_setpoint(real l0, Vec2 chassis, real v_max);
+// The planet-carrier reference (v5, w5) for the current alpha: eq. 103 is
+// alpha_dot = w5 - (v5 / l0) sin(alpha), so w5 = (v5 / l0) sin(alpha) + k sin(alpha_d - alpha)
+// makes alpha_dot = k sin(alpha_d - alpha): alpha goes to alpha_d at the rate k [1/s]
+// whatever the sign of v5 (reversing, alpha alone would jackknife).
+Vec2 carrier_reference(const ChassisSetpoint& c, real inv_l0, SinCos sa, real k);
+
 // The two integration steps with sin/cos of th5 (`heading`) and of alpha (`sa`) supplied
 // by the caller and updated, so that the control loop pays for one sincos_fast per angle.
 // The carrier chord is the exact arc's to O(h^8), h = w5 dt / 2. Both take y = (v5, w5):

@@ -19,6 +19,8 @@ enum FrameType : uint8_t {
   kManual = 0x11,     // host -> robot: manual (v5, w5); must be refreshed within 200 ms
   kStop = 0x12,       // host -> robot: motors off now
   kConfig = 0x13,     // host -> robot: control period (only while idle)
+  kChassis = 0x14,    // host -> robot: manual chassis (v6, w6), ManualCommand's layout;
+                      // the same 200 ms (dwt::ControlLoop::manual_chassis)
 };
 
 // Fault bits in Telemetry::faults.
@@ -88,7 +90,7 @@ struct DWT_PACKED StartCommand {
   float rho;     // [1/s]
 };
 struct DWT_PACKED ManualCommand {
-  uint8_t type;  // kManual
+  uint8_t type;  // kManual (or kChassis: v5, w5 then carry v6, w6)
   uint8_t mode;
   float rho;
   float v5, w5;  // [m/s, rad/s]

@@ -1,0 +1,40 @@
+"""Chassis velocity control (report §5; dwt::ControlLoop::manual_chassis) on the firmware
+in simavr: `dwt drive --chassis` set-points are the chassis' (v6, w6), and the chassis
+follows them. The chassis twist is computed from the logged wheel rates and alpha with the
+report's eqs. 13-14, written out here: v6 = v5 cos(alpha), w6 = v5 sin(alpha) / l0."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dwt import csvlog, link, model
+from simrobot import SimRobot
+from test_run_real import dwt
+
+
+@pytest.mark.parametrize("v6,w6", [(0.4, 0.8), (0.3, -1.5), (0.0, 1.0)])
+def test_the_chassis_follows_its_set_point(elf: Path, tmp_path: Path, v6: float,
+                                           w6: float) -> None:
+    path, out = tmp_path / "s.txt", tmp_path / "d.csv"
+    path.write_text(f"0 {v6} {w6}\n4.0 stop\n")
+    with SimRobot(elf, ["--realtime"], duration=600) as robot:
+        robot.release()
+        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(path),
+                 "--chassis"])
+        _, stderr = p.communicate(timeout=60)
+    assert p.returncode == 0, stderr
+    run = csvlog.read_run(out)
+    prm = model.params()
+    late = (run["state"] == link.STATE_MANUAL) & (run["t_s"] > 3.0)  # the last second
+    assert late.sum() >= 15
+    v5 = 0.5 * prm.r * (run["thd1_radps"][late] + run["thd2_radps"][late])
+    alpha = run["alpha_rad"][late]
+    got_v6 = float(np.mean(v5 * np.cos(alpha)))
+    got_w6 = float(np.mean(v5 * np.sin(alpha) / prm.l0))
+    assert got_v6 == pytest.approx(v6, abs=0.03), (got_v6, got_w6)
+    assert got_w6 == pytest.approx(w6, abs=0.05 * abs(w6) + 0.05), (got_v6, got_w6)
+    if v6 == 0:  # spinning on its axle: the planet-carrier runs round it sideways
+        assert float(np.mean(np.abs(alpha))) == pytest.approx(math.pi / 2, abs=0.05)
