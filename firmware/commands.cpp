@@ -184,7 +184,7 @@ void apply_joystick(dwt::ControlLoop& loop, Applied& r) {
   const uint8_t mode = uint8_t(a.mode);
   const dwt::Status s = a.type == dwt::JoystickAction::Start
                             ? run_start(loop, uint8_t(a.kind), mode, kJoyRho)
-                            : run_manual(loop, a.v5, a.w5, mode, kJoyRho, false);
+                            : run_manual(loop, a.v5, a.w5, mode, kJoyRho, a.chassis);
   if (s != dwt::Status::Ok) {
     g_last_status = uint8_t(s);
     return;

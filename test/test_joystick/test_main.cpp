@@ -147,6 +147,39 @@ TEST_CASE("buttons 2-4 select the controller mode, carried by later actions") {
   CHECK(d.mode() == ControllerMode::Paper);
 }
 
+TEST_CASE("button 5 toggles chassis driving: Manual actions carry it, forward only") {
+  JoystickDriver d(no_ramp());
+  Report r = rep(0);
+  d.update(&r, 0);
+  r = rep(B1, 0, 64);  // press button 1, stick half forward: the planet-carrier
+  JoystickAction a = d.update(&r, kPoll);
+  CHECK(a.type == JoystickAction::Manual);
+  CHECK_FALSE(a.chassis);
+  r = rep(uint16_t(B1 | button(5)), 0, 64);  // button 5: the chassis from this report on
+  a = d.update(&r, 2 * kPoll);
+  CHECK(a.type == JoystickAction::Manual);
+  CHECK(a.chassis);
+  CHECK(a.v5 == doctest::Approx(64.0 / 127));
+  r = rep(uint16_t(B1 | button(5)), 0, 64);  // held: no second toggle
+  CHECK(d.update(&r, 3 * kPoll).chassis);
+  r = rep(B1, 127, -127);                    // pulled back and right: the chassis stops
+  a = d.update(&r, 4 * kPoll);               // going, w6 follows the stick
+  CHECK(a.chassis);
+  CHECK(a.v5 == 0);
+  CHECK(a.w5 == doctest::Approx(-5.0));
+  r = rep(B1);  // released and held again across a disarm: the toggle stays, like the mode
+  d.update(&r, 5 * kPoll);
+  d.disarm();
+  CHECK(d.chassis());
+  r = rep(0);
+  d.update(&r, 6 * kPoll);
+  r = rep(uint16_t(B1 | button(5)), 0, -127);  // a fresh press with button 5: back
+  a = d.update(&r, 7 * kPoll);
+  CHECK(a.type == JoystickAction::Manual);
+  CHECK_FALSE(a.chassis);
+  CHECK(a.v5 == doctest::Approx(-1.0));  // the planet-carrier may reverse
+}
+
 TEST_CASE("scaling endpoints: Y -> v5 +-1 m/s, X right -> negative w5 +-5 rad/s") {
   JoystickDriver d(no_ramp());
   Report r = rep(0);

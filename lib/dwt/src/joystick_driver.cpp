@@ -8,6 +8,7 @@ namespace dwt {
 namespace {
 
 const uint16_t kButton1 = 1u << 0;
+const uint16_t kButton5 = 1u << 4;  // chassis driving on/off
 
 // Mode buttons 2..4 and start buttons 6..10 (bit n = button n + 1).
 bool mode_button(uint16_t pressed, ControllerMode& mode) {
@@ -35,6 +36,7 @@ JoystickAction JoystickDriver::act(JoystickAction::Type t) const {
   a.mode = mode_;
   a.v5 = 0;
   a.w5 = 0;
+  a.chassis = chassis_;
   return a;
 }
 
@@ -87,6 +89,7 @@ JoystickAction JoystickDriver::update(const hid::Report* r, uint32_t now_us, boo
       const uint16_t b = r->buttons, pressed = uint16_t(b & ~prev_buttons_);
       prev_buttons_ = b;
       const bool mode_changed = mode_button(pressed, mode_);
+      if (pressed & kButton5) chassis_ = !chassis_;
       if (!stop) drive(a, r, b, pressed, mode_changed, since);
     }
   }
@@ -126,11 +129,13 @@ void JoystickDriver::drive(JoystickAction& a, const hid::Report* r, uint16_t b,
   const real dt = real(since) * real(1e-6);
   // Multiplications by the constant 1/127, not divisions by 127: ~1,000 cycles less on the
   // AVR per report (float division is a ~500-cycle call).
-  v5_ = slew(v5_, cfg_.v_max * r->y * (real(1) / 127), cfg_.accel_v, dt);
+  const real v = cfg_.v_max * r->y * (real(1) / 127);
+  v5_ = slew(v5_, chassis_ && v < 0 ? real(0) : v, cfg_.accel_v, dt);  // chassis: forward
   w5_ = slew(w5_, cfg_.w_max * r->x * (real(-1) / 127), cfg_.accel_w, dt);  // X right = turn right
   a.type = JoystickAction::Manual;
   a.v5 = v5_;
   a.w5 = w5_;
+  a.chassis = chassis_;
 }
 
 real JoystickDriver::slew(real from, real to, real rate, real dt) {

@@ -8,7 +8,7 @@
 //   | 2      | controller mode Paper          (eq. 132)                             |
 //   | 3      | controller mode Feedforward    (§4 open loop)                        |
 //   | 4      | controller mode ComputedTorque                                       |
-//   | 5      | unused                                                               |
+//   | 5      | toggles chassis driving: the stick then sets the chassis' (v6, w6)   |
 //   | 6      | start Step      (App. B.1)                                           |
 //   | 7      | start Straight  (report §4, App. B.2)                                |
 //   | 8      | start Rotation  (B.3)                                                |
@@ -16,7 +16,10 @@
 //   | 10     | start Parking   (B.5)                                                |
 // Starts are edge-triggered (a held button starts once) and need button 1 held; with
 // several pressed in one report the lowest number wins. Mode buttons work any time; the
-// mode is carried by every Manual and Start action and applies from the next one.
+// mode is carried by every Manual and Start action and applies from the next one. So does
+// button 5 (edge-triggered, kept like the mode): with it on, Manual actions carry
+// `chassis` and the stick's (v, w) are the chassis' (ControlLoop::manual_chassis); the
+// chassis only goes forward, so the stick pulled back gives v = 0.
 //
 // Manual drive (button 1 held, no reference input running): stick Y -> v5 in
 // [-v_max, v_max] (pushed forward = positive), stick X -> w5 in [-w_max, w_max] with X
@@ -60,7 +63,8 @@ struct JoystickAction {
   Type type;
   TrajectoryKind kind;   // Start
   ControllerMode mode;   // Manual, Start, SetMode
-  real v5, w5;           // Manual [m/s, rad/s]
+  real v5, w5;           // Manual [m/s, rad/s] (the chassis' v6, w6 when `chassis`)
+  bool chassis;          // Manual: chassis driving (button 5)
 };
 
 class JoystickDriver {
@@ -79,6 +83,7 @@ class JoystickDriver {
   bool armed() const { return armed_; }      // button 1 held since a fresh press
   bool moving() const { return motion_ != kIdle; }
   ControllerMode mode() const { return mode_; }
+  bool chassis() const { return chassis_; }  // button 5's toggle
 
  private:
   enum Motion : uint8_t { kIdle, kManual, kTrajectory };
@@ -97,6 +102,7 @@ class JoystickDriver {
   bool armed_ = false;
   Motion motion_ = kIdle;
   ControllerMode mode_ = ControllerMode::Paper;
+  bool chassis_ = false;
   real v5_ = 0, w5_ = 0;            // last manual output (rate-limiter state)
 };
 
