@@ -254,15 +254,15 @@ class DriveStatus:
             text = "waiting for the robot's telemetry ..."
         else:
             if drv.chassis:  # the chassis' own twist, from the carrier's and alpha
-                v5, w5 = model.chassis_twist(t.alpha, (t.thd1, t.thd2))
+                v, w = model.chassis_twist(t.alpha, (t.thd1, t.thd2))
             else:
-                v5, w5 = self._h @ [t.thd1, t.thd2]
+                v, w = self._h @ [t.thd1, t.thd2]
             name = "6" if drv.chassis else "5"
             state = {link.STATE_IDLE: "idle", link.STATE_TRAJECTORY: "trajectory",
                      link.STATE_MANUAL: "manual"}.get(t.state, str(t.state))
             faults = ",".join(link.fault_names(t.faults)) or "none"
-            text = (f"v{name} {sp.v5:+.2f} m/s (robot {v5:+.2f})  w{name} {sp.w5:+.2f} rad/s (robot "
-                    f"{w5:+.2f})  {state}  faults {faults}  frames {counters.good}, dropped "
+            text = (f"v{name} {sp.v5:+.2f} m/s (robot {v:+.2f})  w{name} {sp.w5:+.2f} rad/s "
+                    f"(robot {w:+.2f})  {state}  faults {faults}  frames {counters.good}, dropped "
                     f"{counters.dropped}, corrupt {counters.corrupt}")
         try:
             self.stream.write("\r" + text + "\x1b[K" if self.tty else text + "\n")
@@ -375,9 +375,7 @@ def run_cli(args: argparse.Namespace) -> int:
               "dwt drive again", file=sys.stderr)
         return 1
     if drv.phase == "faulted":
-        for bit, why in link.STOP_FAULTS.items():
-            if drv.stopped_by & bit:
-                print(f"dwt drive: error: the firmware stopped the robot: {why}",
-                      file=sys.stderr)
+        for why in link.stop_reasons(drv.stopped_by):
+            print(f"dwt drive: error: the firmware stopped the robot: {why}", file=sys.stderr)
         return 1
     return 1 if res.reason == logger.REASON_PORT_LOST else 0

@@ -249,6 +249,11 @@ def config_command(period_ms: int) -> bytes:
     return struct.pack("<BH", TYPE_CONFIG, period_ms)
 
 
+def stop_reasons(faults: int) -> List[str]:
+    """What each STOP_FAULTS bit set in `faults` means, in bit order."""
+    return [why for bit, why in STOP_FAULTS.items() if faults & bit]
+
+
 def fault_names(faults: int) -> List[str]:
     return [name for bit, name in FAULTS.items() if faults & bit]
 

@@ -293,12 +293,9 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str,
     s = summarize(run["t_s"], run["tau1_Nm"], run["tau2_Nm"], run["x5_m"], run["y5_m"],
                   run["x5_ref_m"], run["y5_ref_m"])
     print(s.line(label))
-    if drv.stopped_by:
-        for bit, why in link.STOP_FAULTS.items():
-            if drv.stopped_by & bit:
-                print(f"dwt {tool}: error: the firmware stopped the run: {why}", file=sys.stderr)
-        return 1
-    return 0
+    for why in link.stop_reasons(drv.stopped_by):
+        print(f"dwt {tool}: error: the firmware stopped the run: {why}", file=sys.stderr)
+    return 1 if drv.stopped_by else 0
 
 
 def run_cli(args: argparse.Namespace) -> int:
