@@ -132,3 +132,19 @@ def test_joystick_after_a_trip_needs_a_fresh_press_of_button_1(elf: Path) -> Non
     assert all(f.joy_buttons & 1 for f, tf in zip(frames[first:], t[first:]) if tf < 2.95)
     again = [f for f, tf in zip(frames, t) if 3.2 < tf < 4.4]
     assert any(f.state == link.STATE_MANUAL for f in again), "a fresh press did not re-arm"
+
+
+@pytest.mark.parametrize("kind", ["straight", "parking"])
+def test_static_friction_is_not_a_silent_encoder(elf: Path, kind: str, tmp_path: Path) -> None:
+    """Coulomb friction of 0.004 N m per rotor, two thirds of the rotor torque limit
+    (0.1165 N m / 19.2): the motors stand still at the start until the loop's voltage breaks
+    them away, below the silent threshold (20 % of the voltage limit at stall is 82 % of
+    that torque), so the run goes to its end."""
+    csv = tmp_path / "run.csv"
+    r = subprocess.run([sys.executable, "-m", "dwt", "hil", "--trajectory", kind,
+                        "--out", str(csv), "--elf", str(elf), "--simulator", str(simrobot.SIM),
+                        "--sim-arg=--motor-coulomb", "--sim-arg=0.004"],
+                       capture_output=True, text=True, cwd=simrobot.REPO, timeout=600)
+    assert r.returncode == 0, r.stderr[-1500:]
+    run = read_run(csv)
+    assert not any(int(f) & (SILENT[1] | SILENT[2]) for f in run["faults"])

@@ -37,11 +37,11 @@ int steps_to_trip(FeedbackMonitor& m, int n, LoopOutput (*at)(int)) {
 
 }  // namespace
 
-TEST_CASE("thresholds: 10 % and 5 % of the voltage limit, 2 % of its no-load speed") {
+TEST_CASE("thresholds: 20 % and 5 % of the voltage limit, 2 % of its no-load speed") {
   const Params p;
   const FeedbackMonitor m{p};
   CHECK(v_lim(p) == doctest::Approx(21.0));  // 21 V rating below 0.95 x 22.2 V
-  CHECK(m.silent_voltage() == doctest::Approx(0.1 * v_lim(p)));
+  CHECK(m.silent_voltage() == doctest::Approx(0.2 * v_lim(p)));
   CHECK(m.reversed_voltage() == doctest::Approx(0.05 * v_lim(p)));
   CHECK(m.min_speed() == doctest::Approx(0.02 * w_top(p)));
   CHECK(m.min_speed() == doctest::Approx(0.02 * 21.0 / 0.019));  // 22.1 rad/s at the rotor
@@ -53,7 +53,7 @@ TEST_CASE("silent: driven hard with the encoder still trips after 0.25 s, at eve
     FeedbackMonitor m = monitor(T);
     const int expected = int(std::lround(0.25 / T));
     for (int i = 1; i < expected; ++i) REQUIRE(m.update(drive(5.0, 0.0)) == 0);
-    CHECK(m.update(drive(5.0, 0.0)) == kTripSilent1);
+    CHECK(m.update(drive(5.0, 0.0)) == kTripSilent1);  // 5 V: above 20 % of 21 V
     // Latched: it stays tripped whatever comes next, until reset().
     CHECK(m.update(drive(0, 0)) == kTripSilent1);
     m.reset();
@@ -61,10 +61,10 @@ TEST_CASE("silent: driven hard with the encoder still trips after 0.25 s, at eve
   }
 }
 
-TEST_CASE("silent: a count that moves, or a voltage below the threshold, starts it over") {
+TEST_CASE("silent: a count that moves starts it over; a voltage below the threshold pauses it") {
   const Params p;
   FeedbackMonitor m = monitor(0.05);
-  const double w_min = 0.02 * w_top(p), v_hard = 0.1 * v_lim(p);
+  const double w_min = 0.02 * w_top(p), v_hard = 0.2 * v_lim(p);
   for (int i = 0; i < 100; ++i) {
     // Four steps still, the fifth turning just past the threshold: never five in a row.
     const bool moving = i % 5 == 4;
@@ -72,8 +72,11 @@ TEST_CASE("silent: a count that moves, or a voltage below the threshold, starts 
   }
   for (int i = 0; i < 100; ++i)  // just below the voltage that counts as hard
     REQUIRE(m.update(drive(0.99 * v_hard, 0.0, -0.99 * v_hard, 0.0)) == 0);
-  // Motor 2 alone; negative volts count by magnitude.
-  for (int i = 1; i < 5; ++i) REQUIRE(m.update(drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == 0);
+  // Motor 2 alone; negative volts count by magnitude. Three steps hard, ten below the
+  // threshold (paused, not cleared), then the fifth hard step trips.
+  for (int i = 0; i < 3; ++i) REQUIRE(m.update(drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == 0);
+  for (int i = 0; i < 10; ++i) REQUIRE(m.update(drive(0, 0, -0.5 * v_hard, 0.5 * w_min)) == 0);
+  REQUIRE(m.update(drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == 0);
   CHECK(m.update(drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == kTripSilent2);
 }
 
@@ -93,8 +96,8 @@ TEST_CASE("reversed: speeding up against the drive trips after 0.3 s; holding sp
   m.reset();
   // Below either threshold it is not judged: a small voltage or a slow motor.
   for (int i = 0; i < 100; ++i) REQUIRE(m.update(drive(0.9 * 0.05 * v_lim(p), -500.0)) == 0);
-  // (a slow motor at a hard voltage is the silent signature's, not this one's: 2 V here)
-  for (int i = 0; i < 100; ++i) REQUIRE(m.update(drive(-2.0, 0.9 * w_min)) == 0);
+  // (a slow motor at a hard voltage is the silent signature's, not this one's: 3 V here)
+  for (int i = 0; i < 100; ++i) REQUIRE(m.update(drive(-3.0, 0.9 * w_min)) == 0);
 }
 
 TEST_CASE("reversed: braking a motor at full voltage against its motion never trips") {
@@ -199,7 +202,7 @@ TEST_CASE("a reversed encoder trips its motor's bit within a second, the robot b
     }
 }
 
-TEST_CASE("an encoder unplugged mid-run trips silent 0.25 s after the cut") {
+TEST_CASE("an encoder unplugged mid-run trips silent within half a second of the cut") {
   for (const int motor : {1, 2})
     for (const double T : {0.05, 0.005}) {
       CAPTURE(motor);
@@ -208,9 +211,10 @@ TEST_CASE("an encoder unplugged mid-run trips silent 0.25 s after the cut") {
       const double cut_at = 1.5;  // mid-run, at speed
       const Run r = run(TrajectoryKind::Straight, ControllerMode::Paper, T, rig, cut_at, motor);
       CHECK(r.trip == (motor == 1 ? kTripSilent1 : kTripSilent2));
-      // Once cut, the count of the period after it is 0: 0.25 s of those, and the loop
-      // needs at most two more periods to be driving that motor hard.
+      // Once cut, the count of the period after it is 0: at least 0.25 s of those while
+      // driven hard. The loop's voltage on that motor dips below the threshold now and
+      // then (at 5 ms), which pauses the count: half a second is the requirement.
       CHECK(r.t >= cut_at + 0.25);
-      CHECK(r.t <= cut_at + 0.25 + 3 * T + 1e-9);
+      CHECK(r.t <= cut_at + 0.5);
     }
 }

@@ -18,10 +18,12 @@ uint8_t FeedbackMonitor::watch(Watch& w, real volts, real speed, uint8_t silent_
                                uint8_t reversed_bit) {
   uint8_t trip = 0;
   const bool slow = abs_below(speed, w_min_);  // false for NaN: a NaN speed is not "still"
-  if (!abs_below(volts, v_silent_) && slow) {
-    if (++w.silent >= silent_steps_) trip |= silent_bit;
-  } else {
+  // Steps driven hard while still; a lower voltage holds the count (the loop's voltage
+  // may dip while the tracking error moves about), only motion clears it.
+  if (!slow) {
     w.silent = 0;
+  } else if (!abs_below(volts, v_silent_) && ++w.silent >= silent_steps_) {
+    trip |= silent_bit;
   }
   // Opposite sign bits, both beyond their thresholds (so neither is 0).
   if (__builtin_signbit(volts) != __builtin_signbit(speed) &&

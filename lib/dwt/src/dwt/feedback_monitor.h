@@ -7,9 +7,11 @@
 // Two signatures, per motor, each held for a time before it trips (thresholds from the
 // Params: the voltage limit v_lim = min(limits.voltage, pwm x battery) and the no-load
 // speed it gives, w_top = v_lim / K_emf; 1,105 rad/s at the rotor by default):
-// - Silent: |V| >= 10 % of v_lim while |measured speed| < 2 % of w_top, for 0.25 s. From
-//   rest a healthy motor is past 2 % of w_top within a few tens of ms even at the torque
-//   limit (docs/design.md gives the margins measured on every trajectory). An unplugged
+// - Silent: |measured speed| < 2 % of w_top while |V| >= 20 % of v_lim, for 0.25 s in all
+//   (steps at a lower voltage pause the count, motion clears it). 20 % of v_lim at stall
+//   is 82 % of the default torque limit at the rotor, so static friction short of that
+//   breaks away first; from rest a healthy motor is past 2 % of w_top within a few tens
+//   of ms (docs/design.md gives the margins measured on every trajectory). An unplugged
 //   encoder (the motor turns, nothing is counted) or a blocked rotor.
 // - Reversed: V and the measured speed of opposite signs, |V| >= 5 % of v_lim and
 //   |speed| >= 2 % of w_top, and the speed no lower than where that began, for 0.3 s. A
@@ -38,7 +40,7 @@ class FeedbackMonitor {
   // The caller guarantees validate(p) == Status::Ok (K_emf > 0). The nominal battery sets
   // the voltage limit, as it does the loop's.
   constexpr explicit FeedbackMonitor(const Params& p)
-      : v_silent_(real(0.1) * v_limit_of(p.limits, p.motor.battery)),
+      : v_silent_(real(0.2) * v_limit_of(p.limits, p.motor.battery)),
         v_reversed_(real(0.05) * v_limit_of(p.limits, p.motor.battery)),
         w_min_(real(0.02) * v_limit_of(p.limits, p.motor.battery) / p.motor.k_emf) {}
   // The times in steps of this period (at least one each); clears the counts.
