@@ -167,8 +167,9 @@ joystick::State snapshot_joystick() {
 }  // namespace
 
 bool init(uint16_t period_us, uint16_t boot_faults) {
-  const dwt::Status s = g_loop.set_period(float(period_us) * 1e-6f);
-  g_monitor.set_period(float(period_us) * 1e-6f);
+  const float period_s = float(period_us) * 1e-6f;
+  const dwt::Status s = g_loop.set_period(period_s);
+  g_monitor.set_period(period_s);
   g_ok = s == dwt::Status::Ok;
   g_status = uint8_t(s);
   set_limits(period_us);
@@ -216,9 +217,10 @@ void step() {
   if (a.started) g_latched = 0;
   if (a.faults & kFaultCommandTimeout) g_latched |= kFaultCommandTimeout;
   if (a.new_period_us && g_ok) {
-    const dwt::Status s = g_loop.set_period(float(a.new_period_us) * 1e-6f);
+    const float period_s = float(a.new_period_us) * 1e-6f;
+    const dwt::Status s = g_loop.set_period(period_s);
     if (s == dwt::Status::Ok) {
-      g_monitor.set_period(float(a.new_period_us) * 1e-6f);
+      g_monitor.set_period(period_s);
       time_base::set_period(a.new_period_us);
       set_limits(a.new_period_us);
     } else {
