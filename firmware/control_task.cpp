@@ -109,7 +109,7 @@ void fill(Telemetry& f, const dwt::LoopOutput& o, const joystick::State& js,
   f.seq = g_seq;
   f.step = g_steps;
   f.period_us = time_base::period_us();
-  f.state = uint8_t(g_loop.state());
+  f.state = g_loop.chassis() ? kStateChassis : uint8_t(g_loop.state());
   f.mode = uint8_t(g_loop.mode());
   f.kind = uint8_t(g_loop.kind());
   f.rx_rejects = commands::rx_rejects();

@@ -411,6 +411,7 @@ DWT_CAPI size_t dwt_link_sizeof_manual(void) { return sizeof(dwt::link::ManualCo
 DWT_CAPI size_t dwt_link_sizeof_stop(void) { return sizeof(dwt::link::StopCommand); }
 DWT_CAPI size_t dwt_link_sizeof_config(void) { return sizeof(dwt::link::ConfigCommand); }
 DWT_CAPI int dwt_link_schema_version(void) { return dwt::link::kSchemaVersion; }
+DWT_CAPI int dwt_link_state_chassis(void) { return dwt::link::kStateChassis; }
 DWT_CAPI size_t dwt_link_max_payload(void) { return dwt::link::kMaxPayload; }
 
 #define DWT_TELEMETRY_FIELDS(X)                                                           \

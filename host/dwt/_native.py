@@ -133,6 +133,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dwt_link_sizeof_stop": (sz, []),
         "dwt_link_sizeof_config": (sz, []),
         "dwt_link_schema_version": (i, []),
+        "dwt_link_state_chassis": (i, []),
         "dwt_link_max_payload": (sz, []),
         "dwt_link_telemetry_field_count": (i, []),
         "dwt_link_telemetry_layout": (i, [c_size_t_p, c_size_t_p, ctypes.c_char_p, sz]),

@@ -189,7 +189,7 @@ class ManualDriver(SessionDriver):
             self.enter("driving")
             self._step0 = t.step
         if self.phase == "driving":
-            if t.state == link.STATE_MANUAL:
+            if t.state in link.MANUAL_STATES:
                 self._moved = True
             elif self._moved and t.faults & link.FAULT_COMMAND_TIMEOUT:
                 # A Manual came too late (this PC stalled for over 200 ms): the robot
@@ -258,8 +258,7 @@ class DriveStatus:
             else:
                 v, w = self._h @ [t.thd1, t.thd2]
             name = "6" if drv.chassis else "5"
-            state = {link.STATE_IDLE: "idle", link.STATE_TRAJECTORY: "trajectory",
-                     link.STATE_MANUAL: "manual"}.get(t.state, str(t.state))
+            state = link.state_name(t.state)
             faults = ",".join(link.fault_names(t.faults)) or "none"
             text = (f"v{name} {sp.v5:+.2f} m/s (robot {v:+.2f})  w{name} {sp.w5:+.2f} rad/s "
                     f"(robot {w:+.2f})  {state}  faults {faults}  frames {counters.good}, dropped "

@@ -68,8 +68,15 @@ def usb_state_name(code: int) -> str:
         return f"enumerating (step {code & 0x0F})"
     return USB_STATES.get(code, f"state {code}")
 
-# dwt::LoopState
-STATE_IDLE, STATE_TRAJECTORY, STATE_MANUAL = 0, 1, 2
+# Telemetry.state: dwt::LoopState, and link.h's kStateChassis (a Manual of the chassis)
+STATE_IDLE, STATE_TRAJECTORY, STATE_MANUAL, STATE_CHASSIS = 0, 1, 2, 3
+STATE_NAMES = {STATE_IDLE: "idle", STATE_TRAJECTORY: "trajectory", STATE_MANUAL: "manual",
+               STATE_CHASSIS: "chassis"}
+MANUAL_STATES = (STATE_MANUAL, STATE_CHASSIS)  # driven by a set-point (host or joystick)
+
+
+def state_name(code: int) -> str:
+    return STATE_NAMES.get(code, f"state {code}")
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ def test_layout_matches_the_c_struct(native: ctypes.CDLL) -> None:
     codes = link.TELEMETRY_FORMAT[1:]
     assert list(sizes) == [struct.calcsize("<" + c) for c in codes]
     assert native.dwt_link_schema_version() == link.SCHEMA_VERSION
+    assert native.dwt_link_state_chassis() == link.STATE_CHASSIS
     assert native.dwt_link_max_payload() == link.MAX_PAYLOAD
 
 

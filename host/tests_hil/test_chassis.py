@@ -28,7 +28,10 @@ def test_the_chassis_follows_its_set_point(elf: Path, tmp_path: Path, v6: float,
     assert p.returncode == 0, stderr
     run = csvlog.read_run(out)
     prm = model.params()
-    late = (run["state"] == link.STATE_MANUAL) & (run["t_s"] > 3.0)  # the last second
+    # Telemetry says the set-point is the chassis' (state 3), never the carrier's (2).
+    assert (run["state"] == link.STATE_CHASSIS).sum() >= 70
+    assert not (run["state"] == link.STATE_MANUAL).any()
+    late = (run["state"] == link.STATE_CHASSIS) & (run["t_s"] > 3.0)  # the last second
     assert late.sum() >= 15
     v5 = 0.5 * prm.r * (run["thd1_radps"][late] + run["thd2_radps"][late])
     alpha = run["alpha_rad"][late]
@@ -53,7 +56,7 @@ def test_the_joystick_drives_the_chassis_after_button_5(elf: Path) -> None:
         robot.summary()
     prm = model.params()
     late = [f for f in frames if 2.6 <= (f.step + 1) * f.period_us * 1e-6 < 3.4]
-    assert late and all(f.state == link.STATE_MANUAL for f in late)
+    assert late and all(f.state == link.STATE_CHASSIS for f in late)
     v5 = np.array([0.5 * prm.r * (f.thd1 + f.thd2) for f in late])
     alpha = np.array([f.alpha for f in late])
     got_v6 = float(np.mean(v5 * np.cos(alpha)))

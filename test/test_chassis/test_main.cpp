@@ -120,6 +120,11 @@ TEST_CASE("manual_chassis refuses what the chassis cannot do and what manual ref
   CHECK(!loop.chassis());  // a carrier Manual takes over
   loop.stop();
   CHECK(!loop.chassis());
+  // A reference input started straight from a chassis Manual is not the chassis'.
+  REQUIRE(loop.manual_chassis({0.1, 0}, ControllerMode::Paper, 10) == Status::Ok);
+  REQUIRE(loop.start(TrajectoryKind::Circle, ControllerMode::Paper, 10) == Status::Ok);
+  CHECK(loop.state() == LoopState::Trajectory);
+  CHECK(!loop.chassis());
 }
 
 // Why manual_chassis refuses v6 < 0: eq. 103 reversing, alpha_dot = w5 + (|v5| / l0)

@@ -75,6 +75,7 @@ void ControlLoop::set_law(ControllerMode mode, real rho) {
 void ControlLoop::begin_run(ControllerMode mode, real rho, LoopState state) {
   set_law(mode, rho);
   state_ = state;
+  chassis_ = false;  // manual_chassis sets it again after this
   hold_steps_ = 0;
   t_ = 0;
   ref_pose_ = pose_;

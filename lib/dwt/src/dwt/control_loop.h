@@ -105,7 +105,8 @@ class ControlLoop {
   // alpha would diverge (control_loop.cpp). Like manual(): calls while Manual (of either
   // kind) only update the reference.
   Status manual_chassis(Vec2 chassis, ControllerMode mode, real rho);
-  bool chassis() const { return chassis_; }  // the Manual reference is the chassis'
+  // The loop is Manual with the chassis' reference (false in every other state).
+  bool chassis() const { return chassis_; }
   void stop();                      // Idle, integrator cleared, duty 0
   void reset_pose(const Pose& p);   // e.g. back to Fig. 22
 

@@ -45,6 +45,12 @@ enum Fault : uint16_t {
   kFaultReversed2 = 1u << 14,
 };
 
+// Telemetry::state: dwt::LoopState's values (0 Idle, 1 Trajectory, 2 Manual), and 3 for a
+// Manual of the chassis (ControlLoop::chassis(), the Chassis command or joystick button 5),
+// so that a log says which twist the set-point was of. v5_ref/w5_ref are the planet-
+// carrier's y_d in either case: under chassis control, what the loop derived this step.
+const uint8_t kStateChassis = 3;
+
 #if defined(__GNUC__)
 #define DWT_PACKED __attribute__((packed))
 #else
@@ -57,7 +63,7 @@ struct DWT_PACKED Telemetry {
   uint16_t seq;          // +1 every control step (a gap means a lost frame)
   uint32_t step;         // control steps since boot
   uint16_t period_us;    // control period [us]
-  uint8_t state;         // dwt::LoopState
+  uint8_t state;         // dwt::LoopState, or kStateChassis
   uint8_t mode;          // dwt::ControllerMode
   uint8_t kind;          // dwt::TrajectoryKind
   uint8_t rx_rejects;    // refused command frames since boot (wraps)
