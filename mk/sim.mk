@@ -3,19 +3,15 @@
 # around it.
 #   make sim        build/dwt-robot-sim
 #   make test-hil   pytest host/tests_hil (firmware ELF in the simulated robot)
+#   make test-sim-sanitized  the same on build/san/dwt-robot-sim (ASan, UBSan)
 #   make bench-sim  flash/RAM/stack/cycle/tick-rate figures into bench/results.json
-.PHONY: sim test-hil bench-sim
+.PHONY: sim sim-sanitized test-hil test-sim-sanitized bench-sim
 
 APT_EXTRA += libsimavr-dev libelf-dev pkg-config
 
-SIM_BIN    := build/dwt-robot-sim
-SIM_OBJDIR := build/sim-obj
-SIM_SRCS   := $(wildcard sim/*.cpp)
-# The whole native library goes into an archive: the linker takes only what the sim uses.
+SIM_BIN      := build/dwt-robot-sim
+SIM_SRCS     := $(wildcard sim/*.cpp)
 SIM_LIB_SRCS := $(wildcard lib/dwt/src/*.cpp)
-SIM_OBJS     := $(patsubst sim/%.cpp,$(SIM_OBJDIR)/sim/%.o,$(SIM_SRCS))
-SIM_LIB_OBJS := $(patsubst lib/dwt/src/%.cpp,$(SIM_OBJDIR)/lib/%.o,$(SIM_LIB_SRCS))
-SIM_LIB_A    := $(SIM_OBJDIR)/libdwt-native.a
 
 SIM_CXX ?= g++
 # Recursive (=): pkg-config runs only when building, after setup installed libsimavr-dev.
@@ -27,33 +23,54 @@ SIM_LDLIBS   = $(shell pkg-config --libs simavr) -lelf -lutil -lpthread
 
 sim: $(SIM_BIN)
 
-$(SIM_BIN): $(SIM_OBJS) $(SIM_LIB_A)
-	$(SIM_CXX) -o $@ $(SIM_OBJS) $(SIM_LIB_A) $(SIM_LDLIBS)
+# The simulator $(1), its objects in $(2), built with the extra flags $(3): once as the
+# user's binary, once under the sanitizers (test-sim-sanitized below). The whole native
+# library goes into an archive: the linker takes only what the simulator uses.
+define sim_build
+$(1): $(patsubst sim/%.cpp,$(2)/sim/%.o,$(SIM_SRCS)) $(2)/libdwt-native.a
+	$$(SIM_CXX) $(3) -o $$@ $$^ $$(SIM_LDLIBS)
 
-$(SIM_LIB_A): $(SIM_LIB_OBJS)
-	rm -f $@
-	ar rcs $@ $^
+$(2)/libdwt-native.a: $(patsubst lib/dwt/src/%.cpp,$(2)/lib/%.o,$(SIM_LIB_SRCS))
+	rm -f $$@
+	ar rcs $$@ $$^
 
-$(SIM_OBJDIR)/sim/%.o: sim/%.cpp | $(SETUP_STAMP)
-	@mkdir -p $(@D)
-	$(SIM_CXX) $(SIM_CXXFLAGS) -c $< -o $@
+$(2)/sim/%.o: sim/%.cpp | $$(SETUP_STAMP)
+	@mkdir -p $$(@D)
+	$$(SIM_CXX) $$(SIM_CXXFLAGS) $(3) -c $$< -o $$@
 
-$(SIM_OBJDIR)/lib/%.o: lib/dwt/src/%.cpp | $(SETUP_STAMP)
-	@mkdir -p $(@D)
-	$(SIM_CXX) $(SIM_CXXFLAGS) -c $< -o $@
+$(2)/lib/%.o: lib/dwt/src/%.cpp | $$(SETUP_STAMP)
+	@mkdir -p $$(@D)
+	$$(SIM_CXX) $$(SIM_CXXFLAGS) $(3) -c $$< -o $$@
 
--include $(SIM_OBJS:.o=.d) $(SIM_LIB_OBJS:.o=.d)
+-include $(patsubst sim/%.cpp,$(2)/sim/%.d,$(SIM_SRCS)) \
+         $(patsubst lib/dwt/src/%.cpp,$(2)/lib/%.d,$(SIM_LIB_SRCS))
+endef
 
-# The HIL suite builds the firmware itself (and skips, with the reason, if it cannot).
-test-hil: $(SETUP_STAMP) sim
-	$(call header,test-hil: pytest host/tests_hil)
-	$(VENV)/bin/pytest -q host/tests_hil
+$(eval $(call sim_build,$(SIM_BIN),build/sim-obj,))
 
-bench-sim: $(SETUP_STAMP) sim firmware
-	$(call header,bench-sim)
-	$(PYTHON) host/tests_hil/bench_sim.py --repo . --out bench/results.json
+# Under ASan and UBSan, every finding fatal. libsimavr itself is not instrumented.
+SIM_SAN_BIN   := build/san/dwt-robot-sim
+SIM_SAN_FLAGS := -O1 -g -fno-omit-frame-pointer -fno-sanitize-recover=all \
+                 -fsanitize=address,undefined,float-cast-overflow
+$(eval $(call sim_build,$(SIM_SAN_BIN),build/san/obj,$(SIM_SAN_FLAGS)))
 
-TEST_STEPS  += test-hil
+sim-sanitized: $(SIM_SAN_BIN)
+
+# The HIL suite again, on the sanitized simulator (simrobot.py's DWT_HIL_SIM), through
+# tools/sim-sanitized, which copies the simulator's stderr into SIM_SAN_LOG: any
+# sanitizer report there fails the step, whatever the tests made of it.
+SIM_SAN_LOG := build/san/stderr.log
+SIM_SAN_REPORT := runtime error:|ERROR: [A-Za-z]+Sanitizer|SUMMARY: [A-Za-z]+Sanitizer
+test-sim-sanitized: $(SETUP_STAMP) $(SIM_SAN_BIN) firmware
+	$(call header,test-sim-sanitized: pytest host/tests_hil on $(SIM_SAN_BIN))
+	: >$(SIM_SAN_LOG)
+	status=0; DWT_HIL_SIM=tools/sim-sanitized DWT_SAN_LOG=$(CURDIR)/$(SIM_SAN_LOG) \
+	  $(VENV)/bin/pytest -q -p no:cacheprovider host/tests_hil || status=$$?; \
+	if grep -E -m 20 -B 2 -A 12 '$(SIM_SAN_REPORT)' $(SIM_SAN_LOG); then \
+	  echo "test-sim-sanitized: sanitizer reports in $(SIM_SAN_LOG)" >&2; status=1; fi; \
+	exit $$status
+
+TEST_STEPS  += test-hil test-sim-sanitized
 BENCH_STEPS += bench-sim
 
 .PHONY: bench-usb

@@ -283,6 +283,23 @@ struct Pacer {
   }
 };
 
+// What elf_read_firmware allocated (the code, the EEPROM image, the symbols), freed when
+// main ends: simavr copies the code into the core, but may point at the symbols while it
+// runs (its tracing), so they live as long as the simulation.
+struct FirmwareImage {
+  elf_firmware_t fw;
+  FirmwareImage() { std::memset(&fw, 0, sizeof fw); }
+  FirmwareImage(const FirmwareImage&) = delete;
+  ~FirmwareImage() {
+    for (uint32_t i = 0; i < fw.symbolcount; i++) std::free(fw.symbol[i]);
+    std::free(fw.symbol);
+    std::free(fw.flash);
+    std::free(fw.eeprom);
+    std::free(fw.fuse);
+    std::free(fw.lockbits);
+  }
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -328,8 +345,8 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "dwt-robot-sim: cannot read %s\n", o.elf.c_str());
     return 1;
   }
-  elf_firmware_t fw;
-  std::memset(&fw, 0, sizeof fw);
+  FirmwareImage image;
+  elf_firmware_t& fw = image.fw;
   if (elf_read_firmware(o.elf.c_str(), &fw) != 0) {
     std::fprintf(stderr, "dwt-robot-sim: cannot load %s\n", o.elf.c_str());
     return 1;

@@ -15,7 +15,9 @@ from typing import Dict, Iterator, List, Optional, Sequence, Tuple
 from dwt import hil, link
 
 REPO = Path(__file__).resolve().parents[2]
-SIM = REPO / hil.SIM_BINARY
+# DWT_HIL_SIM: another build of the simulator (make test-sim-sanitized gives its
+# sanitized one); the tests' `dwt hil` runs take it through --simulator as well.
+SIM = Path(os.environ.get("DWT_HIL_SIM") or REPO / hil.SIM_BINARY).resolve()
 # What `pio run -e uno` builds, with the official platform and the offline stand-in alike.
 ELF = REPO / hil.FIRMWARE_ELF
 
