@@ -64,6 +64,7 @@ struct Options {
   int cut_encoder = 0;
   double cut_encoder_at = 0;
   bool sense_filtered = false;  // --sense-model filtered (plant.h)
+  double backlash_deg = 0;      // free play at each gearhead output (backlash.h)
 };
 
 void usage() {
@@ -75,7 +76,7 @@ void usage() {
       "  [--serial-garbage-at S --serial-garbage-bytes N] [--serial-truncated-at S]\n"
       "  [--hang-at S] [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
       "  [--cut-encoder 1|2 [--cut-encoder-at S]]\n"
-      "  [--sense-model instant|filtered]\n"
+      "  [--sense-model instant|filtered] [--backlash DEG]\n"
       "  [--seed N] [--tick-test HZ [--tick-test-phase-us US] [--tick-test-commands-hz HZ]]\n"
       "  [--log N]\n"
       "  [--battery V] [--motor-resistance OHM] [--motor-k-tau NM_PER_A]\n"
@@ -175,6 +176,8 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--motor-viscous") o.viscous = num(0, 100);
     else if (a == "--motor-coulomb") o.coulomb = num(0, 100);
     else if (a == "--rotor-inertia") o.rotor_inertia = num(0, 100);
+    // A gearhead's play is about a degree; tens of degrees would be a broken gear train.
+    else if (a == "--backlash") o.backlash_deg = num(0, 30);
     else if (a == "--no-usb-chip") o.joy.chip_present = false;
     else if (a == "--joystick-descriptor") o.joy.descriptor_file = val();
     else if (a == "--joystick-script") o.joy.script_file = val();
@@ -408,6 +411,7 @@ int main(int argc, char** argv) {
   po.trace_hz = o.trace_hz;
   po.cut_sense = o.cut_sense;
   po.sense_filtered = o.sense_filtered;
+  po.backlash = o.backlash_deg * M_PI / 180.0;
   if (o.tick_test_hz > 0) {
     // The plant still runs (motor currents for the ADC) but its encoders are cut off.
     plant.reset(new sim::Plant(b, params, po, nullptr, nullptr));
@@ -483,6 +487,7 @@ int main(int argc, char** argv) {
   r.cycles = b.cycle();
   r.ls7184_mode = o.ls7184_mode;
   r.plant_hz = o.plant_hz;
+  r.backlash_deg = o.backlash_deg;
   r.tick_test_hz = o.tick_test_hz;
   r.flash_bytes = info.text + info.data;
   r.data_bytes = info.data;

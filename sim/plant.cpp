@@ -15,7 +15,8 @@ Plant::Plant(Board& b, const dwt::Params& p, const PlantOptions& o, Ls7184* enc1
     : b_(b), p_(p), o_(o), enc1_(enc1), enc2_(enc2),
       motor_(p.motor, p.gears.gearhead),
       d1_(b, pins::kMotor1Enable, pins::kMotor1Phase, pins::kMotorSleep, 'A'),
-      d2_(b, pins::kMotor2Enable, pins::kMotor2Phase, pins::kMotorSleep, 'B') {
+      d2_(b, pins::kMotor2Enable, pins::kMotor2Phase, pins::kMotorSleep, 'B'),
+      bl1_(o.backlash, p.gears.gearhead), bl2_(o.backlash, p.gears.gearhead) {
   period_cycles_ = uint64_t(std::llround(b.freq() / o.hz));
   if (period_cycles_ < 1) period_cycles_ = 1;
 }
@@ -31,7 +32,8 @@ void Plant::start() {
     if (trace_) {
       std::fprintf(trace_,
                    "t_s,thd1_radps,thd2_radps,x5_m,y5_m,th5_rad,alpha_rad,tau1_Nm,tau2_Nm,"
-                   "v1_V,v2_V,i1_A,i2_A,duty1,duty2,phid1_radps,phid2_radps,fw_steps\n");
+                   "v1_V,v2_V,i1_A,i2_A,duty1,duty2,phid1_radps,phid2_radps,fw_steps,gap1_rad,"
+                   "gap2_rad\n");
       trace_every_ = std::max<uint64_t>(1, uint64_t(std::llround(o_.hz / o_.trace_hz)));
     }
   }
@@ -83,7 +85,9 @@ void Plant::step(uint64_t c0) {
   const dwt::Vec2 thd0 = {s_.thd1, s_.thd2};
   const dwt::Vec2 wm0 = dwt::motor_speeds(p_, std::sin(s_.alpha), thd0);
   const double G = p_.gears.gearhead;
-  const double phid1 = G * wm0.a, phid2 = G * wm0.b;
+  // The rotor speeds the wheels imply; a rotor free in its backlash runs at its own.
+  const double load1 = G * wm0.a, load2 = G * wm0.b;
+  const double phid1 = bl1_.rotor_speed(load1), phid2 = bl2_.rotor_speed(load2);
   m1_ = motor_.evaluate(o1.volts, o1.connected, phid1);
   m2_ = motor_.evaluate(o2.volts, o2.connected, phid2);
   // Optional extra rotor inertia (params.h: already inside I(alpha) by default, so 0):
@@ -96,7 +100,11 @@ void Plant::step(uint64_t c0) {
   }
   prev_phid1_ = phid1;
   prev_phid2_ = phid2;
-  dwt::Vec2 tau = dwt::wheel_torques(p_.gears, {tr1 * G, tr2 * G});  // eqs. 91-92
+  // A motor off its faces (or leaving one now) drives nothing this step; an impact
+  // later in the step takes effect from the next one (at most one step's torque lost).
+  if (!bl1_.transmits(m1_.rotor_torque, load1)) tr1 = 0;
+  if (!bl2_.transmits(m2_.rotor_torque, load2)) tr2 = 0;
+  tau_ = dwt::wheel_torques(p_.gears, {tr1 * G, tr2 * G});  // eqs. 91-92
 
   if (stalled_) {
     // A blocked wheel: its rate is 0 from the stall on and the other wheel moves under
@@ -104,14 +112,17 @@ void Plant::step(uint64_t c0) {
     // sees alpha_dot, and its current climbs to the stall value the firmware sees.
     (o_.stall_wheel == 1 ? s_.thd1 : s_.thd2) = 0;
   }
-  dwt::plant_step(p_.geometry, dwt::Dynamics::Full, s_, tau, dt,
+  dwt::plant_step(p_.geometry, dwt::Dynamics::Full, s_, tau_, dt,
                   stalled_ ? uint8_t(o_.stall_wheel) : uint8_t(0));
 
-  // Rotor angles: trapezoid of the rotor speed at both ends of the step.
   const dwt::Vec2 wm1 = dwt::motor_speeds(p_, std::sin(s_.alpha), {s_.thd1, s_.thd2});
+  // Rotor angles: in contact the trapezoid of the rotor speed at both ends of the step;
+  // free, the rotor's own motion (backlash.cpp).
   const double a1 = phi1_, a2 = phi2_;
-  phi1_ += 0.5 * dt * (phid1 + G * wm1.a);
-  phi2_ += 0.5 * dt * (phid2 + G * wm1.b);
+  const double g1 = bl1_.gap(), g2 = bl2_.gap();
+  phi1_ += bl1_.advance(motor_, o1.volts, o1.connected, load1, G * wm1.a, dt);
+  phi2_ += bl2_.advance(motor_, o2.volts, o2.connected, load2, G * wm1.b, dt);
+  if (bl1_.enabled()) track_wheel_error(g1, g2);
   if (enc1_) enc1_->advance(a1, phi1_, c0, c1);
   if (enc2_) enc2_->advance(a2, phi2_, c0, c1);
 
@@ -125,15 +136,28 @@ void Plant::step(uint64_t c0) {
   steps_++;
 }
 
+void Plant::track_wheel_error(double gap1_before, double gap2_before) {
+  // The encoders read the rotors, the rotors run ahead of the wheels by the gap: the
+  // encoder-implied wheel rates exceed the true ones by wheel_rates(alpha, dg/dt)
+  // (wheel_rates is linear in the motor speeds), integrated here step by step.
+  const dwt::Vec2 de = dwt::wheel_rates(p_, std::sin(s_.alpha),
+                                        {bl1_.gap() - gap1_before, bl2_.gap() - gap2_before});
+  werr_now_ = {werr_now_.a + de.a, werr_now_.b + de.b};
+  const double e[2] = {werr_now_.a, werr_now_.b};
+  for (int k = 0; k < 2; k++) {
+    werr_.max_abs[k] = std::max(werr_.max_abs[k], std::fabs(e[k]));
+    werr_.lo[k] = std::min(werr_.lo[k], e[k]);
+    werr_.hi[k] = std::max(werr_.hi[k], e[k]);
+  }
+}
+
 void Plant::trace(double t) {
-  const double tau_scale = p_.gears.gearhead;
-  const dwt::Vec2 tau =
-      dwt::wheel_torques(p_.gears, {m1_.rotor_torque * tau_scale, m2_.rotor_torque * tau_scale});
-  std::fprintf(trace_, "%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.4f,%.4f,%.5f,%.5f,%.4f,%.4f,%.4f,%.4f,%zu\n",
-               t, s_.thd1, s_.thd2, s_.x5, s_.y5, s_.th5, s_.alpha, tau.a, tau.b, m1_.volts,
+  // tau_: what reached the wheels (0 from a motor free in its play).
+  std::fprintf(trace_, "%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.4f,%.4f,%.5f,%.5f,%.4f,%.4f,%.4f,%.4f,%zu,%.7f,%.7f\n",
+               t, s_.thd1, s_.thd2, s_.x5, s_.y5, s_.th5, s_.alpha, tau_.a, tau_.b, m1_.volts,
                m2_.volts, m1_.amps, m2_.amps, d1_.read(p_.motor.battery).duty,
                d2_.read(p_.motor.battery).duty, m1_.rotor_speed, m2_.rotor_speed,
-               fw_steps_ ? fw_steps_->v.size() : size_t(0));
+               fw_steps_ ? fw_steps_->v.size() : size_t(0), bl1_.gap(), bl2_.gap());
 }
 
 }  // namespace sim

@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <string>
 
+#include "backlash.h"
 #include "board.h"
 #include "drv8801.h"
 #include "dwt/dynamics.h"
@@ -34,6 +35,16 @@ struct PlantOptions {
   // resistor carries the current during the PWM on-time only, and an RC filter on VPROPI
   // (the datasheet's) averages it.
   bool sense_filtered = false;
+  double backlash = 0;  // free play at each gearhead output [rad]; 0 = rigid (backlash.h)
+};
+
+// What the backlash did over the run (summary): per motor the Backlash's own figures,
+// per wheel the encoder-implied wheel angle minus the true one, e = integral of
+// wheel_rates(alpha, dg/dt) (what the firmware would get integrating its counts at the
+// true alpha), as its largest |e| and its span (max - min; independent of where in the
+// play the run started).
+struct BacklashFigures {
+  double max_abs[2] = {0, 0}, lo[2] = {0, 0}, hi[2] = {0, 0};
 };
 
 class Plant {
@@ -51,12 +62,15 @@ class Plant {
   double max_abs_current(int k) const { return k == 0 ? imax1_ : imax2_; }
   bool stalled() const { return stalled_; }
   double energy_in() const { return energy_in_; }  // electrical energy drawn [J]
+  const Backlash& backlash(int k) const { return k == 0 ? bl1_ : bl2_; }
+  const BacklashFigures& wheel_error() const { return werr_; }
 
  private:
   static avr_cycle_count_t on_step(avr_t* avr, avr_cycle_count_t when, void* param);
   void step(uint64_t c0);
   void sense(const MotorState& m, double duty, int adc_channel);
   void trace(double t);
+  void track_wheel_error(double gap1_before, double gap2_before);
 
   Board& b_;
   dwt::Params p_;
@@ -66,6 +80,10 @@ class Plant {
   Drv8801 d1_, d2_;
   dwt::PlantState s_;
   MotorState m1_, m2_;
+  dwt::Vec2 tau_ = {0, 0};  // the wheel torques of the last step (trace)
+  Backlash bl1_, bl2_;
+  dwt::Vec2 werr_now_ = {0, 0};  // e, see BacklashFigures
+  BacklashFigures werr_;
   uint64_t period_cycles_;
   uint64_t next_ = 0;
   double phi1_ = 0, phi2_ = 0;          // rotor angles [rad]

@@ -81,6 +81,27 @@ static std::string stats_with_values(const Stats& s, const char* method) {
   return js;
 }
 
+// --backlash (backlash.h): per motor the time off both faces, the impacts and the largest
+// |gap|; per wheel the encoder-implied minus the true wheel angle (plant.h's
+// BacklashFigures). All 0 without backlash.
+static std::string backlash_json(const Plant& pl, double play_deg) {
+  Json b;
+  b.num("play_deg", play_deg);
+  for (int k = 0; k < 2; k++) {
+    const Backlash& m = pl.backlash(k);
+    Json e;
+    e.num("free_s", m.free_seconds()).num("impacts", m.impacts()).num("gap_max_rad", m.gap_max());
+    b.raw(k == 0 ? "motor1" : "motor2", e.done());
+  }
+  const BacklashFigures& w = pl.wheel_error();
+  for (int k = 0; k < 2; k++) {
+    Json e;
+    e.num("error_max_rad", w.max_abs[k]).num("error_span_rad", w.hi[k] - w.lo[k]);
+    b.raw(k == 0 ? "wheel1" : "wheel2", e.done());
+  }
+  return b.done();
+}
+
 std::string make_summary(const RunInfo& r) {
   Json j;
   j.str("elf", r.elf);
@@ -185,6 +206,7 @@ std::string make_summary(const RunInfo& r) {
     q.num("i1_max_A", pl.max_abs_current(0)).num("i2_max_A", pl.max_abs_current(1));
     q.num("energy_in_J", pl.energy_in()).boolean("stalled", pl.stalled());
     j.raw("plant", q.done());
+    j.raw("backlash", backlash_json(pl, r.backlash_deg));
   } else {
     j.raw("plant", "null");
   }

@@ -40,6 +40,7 @@ struct RunInfo {
   uint64_t cycles = 0;
   int ls7184_mode = 1;
   double plant_hz = 0;
+  double backlash_deg = 0;  // --backlash
   double tick_test_hz = 0;
   uint32_t flash_bytes = 0, data_bytes = 0, bss_bytes = 0;
   const Probes* probes = nullptr;

@@ -61,6 +61,8 @@ BAD = [
     ("--plant-hz", ["1e30"]), ("--trace-hz", ["0", "--trace-csv", os.devnull]),
     ("--battery", ["abc"]), ("--motor-resistance", ["0"]), ("--motor-k-tau", ["nan"]),
     ("--motor-viscous", ["-1"]),
+    ("--backlash", ["-1"]), ("--backlash", ["nan"]), ("--backlash", ["abc"]),
+    ("--backlash", ["31"]),  # degrees of play: beyond 30 a gear train is broken, not worn
     ("--joystick-nak-rate", ["abc"]), ("--joystick-nak-rate", ["1"]),
     ("--joystick-plug", ["inf"]), ("--joystick-unplug", ["1e20"]),
     ("--joystick-replug", ["--joystick-unplug", "1.0", "--joystick-replug", "0.5"]),
