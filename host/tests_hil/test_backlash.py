@@ -25,7 +25,7 @@ from dwt.csvlog import read_run
 
 import simrobot
 from test_feedback import REVERSED, SILENT
-from test_reference_inputs import KINDS, _dwt
+from test_reference_inputs import KINDS, _dwt, estimate_error
 
 REALISTIC_DEG = 1.0
 # maxon RE-max 21 rotor inertia, the figure sim/backlash.h assumes (not found in the
@@ -144,19 +144,26 @@ def test_reference_inputs_run_to_their_end_with_backlash(elf: Path, tmp_path: Pa
     much play cost little tracking (its encoder error, at most ~0.015 rad of wheel, is
     0.6 mm at r = 40 mm)."""
     (tmp_path / "rigid").mkdir()
-    r0, _, run0, _ = hil_run(elf, tmp_path / "rigid", kind, None)
-    r1, s1, run1, _ = hil_run(elf, tmp_path, kind, REALISTIC_DEG)
+    r0, _, run0, tr0 = hil_run(elf, tmp_path / "rigid", kind, None, trace_hz=1000)
+    r1, s1, run1, tr1 = hil_run(elf, tmp_path, kind, REALISTIC_DEG, trace_hz=1000)
     T = model.trajectory_duration(kind)
     rms0, rms1 = path_rms_mm(r0.stdout + r0.stderr), path_rms_mm(r1.stdout + r1.stderr)
+    est0, est1 = estimate_error(run0, tr0, T).max(), estimate_error(run1, tr1, T).max()
     b = s1["backlash"]
     print(f"{kind}: path error RMS {rms0:.2f} mm rigid, {rms1:.2f} mm with {REALISTIC_DEG:g} "
-          f"deg; free {b['motor1']['free_s']:.3f}, {b['motor2']['free_s']:.3f} s; wheel error "
-          f"max {b['wheel1']['error_max_rad']:.5f}, {b['wheel2']['error_max_rad']:.5f} rad")
+          f"deg; estimate off the true path {est0 * 1e3:.1f} / {est1 * 1e3:.1f} mm; free "
+          f"{b['motor1']['free_s']:.3f}, {b['motor2']['free_s']:.3f} s; wheel error max "
+          f"{b['wheel1']['error_max_rad']:.5f}, {b['wheel2']['error_max_rad']:.5f} rad")
     assert run1["t_s"][-1] >= T - 0.05, f"stopped at {run1['t_s'][-1]:.2f} s of {T:.2f}"
     tripped = [int(f) & MONITOR_BITS for f in run1["faults"] if int(f) & MONITOR_BITS]
     assert not tripped, f"the feedback monitor tripped: faults {tripped[0]:#x}"
     assert b["motor1"]["free_s"] > 0 and b["motor2"]["free_s"] > 0  # the play was there
     assert abs(rms1 - rms0) <= 0.10 * rms0 + 10.0
+    # The firmware's dead reckoning: the encoders overstate each wheel's angle by at most
+    # the play's reach (test above, ~0.015 rad at 1 degree), r x that = 0.6 mm per wheel
+    # at a time, but the error is integrated into the pose through the heading; 5 mm more
+    # than the rigid robot's estimate error is the requirement.
+    assert est1 <= est0 + 0.005, f"estimate off the true path by {est1 * 1e3:.1f} mm"
 
 
 def first_index(mask: np.ndarray) -> int:

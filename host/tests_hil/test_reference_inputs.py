@@ -57,6 +57,24 @@ def _dwt(args, timeout: float = 600) -> subprocess.CompletedProcess:
                           text=True, timeout=timeout, cwd=simrobot.REPO)
 
 
+def trace_offset(hil: dict, tr: np.ndarray, T: float) -> float:
+    """Simulated time of the run's t = 0, from the control-step count (module docstring)."""
+    offs = [tr["t_s"][j] - t for st, t in zip(hil["step"], hil["t_s"]) if 0 < t <= T
+            for j in [np.searchsorted(tr["fw_steps"], st + 1)] if j < len(tr)]
+    assert offs, "no telemetry frame of the run matched the trace"
+    return float(np.median(offs))
+
+
+def estimate_error(hil: dict, tr: np.ndarray, T: float) -> np.ndarray:
+    """[m] The firmware's planet-carrier estimate (telemetry x5, y5) off the true one (the
+    trace) at each frame of the run up to T."""
+    off = trace_offset(hil, tr, T)
+    th = hil["t_s"]
+    m = th <= T
+    return np.hypot(hil["x5_m"][m] - np.interp(th[m] + off, tr["t_s"], tr["x5_m"]),
+                    hil["y5_m"][m] - np.interp(th[m] + off, tr["t_s"], tr["y5_m"]))
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_reference_input_matches_dwt_sim(elf: Path, kind: str, tmp_path: Path) -> None:
     hil_csv, sim_csv, trace_csv = tmp_path / "hil.csv", tmp_path / "sim.csv", tmp_path / "tr.csv"
@@ -71,11 +89,7 @@ def test_reference_input_matches_dwt_sim(elf: Path, kind: str, tmp_path: Path) -
     tr = np.genfromtxt(trace_csv, delimiter=",", names=True)
     T = model.trajectory_duration(kind)
 
-    # Simulated time of the run's t = 0, from the control-step count.
-    offs = [tr["t_s"][j] - t for st, t in zip(hil["step"], hil["t_s"]) if 0 < t <= T
-            for j in [np.searchsorted(tr["fw_steps"], st + 1)] if j < len(tr)]
-    assert offs, "no telemetry frame of the run matched the trace"
-    off = float(np.median(offs))
+    off = trace_offset(hil, tr, T)
 
     def true_at(col: str, t: np.ndarray) -> np.ndarray:
         return np.interp(t + off, tr["t_s"], tr[col])
@@ -83,9 +97,7 @@ def test_reference_input_matches_dwt_sim(elf: Path, kind: str, tmp_path: Path) -
     length = float(np.sum(np.hypot(np.diff(ref["x5_m"]), np.diff(ref["y5_m"]))))
 
     # 1. the firmware's estimate against the truth
-    th = hil["t_s"]
-    m = th <= T
-    est = np.hypot(hil["x5_m"][m] - true_at("x5_m", th[m]), hil["y5_m"][m] - true_at("y5_m", th[m]))
+    est = estimate_error(hil, tr, T)
     tol_est = 0.010 + 0.02 * length
     assert est.max() <= tol_est, f"estimate off the true path by {est.max()*1e3:.1f} mm"
 
