@@ -65,6 +65,9 @@ struct Options {
   double cut_encoder_at = 0;
   bool sense_filtered = false;  // --sense-model filtered (plant.h)
   double backlash_deg = 0;      // free play at each gearhead output (backlash.h)
+  // The robot against the one the firmware is tuned for (report §5): its inertia as a
+  // multiple of the report's, its wheel radius [m] (NaN: params.h's).
+  double plant_inertia_scale = 1, plant_wheel_radius = NAN;
 };
 
 void usage() {
@@ -77,6 +80,7 @@ void usage() {
       "  [--hang-at S] [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
       "  [--cut-encoder 1|2 [--cut-encoder-at S]]\n"
       "  [--sense-model instant|filtered] [--backlash DEG]\n"
+      "  [--plant-inertia-scale S] [--plant-wheel-radius M]\n"
       "  [--seed N] [--tick-test HZ [--tick-test-phase-us US] [--tick-test-commands-hz HZ]]\n"
       "  [--log N]\n"
       "  [--battery V] [--motor-resistance OHM] [--motor-k-tau NM_PER_A]\n"
@@ -178,6 +182,9 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--rotor-inertia") o.rotor_inertia = num(0, 100);
     // A gearhead's play is about a degree; tens of degrees would be a broken gear train.
     else if (a == "--backlash") o.backlash_deg = num(0, 30);
+    // Within dwt sim's ranges: 4x the inertia either way, the radius within 25 % of 40 mm.
+    else if (a == "--plant-inertia-scale") o.plant_inertia_scale = num(0.25, 4);
+    else if (a == "--plant-wheel-radius") o.plant_wheel_radius = num(0.030, 0.050);
     else if (a == "--no-usb-chip") o.joy.chip_present = false;
     else if (a == "--joystick-descriptor") o.joy.descriptor_file = val();
     else if (a == "--joystick-script") o.joy.script_file = val();
@@ -373,6 +380,9 @@ int main(int argc, char** argv) {
   if (!std::isnan(o.viscous)) params.motor.viscous = o.viscous;
   if (!std::isnan(o.coulomb)) params.motor.coulomb = o.coulomb;
   if (!std::isnan(o.rotor_inertia)) params.motor.rotor_inertia = o.rotor_inertia;
+  // The firmware keeps its own compiled Params: a different radius here is a robot whose
+  // wheels are not what its firmware assumes.
+  if (!std::isnan(o.plant_wheel_radius)) params.geometry.r = o.plant_wheel_radius;
   const dwt::Status valid = dwt::validate(params);
   if (valid != dwt::Status::Ok) {  // the ranges in parse() should prevent it
     std::fprintf(stderr, "dwt-robot-sim: --battery/--motor-*/--rotor-inertia: refused by "
@@ -412,6 +422,7 @@ int main(int argc, char** argv) {
   po.cut_sense = o.cut_sense;
   po.sense_filtered = o.sense_filtered;
   po.backlash = o.backlash_deg * M_PI / 180.0;
+  po.inertia_scale = o.plant_inertia_scale;
   if (o.tick_test_hz > 0) {
     // The plant still runs (motor currents for the ADC) but its encoders are cut off.
     plant.reset(new sim::Plant(b, params, po, nullptr, nullptr));

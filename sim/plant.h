@@ -36,6 +36,7 @@ struct PlantOptions {
   // (the datasheet's) averages it.
   bool sense_filtered = false;
   double backlash = 0;  // free play at each gearhead output [rad]; 0 = rigid (backlash.h)
+  double inertia_scale = 1;  // the robot's I(alpha) and C x this (dwt::plant_step)
 };
 
 // What the backlash did over the run (summary): per motor the Backlash's own figures,
@@ -63,6 +64,8 @@ class Plant {
   bool stalled() const { return stalled_; }
   double energy_in() const { return energy_in_; }  // electrical energy drawn [J]
   const Backlash& backlash(int k) const { return k == 0 ? bl1_ : bl2_; }
+  double inertia_scale() const { return o_.inertia_scale; }
+  double wheel_radius() const { return p_.geometry.r; }  // [m], the robot's
   const BacklashFigures& wheel_error() const { return werr_; }
 
  private:

@@ -205,6 +205,7 @@ std::string make_summary(const RunInfo& r) {
     q.num("thd1", s.thd1).num("thd2", s.thd2).num("th1", s.th1).num("th2", s.th2);
     q.num("i1_max_A", pl.max_abs_current(0)).num("i2_max_A", pl.max_abs_current(1));
     q.num("energy_in_J", pl.energy_in()).boolean("stalled", pl.stalled());
+    q.num("inertia_scale", pl.inertia_scale()).num("wheel_radius_m", pl.wheel_radius());
     j.raw("plant", q.done());
     j.raw("backlash", backlash_json(pl, r.backlash_deg));
   } else {

@@ -285,6 +285,11 @@ struct dwt_sim_config {
   double rho;          // [1/s]
   double dt;           // integration step [s]
   double x5, y5, th5, alpha;  // initial pose
+  // The simulated robot against the one the controller is tuned for (report §5's study of
+  // the configuration-dependent control under other parameters): its inertia as a
+  // multiple of the report's (plant_step's inertia_scale) and its wheel radius [m].
+  double plant_inertia_scale;
+  double plant_wheel_radius;
 };
 
 struct dwt_sim_stats {
@@ -320,9 +325,13 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
   if (c->steps_per_control <= 0 || c->steps_per_sample <= 0 || c->n_steps < 0) return -4;
   if (!(c->dt > 0) || !(c->rho > 0)) return -5;
   if (max_rows < dwt_sim_rows(c)) return -6;
+  if (!(c->plant_inertia_scale > 0) || !(c->plant_wheel_radius > 0) ||
+      !isfinite(c->plant_inertia_scale) || !isfinite(c->plant_wheel_radius))
+    return -7;
 
-  const dwt::Params& p = params();
-  const dwt::Geometry& g = p.geometry;
+  const dwt::Params& p = params();  // the controller's
+  dwt::Geometry g = p.geometry;     // the robot's
+  g.r = c->plant_wheel_radius;
   const dwt::Mat2 h = dwt::output_matrix(g);
   const dwt::ControllerMode mode = (dwt::ControllerMode)c->mode;
   const dwt::Dynamics dyn = (dwt::Dynamics)c->dynamics;
@@ -382,7 +391,7 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
     const double a1 = fabs(held.tau.a), a2 = fabs(held.tau.b);
     if (a1 > peak1) peak1 = a1;
     if (a2 > peak2) peak2 = a2;
-    dwt::plant_step(g, dyn, s, held.tau, c->dt);
+    dwt::plant_step(g, dyn, s, held.tau, c->dt, 0, c->plant_inertia_scale);
     const dwt::Reference mid = tr.at(t + 0.5 * c->dt);
     dwt::integrate_carrier(ref_pose, mid.yd, c->dt);
     const double ex = s.x5 - ref_pose.x5, ey = s.y5 - ref_pose.y5;
@@ -396,7 +405,7 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
     stats->peak_tau2 = peak2;
     stats->rms_path_error = c->n_steps > 0 ? sqrt(sum_e2 / c->n_steps) : 0.0;
     stats->max_path_error = max_e;
-    stats->final_energy = dwt::kinetic_energy(s);
+    stats->final_energy = dwt::kinetic_energy(s, c->plant_inertia_scale);
     stats->rows = rows;
     stats->reserved = 0;
   }

@@ -40,6 +40,8 @@ class SimConfig(ctypes.Structure):
         ("y5", ctypes.c_double),
         ("th5", ctypes.c_double),
         ("alpha", ctypes.c_double),
+        ("plant_inertia_scale", ctypes.c_double),
+        ("plant_wheel_radius", ctypes.c_double),
     ]
 
 

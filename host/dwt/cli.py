@@ -155,6 +155,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="integration step [ms], at most 1 (default 1)")
     p.add_argument("--sample-ms", type=_positive(float), default=10.0,
                    help="CSV row interval [ms] (default 10)")
+    m = p.add_argument_group(
+        "plant mismatch (report §5: the controller, tuned for params.h, on another robot)")
+    m.add_argument("--plant-inertia-scale", type=_positive(float), default=1.0, metavar="S",
+                   help="the simulated robot's I(alpha) and C are S times the report's, "
+                   "e.g. with a payload (0.25..4, default 1)")
+    m.add_argument("--plant-wheel-radius", type=_positive(float), default=None, metavar="M",
+                   help="the simulated robot's wheel radius [m], within 25 %% of the "
+                   "controller's (params.h: 0.040 m, the default)")
     p.add_argument("-v", "--verbose", action="store_true",
                    help="also print rows, simulated time and wall time to stderr")
 
@@ -365,7 +373,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     opts = sim.SimOptions(trajectory=args.trajectory, rho=args.rho, dynamics=args.dynamics,
                           controller=args.controller,
                           period_ms=None if args.continuous else args.period_ms,
-                          duration=args.duration, dt_ms=args.dt_ms, sample_ms=args.sample_ms)
+                          duration=args.duration, dt_ms=args.dt_ms, sample_ms=args.sample_ms,
+                          plant_inertia_scale=args.plant_inertia_scale,
+                          plant_wheel_radius=args.plant_wheel_radius)
     try:
         res = sim.simulate(opts)
     except sim.SimError as e:

@@ -37,6 +37,16 @@ class SimOptions:
     duration: Optional[float] = None     # default: trajectory duration + 1 s
     dt_ms: float = 1.0                   # integration step
     sample_ms: float = 10.0              # output row interval
+    # The robot simulated against the one the controller is tuned for (report §5: is the
+    # configuration-dependent control fit for other inertial or geometric parameters?)
+    plant_inertia_scale: float = 1.0     # its I(alpha) and C as a multiple of the report's
+    plant_wheel_radius: Optional[float] = None  # [m]; default: the controller's (params.h)
+
+
+# Accepted plant mismatch: within a factor of 4 of the report's inertia, within 25 % of
+# the wheel radius the controller assumes.
+INERTIA_SCALE_RANGE = (0.25, 4.0)
+WHEEL_RADIUS_RANGE = (0.75, 1.25)  # x params.h's r
 
 
 @dataclass
@@ -70,7 +80,12 @@ class SimResult:
     def label(self) -> str:
         o = self.options
         per = "continuous" if o.period_ms is None else f"{o.period_ms:g} ms"
-        return (f"{o.trajectory} {o.controller} {o.dynamics} rho={self.rho:g} {per}")
+        plant = ""
+        if o.plant_inertia_scale != 1.0:
+            plant += f" plant-inertia x{o.plant_inertia_scale:g}"
+        if o.plant_wheel_radius is not None:
+            plant += f" plant-r={o.plant_wheel_radius * 1000:g} mm"
+        return (f"{o.trajectory} {o.controller} {o.dynamics} rho={self.rho:g} {per}{plant}")
 
 
 def _steps(ms: float, dt_ms: float, what: str, way_out: str) -> int:
@@ -101,6 +116,17 @@ def simulate(opts: SimOptions) -> SimResult:
             raise SimError(f"{name} must be finite, not {v}")
     if not rho > 0:
         raise SimError("rho must be > 0")
+    lo, hi = INERTIA_SCALE_RANGE
+    if not lo <= opts.plant_inertia_scale <= hi:
+        raise SimError(f"the plant's inertia scale must be within {lo:g}..{hi:g}, not "
+                       f"{opts.plant_inertia_scale:g}")
+    r_nominal = model.params().r
+    wheel_radius = r_nominal if opts.plant_wheel_radius is None else opts.plant_wheel_radius
+    lo, hi = (k * r_nominal for k in WHEEL_RADIUS_RANGE)
+    if not lo <= wheel_radius <= hi:
+        raise SimError(f"the plant's wheel radius must be within {lo * 1000:g}..{hi * 1000:g} mm "
+                       f"(the controller's {r_nominal * 1000:g} mm +-25 %), not "
+                       f"{wheel_radius * 1000:g} mm")
     if not 0 < opts.dt_ms <= 1.0:
         raise SimError("the integration step must be in (0, 1] ms")
     if opts.period_ms is None:
@@ -148,7 +174,8 @@ def simulate(opts: SimOptions) -> SimResult:
         kind=model.TRAJECTORIES[opts.trajectory], mode=model.CONTROLLERS[opts.controller],
         dynamics=model.DYNAMICS[opts.dynamics], steps_per_control=per_control,
         steps_per_sample=per_sample, n_steps=n_steps, rho=rho, dt=dt,
-        x5=x5, y5=y5, th5=th5, alpha=alpha)
+        x5=x5, y5=y5, th5=th5, alpha=alpha,
+        plant_inertia_scale=opts.plant_inertia_scale, plant_wheel_radius=wheel_radius)
     rows = int(lib.dwt_sim_rows(cfg))
     if rows != n_rows:   # the config did not reach the library as meant
         raise SimError(f"the library counts {rows} rows for {n_rows}: config not taken as given")

@@ -15,7 +15,7 @@ import json
 import math
 import re
 from pathlib import Path
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import pytest
@@ -36,11 +36,13 @@ MONITOR_BITS = SILENT[1] | SILENT[2] | REVERSED[1] | REVERSED[2]  # bits 11-14
 
 
 def hil_run(elf: Path, tmp: Path, kind: str, backlash: Optional[float],
-            trace_hz: Optional[float] = None) -> Tuple[object, Dict, Dict, Optional[Dict]]:
-    """`dwt hil --trajectory kind` with --backlash (None: the option left out); returns
-    the process, the simulator's summary, the CSV columns and the trace columns."""
+            trace_hz: Optional[float] = None, extra: Sequence[str] = ()
+            ) -> Tuple[object, Dict, Dict, Optional[Dict]]:
+    """`dwt hil --trajectory kind` with --backlash (None: the option left out) and other
+    simulator options `extra`; returns the process, the simulator's summary, the CSV
+    columns and the trace columns."""
     csv, summ, trace = tmp / f"{kind}.csv", tmp / f"{kind}.json", tmp / f"{kind}-tr.csv"
-    sim = ["--summary", str(summ)]
+    sim = ["--summary", str(summ), *extra]
     if backlash is not None:
         sim += ["--backlash", f"{backlash:g}"]
     if trace_hz is not None:

@@ -63,6 +63,9 @@ BAD = [
     ("--motor-viscous", ["-1"]),
     ("--backlash", ["-1"]), ("--backlash", ["nan"]), ("--backlash", ["abc"]),
     ("--backlash", ["31"]),  # degrees of play: beyond 30 a gear train is broken, not worn
+    ("--plant-inertia-scale", ["0.2"]), ("--plant-inertia-scale", ["nan"]),
+    ("--plant-inertia-scale", ["4.5"]), ("--plant-wheel-radius", ["0.029"]),
+    ("--plant-wheel-radius", ["40"]),  # millimetres where metres are asked
     ("--joystick-nak-rate", ["abc"]), ("--joystick-nak-rate", ["1"]),
     ("--joystick-plug", ["inf"]), ("--joystick-unplug", ["1e20"]),
     ("--joystick-replug", ["--joystick-unplug", "1.0", "--joystick-replug", "0.5"]),

@@ -149,6 +149,44 @@ TEST_CASE("kinetic energy is conserved with tau = 0 on the full model (RK4, 1 ms
   }
 }
 
+// A robot of scaled inertia (inertia_scale s: s I, s C): from rest it accelerates as
+// (s I)^-1 tau, and the work of the torques is its kinetic energy 1/2 thd^T s I thd, up to
+// the printed C's rounding power, which scales with s like C itself.
+TEST_CASE("plant_step with an inertia scale: (s I)^-1 tau from rest, work = kinetic energy") {
+  const Geometry g;
+  for (const double scale : {0.6, 1.7}) {
+    CAPTURE(scale);
+    PlantState rest;
+    rest.alpha = 0.3;
+    const Vec2 tau = {0.002, -0.003};
+    const double dt = 1e-5;
+    plant_step(g, Dynamics::Full, rest, tau, dt, 0, scale);
+    const Vec2 want = inverse(scale * printed_inertia(0.3)) * tau;
+    CHECK(rest.thd1 == doctest::Approx(want.a * dt).epsilon(1e-6));
+    CHECK(rest.thd2 == doctest::Approx(want.b * dt).epsilon(1e-6));
+
+    PlantState s;
+    s.thd1 = 10;
+    s.thd2 = -5;
+    s.alpha = 0.3;
+    const double e0 = kinetic_energy(s, scale);
+    CHECK(e0 == doctest::Approx(scale * kinetic_energy(s)));
+    double work = 0, injected = 0, worst = 0, e = e0;
+    for (int i = 0; i < 2000; ++i) {
+      const double p0 = s.thd1 * tau.a + s.thd2 * tau.b, r0 = rounding_power(g, s);
+      plant_step(g, Dynamics::Full, s, tau, 1e-3, 0, scale);
+      work += 0.5e-3 * (p0 + s.thd1 * tau.a + s.thd2 * tau.b);  // trapezoid of thd^T tau
+      injected -= 0.5e-3 * scale * (r0 + rounding_power(g, s));
+      e = kinetic_energy(s, scale);
+      worst = std::fmax(worst, std::fabs(e - e0 - work - injected));
+    }
+    MESSAGE("work " << work << " J, kinetic energy " << e0 << " -> " << e << " J, worst "
+                    << "imbalance " << worst << " J");
+    CHECK(std::fabs(work) > 0.5 * e0);  // the torques did change the energy
+    CHECK(worst < 1e-6 * std::fmax(e, e0));
+  }
+}
+
 TEST_CASE("the linearized model (C = 0) has thdd = I^-1 tau; the full one differs when moving") {
   const Vec2 thd = {10, 20}, tau = {0.05, -0.02};
   const Vec2 lin = forward_dynamics(Dynamics::Linearized, 0.4, thd, tau);

@@ -137,8 +137,9 @@ PlantState axpy(const PlantState& s, real h, const PlantState& k) {
 
 }  // namespace
 
-void plant_step(const Geometry& g, Dynamics d, PlantState& s, Vec2 tau, real dt,
-                uint8_t blocked) {
+void plant_step(const Geometry& g, Dynamics d, PlantState& s, Vec2 tau_in, real dt,
+                uint8_t blocked, real inertia_scale) {
+  const Vec2 tau = (1 / inertia_scale) * tau_in;  // the scaled robot, see dynamics.h
   const PlantState k1 = derivative(g, d, s, tau, blocked);
   const PlantState k2 = derivative(g, d, axpy(s, dt / 2, k1), tau, blocked);
   const PlantState k3 = derivative(g, d, axpy(s, dt / 2, k2), tau, blocked);
@@ -149,9 +150,9 @@ void plant_step(const Geometry& g, Dynamics d, PlantState& s, Vec2 tau, real dt,
   s = axpy(s, dt / 6, sum);
 }
 
-real kinetic_energy(const PlantState& s) {
+real kinetic_energy(const PlantState& s, real inertia_scale) {
   const Vec2 thd = {s.thd1, s.thd2};
-  return real(0.5) * dot(thd, inertia(s.alpha) * thd);
+  return real(0.5) * inertia_scale * dot(thd, inertia(s.alpha) * thd);
 }
 
 }  // namespace dwt

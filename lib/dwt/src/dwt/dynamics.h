@@ -48,9 +48,14 @@ struct PlantState {
 // blocked = 1 or 2: that wheel is held (a stall; its rate must already be 0): the
 // constraint torque lambda on it keeps thdd_k = 0 in I thdd + C thd = tau + lambda e_k,
 // so the free wheel j follows its own row, I_jj thdd_j = tau_j - (C thd)_j.
+// inertia_scale > 0: a robot whose inertia is that multiple of the report's (a payload,
+// or a study of the controller against a plant it was not tuned for, report §5). C is
+// derived from I, so it scales alike: s I thdd + s C thd = tau, i.e. tau / s on the
+// report's robot.
 void plant_step(const Geometry& g, Dynamics d, PlantState& s, Vec2 tau, real dt,
-                uint8_t blocked = 0);
+                uint8_t blocked = 0, real inertia_scale = 1);
 
-real kinetic_energy(const PlantState& s);  // 1/2 thd^T I(alpha) thd [J]
+// 1/2 thd^T (inertia_scale I(alpha)) thd [J]
+real kinetic_energy(const PlantState& s, real inertia_scale = 1);
 
 }  // namespace dwt

@@ -1,0 +1,56 @@
+"""The firmware on a robot that is not the one it was compiled for (report §5: is the
+configuration-dependent control fit for small changes in the geometric or inertial
+parameters?): the simulator's --plant-wheel-radius and --plant-inertia-scale change the
+simulated robot, while the firmware keeps params.h. Expected figures from the kinematics,
+not from the simulator."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from test_backlash import MONITOR_BITS, hil_run, path_rms_mm
+
+R_FIRMWARE = 0.040  # params.h
+
+
+def test_a_wheel_larger_than_the_firmware_assumes_goes_farther_than_it_thinks(
+        elf: Path, tmp_path: Path) -> None:
+    """The firmware dead-reckons with r = 40 mm from the encoder counts: on 42 mm wheels
+    the robot goes 42/40 of the distance the firmware believes (straight ahead, from
+    Fig. 22: along +y). With the right wheels the two agree: the test's control."""
+    (tmp_path / "right").mkdir()
+    (tmp_path / "big").mkdir()
+    _, right, run_right, _ = hil_run(elf, tmp_path / "right", "straight", None)
+    _, big, run_big, _ = hil_run(elf, tmp_path / "big", "straight", None,
+                                 extra=["--plant-wheel-radius", "0.042"])
+    assert big["plant"]["wheel_radius_m"] == pytest.approx(0.042)
+    assert right["plant"]["wheel_radius_m"] == pytest.approx(R_FIRMWARE)
+    for summary, run, ratio in ((right, run_right, 1.0), (big, run_big, 0.042 / R_FIRMWARE)):
+        believed, true = float(run["y5_m"][-1]), summary["plant"]["y5"]
+        print(f"r ratio {ratio:.3f}: the firmware believes y5 = {believed:.4f} m, the "
+              f"robot is at {true:.4f} m (ratio {true / believed:.4f})")
+        assert believed == pytest.approx(2.0, abs=0.05)  # it tracked its own reference
+        assert true / believed == pytest.approx(ratio, abs=0.003)
+
+
+@pytest.mark.parametrize("kind", ["step", "circle", "parking"])
+def test_the_loop_carries_half_again_the_inertia(elf: Path, tmp_path: Path,
+                                                 kind: str) -> None:
+    """A payload that adds half the robot's inertia: each input still runs to its end,
+    the feedback monitor does not mistake the slower start for a silent encoder, and the
+    planet-carrier path error stays within twice the tuned robot's (+ 10 mm): the loop's
+    pole moves from rho to rho / 1.5 (host/tests/test_sim_mismatch.py), it does not
+    go unstable."""
+    (tmp_path / "tuned").mkdir()
+    r0, _, _, _ = hil_run(elf, tmp_path / "tuned", kind, None)
+    r1, s1, run1, _ = hil_run(elf, tmp_path, kind, None,
+                              extra=["--plant-inertia-scale", "1.5"])
+    rms0, rms1 = path_rms_mm(r0.stdout + r0.stderr), path_rms_mm(r1.stdout + r1.stderr)
+    print(f"{kind}: path error RMS {rms0:.2f} mm tuned, {rms1:.2f} mm with 1.5 x the inertia")
+    assert s1["plant"]["inertia_scale"] == 1.5
+    tripped = [int(f) & MONITOR_BITS for f in run1["faults"] if int(f) & MONITOR_BITS]
+    assert not tripped, f"the feedback monitor tripped: faults {tripped[0]:#x}"
+    assert rms1 <= 2 * rms0 + 10.0
+    # At rest at the end (the Hold phase ran until the wheels stood still).
+    assert abs(s1["plant"]["thd1"]) < 0.2 and abs(s1["plant"]["thd2"]) < 0.2
