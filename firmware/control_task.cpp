@@ -241,10 +241,13 @@ void step() {
   bool run = g_ok && g_loop.state() != dwt::LoopState::Idle;
   if (!run) {
     g_monitor.reset();
-  } else if (const uint8_t trip = g_monitor.update(out)) {
-    // The feedback cannot be right: stop as for bad counts, and like a command time-out
-    // ask for a Stop (host) or a fresh press of button 1 (joystick) before moving again.
-    const uint16_t f = uint16_t(trip) << 11;
+  } else if (const uint8_t trip =
+                 g_monitor.update(out, kParams.limits.wheel_torque)) {
+    // The feedback cannot be right, or a wheel cannot turn: stop as for bad counts, and
+    // like a command time-out ask for a Stop (host) or a fresh press of button 1
+    // (joystick) before moving again.
+    const bool stalled = trip & (dwt::kTripStalled1 | dwt::kTripStalled2);
+    const uint16_t f = uint16_t((trip & 0x0f) << 11) | (stalled ? kFaultWheelStalled : 0);
     faults |= f;
     g_latched |= f;
     g_loop.stop();

@@ -19,8 +19,9 @@ struct MotorRig {
   Vec2 duty = {0, 0};
   Vec2 mean_tau = {0, 0};  // wheel torques the motors gave, averaged over the last period
   // Encoder faults: reversed = N counts the wrong way (UP/DN swapped); cut = N sends no
-  // counts (its cable unplugged). 0: none.
-  int reversed = 0, cut = 0;
+  // counts (its cable unplugged). blocked = wheel N held on the floor (plant_step's
+  // blocked). 0: none.
+  int reversed = 0, cut = 0, blocked = 0;
 
   // One control period: returns the encoder counts of the interval.
   std::pair<int16_t, int16_t> advance(double period) {
@@ -34,7 +35,8 @@ struct MotorRig {
       const Vec2 phid = G * motor_speeds(p, std::sin(plant.alpha), before);
       const Vec2 amps = (1 / p.motor.resistance) * (battery * duty - p.motor.k_emf * phid);
       const Vec2 tau = wheel_torques(p.gears, (G * p.motor.k_tau) * amps);
-      plant_step(p.geometry, Dynamics::Full, plant, tau, 1e-3);
+      if (blocked) (blocked == 1 ? plant.thd1 : plant.thd2) = 0;
+      plant_step(p.geometry, Dynamics::Full, plant, tau, 1e-3, uint8_t(blocked));
       mean_tau = mean_tau + (1.0 / n) * tau;
       const Vec2 mid = 0.5 * (before + Vec2{plant.thd1, plant.thd2});
       const Vec2 wm = motor_speeds(p, std::sin(0.5 * (a0 + plant.alpha)), mid);

@@ -35,12 +35,13 @@ FAULTS = {
     1 << 3: "overrun", 1 << 4: "encoder", 1 << 5: "saturated", 1 << 6: "joystick-lost",
     1 << 7: "usb", 1 << 8: "hid-layout", 1 << 9: "deadman", 1 << 10: "tx-overflow",
     1 << 11: "encoder-1-silent", 1 << 12: "encoder-2-silent",
-    1 << 13: "encoder-1-reversed", 1 << 14: "encoder-2-reversed",
+    1 << 13: "encoder-1-reversed", 1 << 14: "encoder-2-reversed", 1 << 15: "wheel-stalled",
 }
 
 FAULT_COMMAND_TIMEOUT = 1 << 0
 FAULT_BAD_FRAME = 1 << 1
 FAULT_ENCODER = 1 << 4
+FAULT_WHEEL_STALLED = 1 << 15
 # The faults on which the firmware itself stops a run, and what each means for the robot.
 STOP_FAULTS = {
     FAULT_ENCODER: "an implausible count jump (noise on an encoder line)",
@@ -52,6 +53,9 @@ STOP_FAULTS = {
              "A/B or UP/DN wires; `dwt check` finds this at rest)",
     1 << 14: "motor 2 sped up against its drive: encoder 2 counts the wrong way (swap its "
              "A/B or UP/DN wires; `dwt check` finds this at rest)",
+    FAULT_WHEEL_STALLED: "a wheel did not turn under half its torque limit or more for 0.75 s "
+                         "(blocked on the floor, or jammed; the wheel rates in the log say "
+                         "which)",
 }
 
 # Telemetry.usb_state: firmware/usb_host.h UsbState (0x10 | n: enumeration step n).

@@ -57,7 +57,8 @@ def test_hil_with_a_stand_in_simulator(tmp_path: Path, extra: tuple,
 
 @pytest.mark.parametrize("bits,why", [(1 << 13, "encoder 1 counts the wrong way"),
                                       (1 << 12, "while encoder 2 counted nothing"),
-                                      (1 << 4, "implausible count jump")])
+                                      (1 << 4, "implausible count jump"),
+                                      (1 << 15, "a wheel did not turn")])
 def test_a_run_the_firmware_stopped_on_a_fault_is_not_finished(tmp_path: Path, bits: int,
                                                               why: str) -> None:
     """The firmware went Idle by itself with a stopping fault: the log and the figure are

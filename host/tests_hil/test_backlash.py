@@ -24,7 +24,7 @@ from dwt import model
 from dwt.csvlog import read_run
 
 import simrobot
-from test_feedback import REVERSED, SILENT
+from test_feedback import REVERSED, SILENT, STALLED
 from test_reference_inputs import KINDS, _dwt, estimate_error
 
 REALISTIC_DEG = 1.0
@@ -32,7 +32,7 @@ REALISTIC_DEG = 1.0
 # sources searched; the order of maxon's 21-22 mm ironless rotors) [kg m^2].
 ROTOR_INERTIA = 0.88e-7
 TRACE_DIGIT = 1e-7  # the trace prints the gaps to 7 decimals [rad]
-MONITOR_BITS = SILENT[1] | SILENT[2] | REVERSED[1] | REVERSED[2]  # bits 11-14
+MONITOR_BITS = SILENT[1] | SILENT[2] | REVERSED[1] | REVERSED[2] | STALLED  # bits 11-15
 
 
 def hil_run(elf: Path, tmp: Path, kind: str, backlash: Optional[float],

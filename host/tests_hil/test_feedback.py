@@ -20,6 +20,7 @@ import simrobot
 
 SILENT = {1: 1 << 11, 2: 1 << 12}
 REVERSED = {1: 1 << 13, 2: 1 << 14}
+STALLED = 1 << 15  # either wheel
 NOT_ARMED = 11  # dwt::Status::NotArmed, in Telemetry.reserved
 
 
@@ -134,12 +135,37 @@ def test_joystick_after_a_trip_needs_a_fresh_press_of_button_1(elf: Path) -> Non
     assert any(f.state == link.STATE_MANUAL for f in again), "a fresh press did not re-arm"
 
 
-@pytest.mark.parametrize("kind", ["straight", "parking"])
+@pytest.mark.parametrize("wheel", [1, 2])
+def test_a_wheel_blocked_on_the_floor_stops_the_run(elf: Path, wheel: int,
+                                                   tmp_path: Path) -> None:
+    """--stall-wheel N: the wheel is held from 1.0 s (simulator time) of the straight run.
+    Its rotor still turns as alpha swings round, so no encoder looks silent; the robot
+    would pivot about the wheel and off its path. The stalled signature trips after 0.75 s
+    of half the torque limit or more on the still wheel (its torque may dip below that
+    for a step or two while the loop chases the pivoting robot)."""
+    stall_at = 1.0
+    r, run, _ = hil(elf, tmp_path, ["--stall-wheel", str(wheel), "--stall-at", str(stall_at)])
+    assert r.returncode == 1, r.stderr[-1500:]
+    assert "a wheel did not turn" in r.stderr
+    i = first_with(run, STALLED)
+    assert i is not None, "no stalled fault in the log"
+    assert not int(run["faults"][i]) & (SILENT[1] | SILENT[2] | REVERSED[1] | REVERSED[2])
+    # The firmware's clock, as above: step k ends at (k + 1) periods after boot.
+    t_trip = run["step"][i] * 0.05
+    assert stall_at + 0.75 - 0.05 <= t_trip <= stall_at + 1.25, t_trip
+    assert abs(run[f"thd{wheel}_radps"][i]) < 0.5  # the log shows which wheel
+    assert all(run["state"][i:] == link.STATE_IDLE)
+    assert all(run["pwm1"][i:] == 0) and all(run["pwm2"][i:] == 0)
+
+
+@pytest.mark.parametrize("kind", ["straight", "parking", "circle"])
 def test_static_friction_is_not_a_silent_encoder(elf: Path, kind: str, tmp_path: Path) -> None:
     """Coulomb friction of 0.004 N m per rotor, two thirds of the rotor torque limit
     (0.1165 N m / 19.2): the motors stand still at the start until the loop's voltage breaks
     them away, below the silent threshold (20 % of the voltage limit at stall is 82 % of
-    that torque), so the run goes to its end."""
+    that torque), so the run goes to its end. Nor is it a stalled wheel: the wheels stand
+    still under half the torque limit or more for less than the 0.75 s that trips it (the
+    circle longest, 0.35 s, when this was written)."""
     csv = tmp_path / "run.csv"
     r = subprocess.run([sys.executable, "-m", "dwt", "hil", "--trajectory", kind,
                         "--out", str(csv), "--elf", str(elf), "--simulator", str(simrobot.SIM),
@@ -147,4 +173,4 @@ def test_static_friction_is_not_a_silent_encoder(elf: Path, kind: str, tmp_path:
                        capture_output=True, text=True, cwd=simrobot.REPO, timeout=600)
     assert r.returncode == 0, r.stderr[-1500:]
     run = read_run(csv)
-    assert not any(int(f) & (SILENT[1] | SILENT[2]) for f in run["faults"])
+    assert not any(int(f) & (SILENT[1] | SILENT[2] | STALLED) for f in run["faults"])

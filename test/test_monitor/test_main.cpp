@@ -11,6 +11,8 @@ using dwt::test::MotorRig;
 
 namespace {
 
+const double kTorqueLimit = 0.1165;  // [N m] per wheel, report §3.6 (Limits::wheel_torque)
+
 // The voltage limit and the no-load rotor speed it gives, from the Params' fields.
 double v_lim(const Params& p) { return std::fmin(p.limits.voltage, p.limits.pwm * p.motor.battery); }
 double w_top(const Params& p) { return v_lim(p) / p.motor.k_emf; }
@@ -22,6 +24,9 @@ LoopOutput drive(double v1, double w1, double v2 = 0, double w2 = 0) {
   return o;
 }
 
+// One step of the monitor against the default wheel torque limit.
+uint8_t feed(FeedbackMonitor& m, const LoopOutput& o) { return m.update(o, kTorqueLimit); }
+
 FeedbackMonitor monitor(double period) {
   FeedbackMonitor m{Params()};
   m.set_period(period);
@@ -31,7 +36,7 @@ FeedbackMonitor monitor(double period) {
 // Steps until the first trip (0: none within n).
 int steps_to_trip(FeedbackMonitor& m, int n, LoopOutput (*at)(int)) {
   for (int i = 1; i <= n; ++i)
-    if (m.update(at(i))) return i;
+    if (feed(m, at(i))) return i;
   return 0;
 }
 
@@ -52,12 +57,12 @@ TEST_CASE("silent: driven hard with the encoder still trips after 0.25 s, at eve
     CAPTURE(T);
     FeedbackMonitor m = monitor(T);
     const int expected = int(std::lround(0.25 / T));
-    for (int i = 1; i < expected; ++i) REQUIRE(m.update(drive(5.0, 0.0)) == 0);
-    CHECK(m.update(drive(5.0, 0.0)) == kTripSilent1);  // 5 V: above 20 % of 21 V
+    for (int i = 1; i < expected; ++i) REQUIRE(feed(m, drive(5.0, 0.0)) == 0);
+    CHECK(feed(m, drive(5.0, 0.0)) == kTripSilent1);  // 5 V: above 20 % of 21 V
     // Latched: it stays tripped whatever comes next, until reset().
-    CHECK(m.update(drive(0, 0)) == kTripSilent1);
+    CHECK(feed(m, drive(0, 0)) == kTripSilent1);
     m.reset();
-    CHECK(m.update(drive(0, 0)) == 0);
+    CHECK(feed(m, drive(0, 0)) == 0);
   }
 }
 
@@ -68,16 +73,16 @@ TEST_CASE("silent: a count that moves starts it over; a voltage below the thresh
   for (int i = 0; i < 100; ++i) {
     // Four steps still, the fifth turning just past the threshold: never five in a row.
     const bool moving = i % 5 == 4;
-    REQUIRE(m.update(drive(-8.0, moving ? -1.01 * w_min : 0.0)) == 0);
+    REQUIRE(feed(m, drive(-8.0, moving ? -1.01 * w_min : 0.0)) == 0);
   }
   for (int i = 0; i < 100; ++i)  // just below the voltage that counts as hard
-    REQUIRE(m.update(drive(0.99 * v_hard, 0.0, -0.99 * v_hard, 0.0)) == 0);
+    REQUIRE(feed(m, drive(0.99 * v_hard, 0.0, -0.99 * v_hard, 0.0)) == 0);
   // Motor 2 alone; negative volts count by magnitude. Three steps hard, ten below the
   // threshold (paused, not cleared), then the fifth hard step trips.
-  for (int i = 0; i < 3; ++i) REQUIRE(m.update(drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == 0);
-  for (int i = 0; i < 10; ++i) REQUIRE(m.update(drive(0, 0, -0.5 * v_hard, 0.5 * w_min)) == 0);
-  REQUIRE(m.update(drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == 0);
-  CHECK(m.update(drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == kTripSilent2);
+  for (int i = 0; i < 3; ++i) REQUIRE(feed(m, drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == 0);
+  for (int i = 0; i < 10; ++i) REQUIRE(feed(m, drive(0, 0, -0.5 * v_hard, 0.5 * w_min)) == 0);
+  REQUIRE(feed(m, drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == 0);
+  CHECK(feed(m, drive(0, 0, -1.01 * v_hard, 0.5 * w_min)) == kTripSilent2);
 }
 
 TEST_CASE("reversed: speeding up against the drive trips after 0.3 s; holding speed does too") {
@@ -87,7 +92,7 @@ TEST_CASE("reversed: speeding up against the drive trips after 0.3 s; holding sp
   // V > 0 while the measured speed grows negative (UP/DN swapped on a motor driven forward).
   auto growing = [](int i) { return drive(6.0, -30.0 - 10.0 * i); };
   CHECK(steps_to_trip(m, 50, growing) == 6);
-  CHECK(m.update(drive(0, 0)) == kTripReversed1);
+  CHECK(feed(m, drive(0, 0)) == kTripReversed1);
 
   m.reset();
   auto steady = [](int) { return drive(0, 0, -3.0, 200.0); };  // a plateau on motor 2
@@ -95,9 +100,9 @@ TEST_CASE("reversed: speeding up against the drive trips after 0.3 s; holding sp
 
   m.reset();
   // Below either threshold it is not judged: a small voltage or a slow motor.
-  for (int i = 0; i < 100; ++i) REQUIRE(m.update(drive(0.9 * 0.05 * v_lim(p), -500.0)) == 0);
+  for (int i = 0; i < 100; ++i) REQUIRE(feed(m, drive(0.9 * 0.05 * v_lim(p), -500.0)) == 0);
   // (a slow motor at a hard voltage is the silent signature's, not this one's: 3 V here)
-  for (int i = 0; i < 100; ++i) REQUIRE(m.update(drive(-3.0, 0.9 * w_min)) == 0);
+  for (int i = 0; i < 100; ++i) REQUIRE(feed(m, drive(-3.0, 0.9 * w_min)) == 0);
 }
 
 TEST_CASE("reversed: braking a motor at full voltage against its motion never trips") {
@@ -121,15 +126,54 @@ TEST_CASE("reversed: braking a motor at full voltage against its motion never tr
         sum += w;
       }
       crossed = crossed || w < 0;
-      REQUIRE(m.update(drive(V, sum / sub)) == 0);
+      REQUIRE(feed(m, drive(V, sum / sub)) == 0);
     }
     CHECK(crossed);  // it did reverse within the 3 s
   }
 }
 
+LoopOutput pushing(double tau1, double thd1, double tau2 = 0, double thd2 = 0) {
+  LoopOutput o = drive(0, 0);
+  o.cmd.tau = {tau1, tau2};
+  o.thd = {thd1, thd2};
+  return o;
+}
+
+TEST_CASE("stalled: half the torque limit on a still wheel trips after 0.75 s, at every period") {
+  for (const double T : {0.05, 0.02, 0.005}) {
+    CAPTURE(T);
+    FeedbackMonitor m = monitor(T);
+    const int expected = int(std::lround(0.75 / T));
+    // Either sign; just under 0.5 rad/s of wheel rate is still, just over half the limit
+    // is hard.
+    for (int i = 1; i < expected; ++i)
+      REQUIRE(feed(m, pushing(i % 2 ? 0.51 * kTorqueLimit : -0.51 * kTorqueLimit,
+                              0.49 * (i % 3 - 1))) == 0);
+    CHECK(feed(m, pushing(0.51 * kTorqueLimit, 0.0)) == kTripStalled1);
+    CHECK(feed(m, pushing(0, 0)) == kTripStalled1);  // latched until reset
+    m.reset();
+    CHECK(feed(m, pushing(0, 0)) == 0);
+  }
+}
+
+TEST_CASE("stalled: a turning wheel starts it over; a torque below half the limit pauses it") {
+  FeedbackMonitor m = monitor(0.05);  // 15 steps
+  for (int i = 0; i < 14; ++i) REQUIRE(feed(m, pushing(0, 0, kTorqueLimit, 0)) == 0);
+  REQUIRE(feed(m, pushing(0, 0, kTorqueLimit, 0.51)) == 0);  // it turned: over
+  for (int i = 0; i < 14; ++i) REQUIRE(feed(m, pushing(0, 0, kTorqueLimit, 0)) == 0);
+  for (int i = 0; i < 30; ++i) REQUIRE(feed(m, pushing(0, 0, 0.49 * kTorqueLimit, 0)) == 0);
+  CHECK(feed(m, pushing(0, 0, kTorqueLimit, 0)) == kTripStalled2);  // the 15th hard step
+  // A NaN rate is not still evidence; a NaN torque on a still wheel counts as hard (the
+  // loop is broken either way: stopping is the safe side).
+  FeedbackMonitor n = monitor(0.05);
+  for (int i = 0; i < 100; ++i) REQUIRE(feed(n, pushing(kTorqueLimit, NAN)) == 0);
+  for (int i = 0; i < 14; ++i) REQUIRE(feed(n, pushing(0, 0, NAN, 0)) == 0);
+  CHECK(feed(n, pushing(0, 0, NAN, 0)) == kTripStalled2);
+}
+
 TEST_CASE("NaN volts or speeds do not count as still or reversed evidence of a fault") {
   FeedbackMonitor m = monitor(0.05);
-  for (int i = 0; i < 100; ++i) REQUIRE(m.update(drive(NAN, NAN, 5.0, NAN)) == 0);
+  for (int i = 0; i < 100; ++i) REQUIRE(feed(m, drive(NAN, NAN, 5.0, NAN)) == 0);
 }
 
 namespace {
@@ -145,7 +189,7 @@ struct Run {
 };
 
 Run run(TrajectoryKind kind, ControllerMode mode, double T, MotorRig& rig,
-        double cut_at = -1, int cut = 0) {
+        double cut_at = -1, int cut = 0, int block = 0) {
   ControlLoop loop;
   REQUIRE(loop.configure(rig.p, T) == Status::Ok);
   FeedbackMonitor m{rig.p};
@@ -155,14 +199,14 @@ Run run(TrajectoryKind kind, ControllerMode mode, double T, MotorRig& rig,
   std::pair<int16_t, int16_t> c = {0, 0};
   Run r;
   for (int i = 0; i < int(20.0 / T); ++i) {
-    if (cut_at >= 0 && i * T >= cut_at) rig.cut = cut;
+    if (cut_at >= 0 && i * T >= cut_at) rig.cut = cut, rig.blocked = block;
     const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
     r.t = (i + 1) * T;
     if (loop.state() == LoopState::Idle) {
       r.finished = o.finished;
       break;
     }
-    r.trip = m.update(o);
+    r.trip = m.update(o, rig.p.limits.wheel_torque);
     if (r.trip) break;
     rig.duty = o.duty;
     c = rig.advance(T);
@@ -216,5 +260,24 @@ TEST_CASE("an encoder unplugged mid-run trips silent within half a second of the
       // then (at 5 ms), which pauses the count: half a second is the requirement.
       CHECK(r.t >= cut_at + 0.25);
       CHECK(r.t <= cut_at + 0.5);
+    }
+}
+
+TEST_CASE("a wheel blocked on the floor mid-run trips its stall bit, not an encoder's") {
+  for (const int wheel : {1, 2})
+    for (const double T : {0.05, 0.005}) {
+      CAPTURE(wheel);
+      CAPTURE(T);
+      MotorRig rig;
+      const double block_at = 1.0;  // at speed, 1.6 s of the straight input still to come
+      const Run r =
+          run(TrajectoryKind::Straight, ControllerMode::Paper, T, rig, block_at, 0, wheel);
+      MESSAGE("wheel " << wheel << " blocked at " << block_at << " s, " << T * 1000
+                       << " ms: tripped at " << r.t << " s");
+      CHECK(r.trip == (wheel == 1 ? kTripStalled1 : kTripStalled2));
+      // The wheel stops at once; its torque is then mostly beyond half the limit: 0.75 s of
+      // that, and a dip or two below it, is the requirement.
+      CHECK(r.t >= block_at + 0.75);
+      CHECK(r.t <= block_at + 1.25);
     }
 }

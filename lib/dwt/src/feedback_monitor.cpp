@@ -6,11 +6,13 @@ namespace dwt {
 void FeedbackMonitor::set_period(real period_s) {
   silent_steps_ = steps_of(kSilentTime, period_s);
   reversed_steps_ = steps_of(kReversedTime, period_s);
+  stalled_steps_ = steps_of(kStalledTime, period_s);
   reset();
 }
 
 void FeedbackMonitor::reset() {
   m1_ = m2_ = Watch();
+  stall1_ = stall2_ = 0;
   tripped_ = 0;
 }
 
@@ -40,9 +42,22 @@ uint8_t FeedbackMonitor::watch(Watch& w, real volts, real speed, uint8_t silent_
   return trip;
 }
 
-uint8_t FeedbackMonitor::update(const LoopOutput& o) {
+// Like silent, per wheel: a torque below tau_min pauses the count, only a turning wheel
+// clears it (a NaN rate is not "still").
+bool FeedbackMonitor::stalled(uint16_t& steps, real tau, real rate, real tau_min) const {
+  if (!abs_below(rate, kStalledRate)) {
+    steps = 0;
+    return false;
+  }
+  return !abs_below(tau, tau_min) && ++steps >= stalled_steps_;
+}
+
+uint8_t FeedbackMonitor::update(const LoopOutput& o, real wheel_torque_limit) {
   tripped_ |= watch(m1_, o.volts.v.a, o.phid.a, kTripSilent1, kTripReversed1);
   tripped_ |= watch(m2_, o.volts.v.b, o.phid.b, kTripSilent2, kTripReversed2);
+  const real tau_min = kStalledTorque * wheel_torque_limit;
+  if (stalled(stall1_, o.cmd.tau.a, o.thd.a, tau_min)) tripped_ |= kTripStalled1;
+  if (stalled(stall2_, o.cmd.tau.b, o.thd.b, tau_min)) tripped_ |= kTripStalled2;
   return tripped_;
 }
 

@@ -18,6 +18,14 @@
 //   motor that is driven against its motion slows down unless the counts go the wrong way
 //   (UP/DN swapped, the encoder or the motor wired the other way round): braking, which
 //   also drives against the motion, always lowers the speed.
+// And one per wheel, where the feedback is right but the robot cannot do what it is told:
+// - Stalled: |wheel torque commanded| >= 50 % of the wheel torque limit while |wheel rate|
+//   < 0.5 rad/s (2 cm/s at the rim), for 0.75 s in all (a lower torque pauses the count, a
+//   wheel rate above clears it). A wheel blocked on the floor: its rotor still turns as
+//   alpha swings round, so the silent signature does not see it, while the robot pivots
+//   about the blocked wheel ever further off its path. Measured margins in docs/design.md
+//   (healthy runs at most 0.1 s; with Coulomb friction of 66 % of the torque limit at
+//   each rotor, 0.35 s).
 #pragma once
 #include "control_loop.h"
 
@@ -29,10 +37,15 @@ enum FeedbackTrip : uint8_t {
   kTripSilent2 = 1u << 1,
   kTripReversed1 = 1u << 2,
   kTripReversed2 = 1u << 3,
+  kTripStalled1 = 1u << 4,  // wheel 1
+  kTripStalled2 = 1u << 5,  // wheel 2
 };
 
 const real kSilentTime = real(0.25);    // [s]
 const real kReversedTime = real(0.3);   // [s]
+const real kStalledTime = real(0.75);   // [s]
+const real kStalledRate = real(0.5);    // [rad/s] of a wheel
+const real kStalledTorque = real(0.5);  // of Limits::wheel_torque
 
 class FeedbackMonitor {
  public:
@@ -48,9 +61,11 @@ class FeedbackMonitor {
   // Forgets what it saw: call whenever the loop does not drive.
   void reset();
   // One step that drives the motors: its commanded voltages (o.volts.v) against its
-  // measured rotor speeds (o.phid). Returns the FeedbackTrip bits that tripped (0: none);
-  // they stay tripped until reset().
-  uint8_t update(const LoopOutput& o);
+  // measured rotor speeds (o.phid), its wheel torques (o.cmd.tau) against its wheel rates
+  // (o.thd), with the loop's wheel torque limit (Limits::wheel_torque; a value, so that
+  // the firmware's constant costs no RAM). Returns the FeedbackTrip bits that tripped
+  // (0: none); they stay tripped until reset().
+  uint8_t update(const LoopOutput& o, real wheel_torque_limit);
 
   real silent_voltage() const { return v_silent_; }
   real reversed_voltage() const { return v_reversed_; }
@@ -62,10 +77,13 @@ class FeedbackMonitor {
     real reversed_from = 0;             // |speed| where the reversed one began
   };
   uint8_t watch(Watch& w, real volts, real speed, uint8_t silent_bit, uint8_t reversed_bit);
+  bool stalled(uint16_t& steps, real tau, real rate, real tau_min) const;
 
   real v_silent_ = 0, v_reversed_ = 0, w_min_ = 0;
-  uint16_t silent_steps_ = 5, reversed_steps_ = 6;  // 50 ms until set_period()
+  uint16_t silent_steps_ = 5, reversed_steps_ = 6, stalled_steps_ = 15;  // 50 ms until
+                                                                       // set_period()
   Watch m1_, m2_;
+  uint16_t stall1_ = 0, stall2_ = 0;  // steps each wheel's stalled signature has held
   uint8_t tripped_ = 0;
 };
 

@@ -43,6 +43,10 @@ enum Fault : uint16_t {
   kFaultSilent2 = 1u << 12,
   kFaultReversed1 = 1u << 13,
   kFaultReversed2 = 1u << 14,
+  // Stalled: a wheel held still under half its torque limit or more for 0.75 s (blocked
+  // on the floor, jammed); either wheel (the telemetry's wheel rates say which). Latched
+  // like the four above.
+  kFaultWheelStalled = 1u << 15,
 };
 
 // Telemetry::state: dwt::LoopState's values (0 Idle, 1 Trajectory, 2 Manual), and 3 for a
