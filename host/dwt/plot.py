@@ -2,11 +2,13 @@
 
 Panels: v5 and w5 (desired vs actual), wheel rates with their limits, wheel torques with
 their limits, the planet-carrier path (reference and actual) and the chassis path in the
-plane (equal aspect), and alpha. Rendered with matplotlib's Agg backend (no display)."""
+plane (equal aspect), and alpha. A firmware log that the firmware stopped on a fault
+(link.STOP_FAULTS) has the instant marked on every time panel and the place on the path,
+with the fault's name. Rendered with matplotlib's Agg backend (no display)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional, Union
+from typing import List, Optional, Tuple, Union
 
 import matplotlib
 
@@ -15,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 import numpy as np  # noqa: E402
 
+from . import link  # noqa: E402
 from .csvlog import PlotError, Run, read_run, replacing  # noqa: E402
 
 # Report §3.6 limits (the library's defaults; used when the binding is not available).
@@ -55,6 +58,41 @@ def time_axis(run: Run) -> np.ndarray:
     dts = dts[dts > 0]
     dt = float(np.median(dts)) if dts.size else 0.05
     return t[0] + (run["step"] - run["step"][0]) * dt
+
+
+MAX_MARKED_STOPS = 5  # a log of many runs: the first few stops are marked
+
+
+def stop_events(run: Run) -> List[Tuple[int, List[str]]]:
+    """Rows of a firmware log where a fault the firmware stops on first shows (it was not
+    set in the row before), with the names of those faults; [] for other CSVs."""
+    if not run.is_firmware_log or "faults" not in run:
+        return []
+    stopping = 0
+    for bit in link.STOP_FAULTS:
+        stopping |= bit
+    events: List[Tuple[int, List[str]]] = []
+    before = 0
+    for i, f in enumerate(run["faults"].astype(np.int64)):
+        now = int(f) & stopping
+        if now & ~before:
+            events.append((i, link.fault_names(now & ~before)))
+        before = now
+    return events
+
+
+def _mark_stops(time_axes: List[Axes], path_ax: Axes, run: Run, t: np.ndarray) -> None:
+    events = stop_events(run)[:MAX_MARKED_STOPS]
+    for i, names in events:
+        label = "stopped: " + ", ".join(names)
+        for ax in time_axes:
+            ax.axvline(t[i], color="m", ls=":", lw=1.2,
+                       label=label if ax is time_axes[0] else None)
+        path_ax.plot(run["x5_m"][i:i + 1], run["y5_m"][i:i + 1], "mx", ms=8, mew=2,
+                     label=label)
+    if events:  # the legends again, with the stops
+        time_axes[0].legend(fontsize=7, loc="best")
+        path_ax.legend(fontsize=7, loc="best")
 
 
 def figure(run: Run, title: Optional[str] = None) -> "matplotlib.figure.Figure":
@@ -102,6 +140,7 @@ def figure(run: Run, title: Optional[str] = None) -> "matplotlib.figure.Figure":
     ax.set_ylabel("y [m]", fontsize=8)
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=7, loc="best")
+    _mark_stops([a for a in fig.axes if a is not ax], ax, run, t)
 
     for a in fig.axes:
         a.tick_params(labelsize=7)

@@ -173,3 +173,46 @@ def test_checking_a_figure_path_leaves_the_callers_figures_open(tmp_path: Path) 
         assert plt.fignum_exists(fig.number)
     finally:
         plt.close(fig)
+
+
+def test_a_stop_on_a_fault_is_marked_where_and_when(tmp_path: Path) -> None:
+    """Row 12 latches wheel-stalled (bit 15) with the saturation bit (not a stop); row 20
+    adds an implausible count jump. Each stop gets a line at its time on every time panel
+    and a cross at its place on the path, named; the saturation alone marks nothing."""
+    from dwt import plot
+    p = tmp_path / "fw.csv"
+    cols = logger.LOG_COLUMNS
+    with csvlog.CsvWriter(p, cols) as w:
+        for i in range(30):
+            t = i * 0.05
+            row = [t, 0.5, 0.45, 0, 0, 12.5, 12.0, 12.5, 12.0, 0, 0.5 * t, 0, 0.45 * t, 1.57,
+                   0, 0, 0.45 * t - 0.172, 1.57, 0.02, 0.02] + [0] * (len(cols) - 20)
+            row[cols.index("step")] = i
+            faults = (1 << 5) if i >= 8 else 0
+            faults |= (1 << 15) if i >= 12 else 0
+            faults |= (1 << 4) if i == 20 else 0
+            row[cols.index("faults")] = faults
+            w.write(row)
+    run = csvlog.read_run(p)
+    assert plot.stop_events(run) == [(12, ["wheel-stalled"]), (20, ["encoder"])]
+    fig = plot.figure(run)
+    try:
+        time_panels = [a for a in fig.axes if a.get_title() != "path in the plane"]
+        path_panel = next(a for a in fig.axes if a.get_title() == "path in the plane")
+        assert len(time_panels) == 7
+        for ax in time_panels:
+            xs = sorted({round(float(ln.get_xdata()[0]), 6) for ln in ax.lines
+                         if ln.get_linestyle() == ":"})
+            assert xs == [0.6, 1.0], ax.get_title()
+        crosses = [ln for ln in path_panel.lines if ln.get_marker() == "x"]
+        assert [(float(c.get_xdata()[0]), round(float(c.get_ydata()[0]), 6)) for c in crosses] \
+            == [(0.0, 0.27), (0.0, 0.45)]
+        labels = [t.get_text() for t in path_panel.get_legend().get_texts()]
+        assert "stopped: wheel-stalled" in labels and "stopped: encoder" in labels
+    finally:
+        import matplotlib.pyplot as plt
+        plt.close(fig)
+    # A simulation CSV has no faults: nothing to mark.
+    sim_csv = tmp_path / "sim.csv"
+    firmware_like_csv(sim_csv, ())
+    assert plot.stop_events(csvlog.read_run(sim_csv)) == []
