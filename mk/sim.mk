@@ -56,6 +56,15 @@ $(eval $(call sim_build,$(SIM_SAN_BIN),build/san/obj,$(SIM_SAN_FLAGS)))
 
 sim-sanitized: $(SIM_SAN_BIN)
 
+# The HIL suite builds the firmware itself (and skips, with the reason, if it cannot).
+test-hil: $(SETUP_STAMP) sim
+	$(call header,test-hil: pytest host/tests_hil)
+	$(VENV)/bin/pytest -q host/tests_hil
+
+bench-sim: $(SETUP_STAMP) sim firmware
+	$(call header,bench-sim)
+	$(PYTHON) host/tests_hil/bench_sim.py --repo . --out bench/results.json
+
 # The HIL suite again, on the sanitized simulator (simrobot.py's DWT_HIL_SIM), through
 # tools/sim-sanitized, which copies the simulator's stderr into SIM_SAN_LOG: any
 # sanitizer report there fails the step, whatever the tests made of it.
