@@ -16,6 +16,7 @@
 #include "dwt/validate.h"
 #include "dwt/link.h"
 #include "dwt/params.h"
+#include "dwt/path.h"
 #include "dwt/trajectory.h"
 
 #define DWT_CAPI extern "C" __attribute__((visibility("default")))
@@ -486,4 +487,90 @@ DWT_CAPI int dwt_link_decode_stream(const uint8_t* data, size_t n, uint8_t* out,
   }
   if (errors) *errors = dec.errors();
   return frames;
+}
+
+// ---- waypoint paths (dwt/path.h) ---------------------------------------------------------
+// A path lives on the heap behind an opaque pointer (it holds its segments: a few KB).
+// Poses are double[3] (x, y, th); limits double[4] (speed, accel, turn rate, turn accel);
+// gains double[3] (kx, ky, kth).
+
+namespace {
+
+dwt::PlanarPose get_planar(const double* p) { return {p[0], p[1], p[2]}; }
+
+void put_reference(const dwt::PathReference& r, double* out) {
+  const double v[7] = {r.pose.x, r.pose.y, r.pose.th, r.twist.a, r.twist.b, r.twist_dot.a,
+                       r.twist_dot.b};
+  memcpy(out, v, sizeof v);
+}
+
+}  // namespace
+
+DWT_CAPI int dwt_path_max_waypoints(void) { return dwt::Path::kMaxWaypoints; }
+
+DWT_CAPI void dwt_path_default_gains(double* out) {
+  out[0] = dwt::kPathGains.kx;
+  out[1] = dwt::kPathGains.ky;
+  out[2] = dwt::kPathGains.kth;
+}
+
+// n waypoints xy (2n doubles). *status: the dwt::Status; nullptr unless it is Ok.
+DWT_CAPI void* dwt_path_new(const double* xy, int n, const double* limits, int* status) {
+  dwt::Path* p = new dwt::Path;
+  const dwt::Status st =
+      p->configure(xy, n, dwt::PathLimits{limits[0], limits[1], limits[2], limits[3]});
+  *status = (int)st;
+  if (st == dwt::Status::Ok) return p;
+  delete p;
+  return nullptr;
+}
+
+DWT_CAPI void dwt_path_free(void* path) { delete static_cast<dwt::Path*>(path); }
+
+DWT_CAPI double dwt_path_duration(const void* path) {
+  return static_cast<const dwt::Path*>(path)->duration();
+}
+
+DWT_CAPI int dwt_path_segment_count(const void* path) {
+  return static_cast<const dwt::Path*>(path)->segment_count();
+}
+
+// out: turn (1) or straight (0), waypoint index, t0, duration, amplitude, start x, y, th.
+// Returns -1 for k out of range.
+DWT_CAPI int dwt_path_segment(const void* path, int k, double* out) {
+  const dwt::Path& p = *static_cast<const dwt::Path*>(path);
+  if (k < 0 || k >= p.segment_count()) return -1;
+  const dwt::PathSegment& s = p.segment(k);
+  const double v[8] = {s.turn ? 1.0 : 0.0, (double)s.waypoint, s.t0, s.duration, s.amplitude,
+                       s.start.x, s.start.y, s.start.th};
+  memcpy(out, v, sizeof v);
+  return 0;
+}
+
+// The reference at n times; out is n x 7 (x, y, th, v, w, dv, dw). seg (n ints, or null):
+// the segment of each (-1 outside the path).
+DWT_CAPI void dwt_path_at(const void* path, size_t n, const double* t, double* out, int* seg) {
+  const dwt::Path& p = *static_cast<const dwt::Path*>(path);
+  for (size_t i = 0; i < n; ++i) {
+    const dwt::PathReference r = p.at(t[i]);
+    put_reference(r, out + 7 * i);
+    if (seg != nullptr) seg[i] = r.segment;
+  }
+}
+
+// One step of the pose loop: the pose `world` (x5, y5, th5 as the firmware reports it)
+// brought into the frame of `origin` (the pose where the path started), the reference at
+// t, and the set-point of dwt::track. out: v5, w5, then the pose in the path's frame
+// (x, y, th). Returns the reference's segment (-1 outside the path).
+DWT_CAPI int dwt_path_track(const void* path, double t, const double* origin,
+                            const double* world, const double* gains, double v_max,
+                            double w_max, double* out) {
+  const dwt::Path& p = *static_cast<const dwt::Path*>(path);
+  const dwt::PathReference ref = p.at(t);
+  const dwt::PlanarPose q = dwt::relative_pose(get_planar(origin), get_planar(world));
+  const dwt::Vec2 sp =
+      dwt::track(ref, q, dwt::PathGains{gains[0], gains[1], gains[2]}, dwt::Vec2{v_max, w_max});
+  const double v[5] = {sp.a, sp.b, q.x, q.y, q.th};
+  memcpy(out, v, sizeof v);
+  return ref.segment;
 }

@@ -143,6 +143,18 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dwt_link_encode_frame": (sz, [c_uint8_p, sz, c_uint8_p]),
         "dwt_link_decode_stream": (i, [c_uint8_p, sz, c_uint8_p, sz, c_size_t_p, i,
                                        ctypes.POINTER(ctypes.c_int)]),
+        "dwt_path_max_waypoints": (i, []),
+        "dwt_path_default_gains": (vp, [c_double_p]),
+        "dwt_path_new": (ctypes.c_void_p, [c_double_p, i, c_double_p,
+                                           ctypes.POINTER(ctypes.c_int)]),
+        "dwt_path_free": (vp, [ctypes.c_void_p]),
+        "dwt_path_duration": (d, [ctypes.c_void_p]),
+        "dwt_path_segment_count": (i, [ctypes.c_void_p]),
+        "dwt_path_segment": (i, [ctypes.c_void_p, i, c_double_p]),
+        "dwt_path_at": (vp, [ctypes.c_void_p, sz, c_double_p, c_double_p,
+                             ctypes.POINTER(ctypes.c_int)]),
+        "dwt_path_track": (i, [ctypes.c_void_p, d, c_double_p, c_double_p, c_double_p, d, d,
+                               c_double_p]),
     }
     for name, (res, args) in protos.items():
         fn = getattr(lib, name)

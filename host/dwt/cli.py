@@ -222,13 +222,29 @@ def build_parser() -> argparse.ArgumentParser:
                     "firmware stops the robot 200 ms after the last one, so a PC that dies "
                     "stops it too. Stop is sent however the drive ends (q, the script's end, "
                     "Ctrl-C, SIGTERM, an error), and the drive ends if the robot restarts. "
-                    "Exit 0 after q or the script, 1 on a missing, silent or lost port, "
-                    "refused commands or a restart, 2 on bad arguments or "
-                    "a bad script, 130 when interrupted.")
+                    "Or along --path FILE: waypoints `X Y` [m] in the frame of the robot's "
+                    "pose at the start (x ahead, y to the left); the robot turns on the spot "
+                    "to face each one and drives straight to it, on the 4-5-6-7 time law, "
+                    "while the PC closes a pose loop on the firmware's pose estimate; the "
+                    "drive ends once the path's time is up and the estimate is within 2 cm "
+                    "of the last waypoint (or 3 s later). "
+                    "Exit 0 after q, the script or the path, 1 on a missing, silent or lost "
+                    "port, refused commands or a restart, 2 on bad arguments or "
+                    "a bad script or path, 130 when interrupted.")
     _add_port_option(p)
     p.add_argument("--out", required=True, type=Path, help="output CSV")
     p.add_argument("--script", type=Path, default=None,
                    help="timed set-points instead of the keyboard (see above)")
+    p.add_argument("--path", type=Path, default=None,
+                   help="waypoints to drive through instead of the keyboard (see above)")
+    p.add_argument("--path-speed", type=_positive(float), default=0.3,
+                   help="--path: cruise speed of the straights [m/s] (default 0.3)")
+    p.add_argument("--path-accel", type=_positive(float), default=0.5,
+                   help="--path: their acceleration [m/s^2] (default 0.5)")
+    p.add_argument("--path-turn-rate", type=_positive(float), default=1.5,
+                   help="--path: turn rate on the spot [rad/s] (default 1.5)")
+    p.add_argument("--path-turn-accel", type=_positive(float), default=3.0,
+                   help="--path: angular acceleration of the turns [rad/s^2] (default 3)")
     _add_controller_option(p)
     p.add_argument("--rho", type=_positive(float), default=10.0,
                    help="closed-loop pole -rho [1/s] (default 10, as the joystick's)")
@@ -462,6 +478,13 @@ def cmd_drive(args: argparse.Namespace) -> int:
     if args.v_max > v_lim or args.w_max > w_lim:
         raise UsageError(f"--v-max <= {v_lim:g} m/s and --w-max <= {w_lim:g} rad/s (the "
                          "firmware refuses more)")
+    if args.path is not None and (args.script is not None or args.chassis):
+        raise UsageError("--path drives the planet-carrier by itself: not with --script or "
+                         "--chassis")
+    if args.path is not None and (args.path_speed > args.v_max or
+                                  args.path_turn_rate > args.w_max):
+        raise UsageError("--path-speed <= --v-max and --path-turn-rate <= --w-max (the "
+                         "set-point, feed-forward plus feedback, is held to those)")
     return drive.run_cli(args)
 
 
@@ -561,7 +584,7 @@ def _parse(ap: argparse.ArgumentParser, argv: Optional[List[str]]) -> argparse.N
 
 
 OUTPUT_ARGS = ("out", "plot", "json")
-INPUT_ARGS = ("csv", "script", "joystick_script", "joystick_descriptor", "elf", "simulator")
+INPUT_ARGS = ("csv", "script", "path", "joystick_script", "joystick_descriptor", "elf", "simulator")
 
 
 def _same_file(a: Path, b: Path) -> bool:

@@ -1,5 +1,6 @@
 """`dwt drive`: the robot driven from the PC with Manual (v5, w5) references, from the
-keyboard or from a script of timed set-points, and logged like `dwt log`.
+keyboard, from a script of timed set-points or along a path of waypoints (dwt.path: the
+host closes a pose loop on the firmware's pose estimate), and logged like `dwt log`.
 
 The firmware stops the robot 200 ms after the last Manual it received
 (kFaultCommandTimeout), so the set-point is re-sent every KEEPALIVE_S. Whatever ends the
@@ -18,6 +19,8 @@ from pathlib import Path
 from typing import Callable, List, Optional, TextIO, Tuple
 
 from . import link, logger, model
+from .path import (END_GRACE_S, END_TOLERANCE_M, PathError, PathFollower, PathLimits,
+                   WaypointPath, parse_waypoints)
 from .runner import RESTARTED, SessionDriver, read_script, stop_and_close
 
 KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware waits 200 ms)
@@ -107,6 +110,17 @@ class Script:
         return held
 
 
+def path_summary(f: PathFollower) -> str:
+    """The end of a path drive, by the pose estimate."""
+    ex, ey = f.path.end
+    where = f"{f.end_error():.3f} m from the last waypoint ({ex:g}, {ey:g}) by the pose estimate"
+    late = f.elapsed - f.path.duration
+    if f.arrived:
+        return f"path done: {where}, {late:.2f} s after the path's {f.path.duration:.2f} s"
+    return (f"dwt drive: warning: path ended {END_GRACE_S:g} s after its time without coming "
+            f"within {END_TOLERANCE_M:g} m: {where}")
+
+
 class Keys:
     """Bytes from a terminal in cbreak mode -> actions: arrow up / w faster, down / s
     slower (then backwards), left / a and right / d turn, space / x stop (both 0), q quit.
@@ -163,13 +177,15 @@ class ManualDriver(SessionDriver):
     """After the session set-up: Manual(mode, rho, v5, w5) on every change of the set-point
     and at least every KEEPALIVE_S of wall time, until the source says quit (phase
     "done"). The set-point comes from `keys` (a function returning the terminal's new
-    bytes) or from `script` (at the robot time since driving began)."""
+    bytes), from `script` (at the robot time since driving began) or from `path` (the pose
+    loop, on every frame's pose estimate at that robot time)."""
     mode: int = 0
     rho: float = 10.0
     v_max: float = 0.5
     w_max: float = 2.5
     chassis: bool = False  # set-points are the chassis' (v6 >= 0, w6): chassis velocity control
     script: Optional[Script] = None
+    path: Optional[PathFollower] = None
     keys: Optional[Callable[[], bytes]] = None
     boot_timeout: float = 15.0
     clock: Callable[[], float] = time.monotonic
@@ -199,8 +215,14 @@ class ManualDriver(SessionDriver):
             self.note_faults(t)
             if self.stopped_by:  # the firmware stopped it on a fault: the same, with why
                 self.phase = "faulted"
-        if self.phase == "driving" and self.script is not None:
-            sp = self.script.at((t.step - self._step0) * t.period_us * 1e-6)
+        if self.phase == "driving" and (self.script is not None or self.path is not None):
+            elapsed = (t.step - self._step0) * t.period_us * 1e-6
+            if self.script is not None:
+                sp = self.script.at(elapsed)
+            else:
+                assert self.path is not None
+                vw = self.path.step(elapsed, t.x5, t.y5, t.th5)
+                sp = None if vw is None else Setpoint(*vw)
             if sp is None:
                 self.phase = "done"
             else:
@@ -263,6 +285,8 @@ class DriveStatus:
             text = (f"v{name} {sp.v5:+.2f} m/s (robot {v:+.2f})  w{name} {sp.w5:+.2f} rad/s "
                     f"(robot {w:+.2f})  {state}  faults {faults}  frames {counters.good}, dropped "
                     f"{counters.dropped}, corrupt {counters.corrupt}")
+            if drv.path is not None:
+                text = f"{drv.path.progress()}  {text}"
         try:
             self.stream.write("\r" + text + "\x1b[K" if self.tty else text + "\n")
             self.stream.flush()
@@ -311,9 +335,28 @@ class Terminal:
         return data
 
 
+def load_path(args: argparse.Namespace) -> PathFollower:
+    """The follower for --path FILE and the --path-* limits; ValueError (PathError) with a
+    one-line reason, naming the line of a bad waypoint."""
+    text = read_script(Path(args.path))
+    try:
+        waypoints = parse_waypoints(text)
+        limits = PathLimits(args.path_speed, args.path_accel, args.path_turn_rate,
+                            args.path_turn_accel)
+        return PathFollower(WaypointPath(waypoints, limits), args.v_max, args.w_max)
+    except PathError as e:
+        raise PathError(f"{args.path}: {e}") from None
+
+
 def run_cli(args: argparse.Namespace) -> int:
-    script = None
-    if args.script is not None:
+    script, follower = None, None
+    if args.path is not None:
+        try:
+            follower = load_path(args)
+        except ValueError as e:
+            print(f"dwt drive: error: {e}", file=sys.stderr)
+            return 2
+    elif args.script is not None:
         try:
             text = read_script(Path(args.script))
         except ValueError as e:
@@ -325,14 +368,15 @@ def run_cli(args: argparse.Namespace) -> int:
             print(f"dwt drive: error: {args.script}: {e}", file=sys.stderr)
             return 2
     elif not sys.stdin.isatty():
-        print("dwt drive: error: the keyboard needs a terminal on stdin (or give --script)",
+        print("dwt drive: error: the keyboard needs a terminal on stdin (or give --script or "
+              "--path)",
               file=sys.stderr)
         return 2
     port = logger.open_port(args.port, args.baud)
     reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
     drv = ManualDriver(reader, args.period_ms, mode=model.CONTROLLERS[args.controller],
                        rho=args.rho, v_max=args.v_max, w_max=args.w_max, script=script,
-                       chassis=args.chassis,
+                       path=follower, chassis=args.chassis,
                        boot_timeout=args.timeout)
     status = DriveStatus(sys.stderr)
 
@@ -344,7 +388,7 @@ def run_cli(args: argparse.Namespace) -> int:
     log = logger.Logger(reader, args.out, status=None, on_frame=drv.on_frame, keep=drv.keep,
                         until=drv.until, on_poll=on_poll)
     try:
-        if script is None:
+        if script is None and follower is None:
             print(HELP_KEYS, file=sys.stderr)
             with Terminal(sys.stdin.fileno()) as term:
                 drv.keys = term.read
@@ -355,6 +399,8 @@ def run_cli(args: argparse.Namespace) -> int:
         stop_and_close(reader, port)
         status.end()
     print(res.message(), file=sys.stderr)
+    if follower is not None and drv.phase == "done":
+        print(path_summary(follower), file=sys.stderr)
     if res.reason == logger.REASON_INTERRUPTED:
         return 130
     if drv.phase == "no-robot":
