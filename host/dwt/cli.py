@@ -584,7 +584,8 @@ def _parse(ap: argparse.ArgumentParser, argv: Optional[List[str]]) -> argparse.N
 
 
 OUTPUT_ARGS = ("out", "plot", "json")
-INPUT_ARGS = ("csv", "script", "path", "joystick_script", "joystick_descriptor", "elf", "simulator")
+INPUT_ARGS = ("csv", "script", "path", "joystick_script", "joystick_descriptor", "elf",
+              "simulator")
 
 
 def _same_file(a: Path, b: Path) -> bool:

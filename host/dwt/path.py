@@ -160,7 +160,8 @@ class PathFollower:
     elapsed: float = 0.0
     arrived: bool = False
 
-    def step(self, elapsed: float, x5: float, y5: float, th5: float) -> Optional[Tuple[float, float]]:
+    def step(self, elapsed: float, x5: float, y5: float,
+             th5: float) -> Optional[Tuple[float, float]]:
         if self.origin is None:
             self.origin = (x5, y5, th5)
         self.elapsed = elapsed

@@ -4,20 +4,22 @@ waypoints, with the pose loop closed on the firmware's estimate, and without its
 
 The tolerances: the drive ends once the estimate is within END_TOLERANCE_M (2 cm) of the
 last waypoint; the estimate is dead reckoning from the encoders, whose error against the
-true pose over a 3 m course in the simulated robot is a few mm (test_backlash measures it
-without backlash), so the true end is within 3 cm. At each waypoint the reference stops
+true pose in the simulated robot is a few mm (test_backlash: at most 4.4 mm over the five
+reference inputs, sim/README.md), so the true end is within 3 cm. At each waypoint the reference stops
 (a straight ends there, a turn on the spot follows), so the true path passes it within the
 same 3 cm: the tracking error at a segment's end plus the estimate's drift."""
 from __future__ import annotations
 
+import argparse
 import math
+import signal
 from pathlib import Path
 from typing import Dict, List, Sequence, Tuple
 
 import pytest
 
 from dwt import cli, drive
-from dwt.path import Gains, parse_waypoints
+from dwt.path import Gains, PathFollower, parse_waypoints
 from simrobot import REPO, SimRobot
 
 COURSE = REPO / "test" / "data" / "paths" / "slalom.txt"
@@ -42,15 +44,20 @@ def drive_course(elf: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     last."""
     load = drive.load_path
 
-    def with_gains(args):  # type: ignore[no-untyped-def]
+    def with_gains(args: argparse.Namespace) -> PathFollower:
         f = load(args)
         f.gains = gains
         return f
     monkeypatch.setattr(drive, "load_path", with_gains)
+    # cli.main turns SIGTERM into Ctrl-C for the session; not for the rest of pytest.
+    handler = signal.getsignal(signal.SIGTERM)
     with SimRobot(elf, ["--realtime"], duration=600, trace=True) as robot:
         robot.release()
-        code = cli.main(["drive", "--port", robot.pty, "--out", str(tmp_path / "path.csv"),
-                         "--path", str(COURSE)])
+        try:
+            code = cli.main(["drive", "--port", robot.pty, "--out", str(tmp_path / "path.csv"),
+                             "--path", str(COURSE)])
+        finally:
+            signal.signal(signal.SIGTERM, handler)
         robot.stop()
         trace = robot.trace()
     points = true_path(trace)

@@ -146,6 +146,11 @@ TEST_CASE("refusals leave an empty path") {
   CHECK(p.configure(bad_x, 2, kLimits) == Status::BadTrajectory);
   CHECK(p.configure(bad_y, 1, kLimits) == Status::BadTrajectory);
   CHECK(p.configure(nullptr, 1, kLimits) == Status::BadTrajectory);
+  // Finite, but the distance between them overflows: no NaN reference, a refusal.
+  const double huge[] = {1e308, 0, -1e308, 0};
+  CHECK(p.configure(huge, 2, kLimits) == Status::BadTrajectory);
+  CHECK(p.segment_count() == 0);
+  CHECK(p.at(1).pose.x == 0);
   for (int i = 0; i < 4; ++i)
     for (double bad : {0.0, -1.0, nan, inf}) {
       PathLimits lim = kLimits;

@@ -55,6 +55,13 @@ Status Path::configure(const real* xy, int n, const PathLimits& lim) {
     at.x = xy[2 * i];
     at.y = xy[2 * i + 1];
   }
+  // Coordinates (or limits) near the float range's end overflow a length or the time:
+  // refused, or at() would return NaN.
+  if (!__builtin_isfinite(duration_)) {
+    count_ = 0;
+    duration_ = 0;
+    return Status::BadTrajectory;
+  }
   end_ = at;
   return Status::Ok;
 }
