@@ -203,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "not gate a run from the host, so stay by the robot. Exit 0 when the "
                     "run finished, 1 when it did not (missing or busy port, lost port, "
                     "command refused, the robot restarted, time-out, the firmware stopped "
-                    "the run on a fault of its encoders), 2 on bad arguments, "
+                    "the run on a fault: an encoder, a stalled wheel), 2 on bad arguments, "
                     "130 when interrupted (the CSV holds what was logged).")
     _add_port_option(p)
     _add_run_options(p)
@@ -297,7 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "logged for --duration seconds (default: the script's last line + 2 s). "
                     "Exit 0 when the run finished, 1 when it did not (simulator failed, "
                     "command refused, the robot restarted, timeout, the firmware stopped "
-                    "the run on a fault of its encoders), 2 on bad arguments, "
+                    "the run on a fault: an encoder, a stalled wheel), 2 on bad arguments, "
                     "130 when interrupted (Ctrl-C or SIGTERM; the CSV holds what was "
                     "logged).")
     _add_run_options(p, trajectory_required=False)
