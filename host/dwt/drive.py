@@ -251,7 +251,9 @@ class ManualDriver(SessionDriver):
                               "faulted")
 
     def keep(self, t: link.Telemetry) -> bool:
-        return self.phase in ("driving", "done")
+        # The frame that ended the drive on a fault or a time-out is kept: the log then
+        # shows why (dwt plot marks a stop on a fault).
+        return self.phase in ("driving", "done", "faulted", "timed-out")
 
     def until(self, t: link.Telemetry) -> bool:
         return self.phase in ("done", "refused", "restarted", "timed-out", "faulted")

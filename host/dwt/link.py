@@ -53,7 +53,7 @@ STOP_FAULTS = {
              "A/B or UP/DN wires; `dwt check` finds this at rest)",
     1 << 14: "motor 2 sped up against its drive: encoder 2 counts the wrong way (swap its "
              "A/B or UP/DN wires; `dwt check` finds this at rest)",
-    FAULT_WHEEL_STALLED: "a wheel did not turn under half its torque limit or more for 0.75 s "
+    FAULT_WHEEL_STALLED: "a wheel did not turn under a fifth of its torque limit or more for 1.5 s "
                          "(blocked on the floor, or jammed; the wheel rates in the log say "
                          "which)",
 }

@@ -109,8 +109,9 @@ class WaypointPath:
         self._handle = lib.dwt_path_new(_ptr(xy), len(xy) // 2, _ptr(lim), ctypes.byref(status))
         if not self._handle:
             raise PathError(f"the library refused the path (dwt::Status {status.value}: a "
-                            "limit must be > 0, a coordinate finite, 1 to "
-                            f"{max_waypoints()} waypoints)")
+                            "limit must be > 0, a coordinate finite and not too large, "
+                            f"1 to {max_waypoints()} waypoints, at least one away from "
+                            "the start)")
         self.waypoints = [tuple(map(float, w)) for w in waypoints]
         self.duration = float(lib.dwt_path_duration(self._handle))
         out = np.empty(8)

@@ -64,21 +64,20 @@ MAX_MARKED_STOPS = 5  # a log of many runs: the first few stops are marked
 
 
 def stop_events(run: Run) -> List[Tuple[int, List[str]]]:
-    """Rows of a firmware log where a fault the firmware stops on first shows (it was not
-    set in the row before), with the names of those faults; [] for other CSVs."""
-    if not run.is_firmware_log or "faults" not in run:
+    """Rows of a firmware log where the robot was running (state not Idle in the row
+    before) and a fault the firmware stops on shows that the row before did not have, with
+    the names of those faults; [] for other CSVs. A fault already latched when the log
+    begins, or one raised while idle (a glitch on an encoder line), stopped nothing."""
+    if not run.is_firmware_log or "faults" not in run or len(run["faults"]) == 0:
         return []
     stopping = 0
     for bit in link.STOP_FAULTS:
         stopping |= bit
-    events: List[Tuple[int, List[str]]] = []
-    before = 0
-    for i, f in enumerate(run["faults"].astype(np.int64)):
-        now = int(f) & stopping
-        if now & ~before:
-            events.append((i, link.fault_names(now & ~before)))
-        before = now
-    return events
+    faults = run["faults"].astype(np.int64) & stopping
+    state = run["state"].astype(np.int64)
+    return [(i, link.fault_names(int(faults[i] & ~faults[i - 1])))
+            for i in range(1, len(faults))
+            if faults[i] & ~faults[i - 1] and state[i - 1] != link.STATE_IDLE]
 
 
 def _mark_stops(time_axes: List[Axes], path_ax: Axes, run: Run, t: np.ndarray) -> None:

@@ -154,8 +154,10 @@ def test_a_stop_by_the_feedback_monitor_ends_the_drive_but_an_old_one_does_not()
     d.on_frame(frame(2, faults=reversed1))                  # still the old run's
     d.on_frame(frame(3, link.STATE_MANUAL))                 # our Manual cleared it
     assert d.phase == "driving" and not d.until(frame(3))
-    d.on_frame(frame(4, link.STATE_IDLE, faults=reversed1))  # tripped now
+    tripped = frame(4, link.STATE_IDLE, faults=reversed1)   # tripped now
+    d.on_frame(tripped)
     assert d.phase == "faulted" and d.until(frame(5)) and d.stopped_by == reversed1
+    assert d.keep(tripped)  # the log ends with the frame that says why
 
 
 @pytest.mark.parametrize("robot", [1.0], indirect=True)

@@ -31,6 +31,13 @@ def test_a_bad_file_is_refused_naming_the_line(text: str, where: str) -> None:
         parse_waypoints(text)
 
 
+def test_a_path_that_never_leaves_the_start_is_refused() -> None:
+    """Every waypoint at the start (0, 0): no segment to drive; refused rather than
+    "done" at once."""
+    with pytest.raises(PathError, match="at least one away from the start"):
+        WaypointPath(parse_waypoints("0 0\n0 0\n"))
+
+
 def test_too_many_waypoints_are_refused() -> None:
     cap = max_waypoints()
     assert len(parse_waypoints("1 0\n" * cap)) == cap

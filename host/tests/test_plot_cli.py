@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from conftest import run_dwt
-from dwt import csvlog, logger
+from dwt import csvlog, link, logger
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -176,9 +176,11 @@ def test_checking_a_figure_path_leaves_the_callers_figures_open(tmp_path: Path) 
 
 
 def test_a_stop_on_a_fault_is_marked_where_and_when(tmp_path: Path) -> None:
-    """Row 12 latches wheel-stalled (bit 15) with the saturation bit (not a stop); row 20
-    adds an implausible count jump. Each stop gets a line at its time on every time panel
-    and a cross at its place on the path, named; the saturation alone marks nothing."""
+    """Driving (Manual) until row 12 latches wheel-stalled (bit 15) and the robot goes
+    Idle; row 15 has an encoder glitch while idle (stops nothing); a new run from row 18
+    (the latch cleared), stopped at row 20 by an implausible count jump. The saturation
+    bit (5, not a stop) is set throughout. Each stop gets a line at its time on every
+    time panel and a cross at its place on the path, named."""
     from dwt import plot
     p = tmp_path / "fw.csv"
     cols = logger.LOG_COLUMNS
@@ -188,9 +190,11 @@ def test_a_stop_on_a_fault_is_marked_where_and_when(tmp_path: Path) -> None:
             row = [t, 0.5, 0.45, 0, 0, 12.5, 12.0, 12.5, 12.0, 0, 0.5 * t, 0, 0.45 * t, 1.57,
                    0, 0, 0.45 * t - 0.172, 1.57, 0.02, 0.02] + [0] * (len(cols) - 20)
             row[cols.index("step")] = i
-            faults = (1 << 5) if i >= 8 else 0
-            faults |= (1 << 15) if i >= 12 else 0
-            faults |= (1 << 4) if i == 20 else 0
+            running = i < 12 or 18 <= i < 20
+            row[cols.index("state")] = link.STATE_MANUAL if running else link.STATE_IDLE
+            faults = 1 << 5
+            faults |= (1 << 15) if 12 <= i < 18 else 0
+            faults |= (1 << 4) if i in (15, 20) else 0
             row[cols.index("faults")] = faults
             w.write(row)
     run = csvlog.read_run(p)
@@ -212,6 +216,11 @@ def test_a_stop_on_a_fault_is_marked_where_and_when(tmp_path: Path) -> None:
     finally:
         import matplotlib.pyplot as plt
         plt.close(fig)
+    # A log that begins with the fault latched (an earlier run's) marks nothing either.
+    late = tmp_path / "late.csv"
+    lines = p.read_text().splitlines()
+    late.write_text("\n".join([lines[0], *lines[13:18]]) + "\n")
+    assert plot.stop_events(csvlog.read_run(late)) == []
     # A simulation CSV has no faults: nothing to mark.
     sim_csv = tmp_path / "sim.csv"
     firmware_like_csv(sim_csv, ())

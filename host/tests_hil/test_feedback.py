@@ -13,10 +13,11 @@ from typing import List, Optional, Sequence, Tuple
 
 import pytest
 
-from dwt import link
+from dwt import link, plot
 from dwt.csvlog import read_run
 
 import simrobot
+from test_run_real import dwt
 
 SILENT = {1: 1 << 11, 2: 1 << 12}
 REVERSED = {1: 1 << 13, 2: 1 << 14}
@@ -136,26 +137,34 @@ def test_joystick_after_a_trip_needs_a_fresh_press_of_button_1(elf: Path) -> Non
 
 
 @pytest.mark.parametrize("wheel", [1, 2])
-def test_a_wheel_blocked_on_the_floor_stops_the_run(elf: Path, wheel: int,
-                                                   tmp_path: Path) -> None:
-    """--stall-wheel N: the wheel is held from 1.0 s (simulator time) of the straight run.
+def test_a_wheel_blocked_on_the_floor_stops_the_drive(elf: Path, wheel: int,
+                                                     tmp_path: Path) -> None:
+    """`dwt drive` at 0.3 m/s, the wheel held from 3.0 s (simulator time, --stall-wheel N).
     Its rotor still turns as alpha swings round, so no encoder looks silent; the robot
-    would pivot about the wheel and off its path. The stalled signature trips after 0.75 s
-    of half the torque limit or more on the still wheel (its torque may dip below that
-    for a step or two while the loop chases the pivoting robot)."""
-    stall_at = 1.0
-    r, run, _ = hil(elf, tmp_path, ["--stall-wheel", str(wheel), "--stall-at", str(stall_at)])
-    assert r.returncode == 1, r.stderr[-1500:]
-    assert "a wheel did not turn" in r.stderr
+    would pivot about the wheel for as long as the drive lasts. The loop's torque on the
+    still wheel is about a quarter of the limit: 1.5 s of a fifth or more trips the
+    stalled signature (native test_monitor: within 3 s with the dips below it). The log
+    ends with the frame that says so, and `dwt plot` marks it."""
+    stall_at = 3.0
+    script, out = tmp_path / "s.txt", tmp_path / "d.csv"
+    script.write_text("0 0.3 0\n9.0 stop\n")
+    with simrobot.SimRobot(elf, ["--realtime", "--stall-wheel", str(wheel), "--stall-at",
+                                 str(stall_at)], duration=600) as robot:
+        robot.release()
+        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(script)])
+        _, stderr = p.communicate(timeout=60)
+    assert p.returncode == 1, stderr[-1500:]
+    assert "a wheel did not turn" in stderr, stderr[-1500:]
+    run = read_run(out)
     i = first_with(run, STALLED)
     assert i is not None, "no stalled fault in the log"
+    assert i == len(run["faults"]) - 1  # the drive's last frame
     assert not int(run["faults"][i]) & (SILENT[1] | SILENT[2] | REVERSED[1] | REVERSED[2])
-    # The firmware's clock, as above: step k ends at (k + 1) periods after boot.
-    t_trip = run["step"][i] * 0.05
-    assert stall_at + 0.75 - 0.05 <= t_trip <= stall_at + 1.25, t_trip
+    # The firmware's clock: step k ends (k + 1) periods after boot, the simulator's 0.
+    t_trip = (run["step"][i] + 1) * 0.05
+    assert stall_at + 1.5 <= t_trip <= stall_at + 3.0, t_trip
     assert abs(run[f"thd{wheel}_radps"][i]) < 0.5  # the log shows which wheel
-    assert all(run["state"][i:] == link.STATE_IDLE)
-    assert all(run["pwm1"][i:] == 0) and all(run["pwm2"][i:] == 0)
+    assert plot.stop_events(run) == [(i, ["wheel-stalled"])]
 
 
 @pytest.mark.parametrize("kind", ["straight", "parking", "circle"])
@@ -164,8 +173,8 @@ def test_static_friction_is_not_a_silent_encoder(elf: Path, kind: str, tmp_path:
     (0.1165 N m / 19.2): the motors stand still at the start until the loop's voltage breaks
     them away, below the silent threshold (20 % of the voltage limit at stall is 82 % of
     that torque), so the run goes to its end. Nor is it a stalled wheel: the wheels stand
-    still under half the torque limit or more for less than the 0.75 s that trips it (the
-    circle longest, 0.35 s, when this was written)."""
+    still under a fifth of the torque limit or more for less than the 1.5 s that trips it
+    (the circle longest, 0.80 s, when this was written)."""
     csv = tmp_path / "run.csv"
     r = subprocess.run([sys.executable, "-m", "dwt", "hil", "--trajectory", kind,
                         "--out", str(csv), "--elf", str(elf), "--simulator", str(simrobot.SIM),

@@ -139,35 +139,35 @@ LoopOutput pushing(double tau1, double thd1, double tau2 = 0, double thd2 = 0) {
   return o;
 }
 
-TEST_CASE("stalled: half the torque limit on a still wheel trips after 0.75 s, at every period") {
+TEST_CASE("stalled: a fifth of the torque limit on a still wheel trips after 1.5 s, every period") {
   for (const double T : {0.05, 0.02, 0.005}) {
     CAPTURE(T);
     FeedbackMonitor m = monitor(T);
-    const int expected = int(std::lround(0.75 / T));
-    // Either sign; just under 0.5 rad/s of wheel rate is still, just over half the limit
-    // is hard.
+    const int expected = int(std::lround(1.5 / T));
+    // Either sign; just under 0.5 rad/s of wheel rate is still, just over a fifth of the
+    // limit is hard.
     for (int i = 1; i < expected; ++i)
-      REQUIRE(feed(m, pushing(i % 2 ? 0.51 * kTorqueLimit : -0.51 * kTorqueLimit,
+      REQUIRE(feed(m, pushing(i % 2 ? 0.21 * kTorqueLimit : -0.21 * kTorqueLimit,
                               0.49 * (i % 3 - 1))) == 0);
-    CHECK(feed(m, pushing(0.51 * kTorqueLimit, 0.0)) == kTripStalled1);
+    CHECK(feed(m, pushing(0.21 * kTorqueLimit, 0.0)) == kTripStalled1);
     CHECK(feed(m, pushing(0, 0)) == kTripStalled1);  // latched until reset
     m.reset();
     CHECK(feed(m, pushing(0, 0)) == 0);
   }
 }
 
-TEST_CASE("stalled: a turning wheel starts it over; a torque below half the limit pauses it") {
-  FeedbackMonitor m = monitor(0.05);  // 15 steps
-  for (int i = 0; i < 14; ++i) REQUIRE(feed(m, pushing(0, 0, kTorqueLimit, 0)) == 0);
+TEST_CASE("stalled: a turning wheel starts it over; a torque below a fifth of the limit pauses it") {
+  FeedbackMonitor m = monitor(0.05);  // 30 steps
+  for (int i = 0; i < 29; ++i) REQUIRE(feed(m, pushing(0, 0, kTorqueLimit, 0)) == 0);
   REQUIRE(feed(m, pushing(0, 0, kTorqueLimit, 0.51)) == 0);  // it turned: over
-  for (int i = 0; i < 14; ++i) REQUIRE(feed(m, pushing(0, 0, kTorqueLimit, 0)) == 0);
-  for (int i = 0; i < 30; ++i) REQUIRE(feed(m, pushing(0, 0, 0.49 * kTorqueLimit, 0)) == 0);
-  CHECK(feed(m, pushing(0, 0, kTorqueLimit, 0)) == kTripStalled2);  // the 15th hard step
+  for (int i = 0; i < 29; ++i) REQUIRE(feed(m, pushing(0, 0, kTorqueLimit, 0)) == 0);
+  for (int i = 0; i < 60; ++i) REQUIRE(feed(m, pushing(0, 0, 0.19 * kTorqueLimit, 0)) == 0);
+  CHECK(feed(m, pushing(0, 0, kTorqueLimit, 0)) == kTripStalled2);  // the 30th hard step
   // A NaN rate is not still evidence; a NaN torque on a still wheel counts as hard (the
   // loop is broken either way: stopping is the safe side).
   FeedbackMonitor n = monitor(0.05);
   for (int i = 0; i < 100; ++i) REQUIRE(feed(n, pushing(kTorqueLimit, NAN)) == 0);
-  for (int i = 0; i < 14; ++i) REQUIRE(feed(n, pushing(0, 0, NAN, 0)) == 0);
+  for (int i = 0; i < 29; ++i) REQUIRE(feed(n, pushing(0, 0, NAN, 0)) == 0);
   CHECK(feed(n, pushing(0, 0, NAN, 0)) == kTripStalled2);
 }
 
@@ -188,13 +188,17 @@ struct Run {
   double travel = 0;  // planet-carrier distance from the start when it ended [m]
 };
 
+// kind None: a Manual `manual` (v5, w5) held for the 20 s instead of a reference input.
 Run run(TrajectoryKind kind, ControllerMode mode, double T, MotorRig& rig,
-        double cut_at = -1, int cut = 0, int block = 0) {
+        double cut_at = -1, int cut = 0, int block = 0, Vec2 manual = {0, 0}) {
   ControlLoop loop;
   REQUIRE(loop.configure(rig.p, T) == Status::Ok);
   FeedbackMonitor m{rig.p};
   m.set_period(T);
-  REQUIRE(loop.start(kind, mode, kind == TrajectoryKind::Step ? 2.78 : 10) == Status::Ok);
+  if (kind == TrajectoryKind::None)
+    REQUIRE(loop.manual(manual, mode, 10) == Status::Ok);
+  else
+    REQUIRE(loop.start(kind, mode, kind == TrajectoryKind::Step ? 2.78 : 10) == Status::Ok);
   const double x0 = rig.plant.x5, y0 = rig.plant.y5;
   std::pair<int16_t, int16_t> c = {0, 0};
   Run r;
@@ -263,21 +267,31 @@ TEST_CASE("an encoder unplugged mid-run trips silent within half a second of the
     }
 }
 
-TEST_CASE("a wheel blocked on the floor mid-run trips its stall bit, not an encoder's") {
-  for (const int wheel : {1, 2})
-    for (const double T : {0.05, 0.005}) {
+TEST_CASE("a wheel blocked on the floor while driving trips its stall bit, not an encoder's") {
+  // A Manual at 0.3 m/s (7.5 rad/s per wheel): the loop's torque on the blocked wheel is
+  // rho I (7.5 rad/s - 0) plus the coupling, about a quarter of the limit; healthy, the
+  // same drive runs its 20 s without a trip.
+  const Vec2 drive_at = {0.3, 0};
+  for (const double T : {0.05, 0.005}) {
+    CAPTURE(T);
+    MotorRig healthy;
+    const Run h = run(TrajectoryKind::None, ControllerMode::Paper, T, healthy, -1, 0, 0,
+                      drive_at);
+    CHECK(h.trip == 0);
+    CHECK(h.t == doctest::Approx(20.0));
+    for (const int wheel : {1, 2}) {
       CAPTURE(wheel);
-      CAPTURE(T);
       MotorRig rig;
-      const double block_at = 1.0;  // at speed, 1.6 s of the straight input still to come
-      const Run r =
-          run(TrajectoryKind::Straight, ControllerMode::Paper, T, rig, block_at, 0, wheel);
+      const double block_at = 2.0;
+      const Run r = run(TrajectoryKind::None, ControllerMode::Paper, T, rig, block_at, 0,
+                        wheel, drive_at);
       MESSAGE("wheel " << wheel << " blocked at " << block_at << " s, " << T * 1000
                        << " ms: tripped at " << r.t << " s");
       CHECK(r.trip == (wheel == 1 ? kTripStalled1 : kTripStalled2));
-      // The wheel stops at once; its torque is then mostly beyond half the limit: 0.75 s of
-      // that, and a dip or two below it, is the requirement.
-      CHECK(r.t >= block_at + 0.75);
-      CHECK(r.t <= block_at + 1.25);
+      // 1.5 s of it, and the steps where the torque dips below a fifth of the limit (at
+      // 5 ms it took 2.6 s in all when this was written): within 3 s.
+      CHECK(r.t >= block_at + 1.5);
+      CHECK(r.t <= block_at + 3.0);
     }
+  }
 }

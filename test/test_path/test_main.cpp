@@ -47,12 +47,15 @@ TEST_CASE("segments: turns on the spot the short way, then straights of the wayp
   CHECK(back_right.segment(1).amplitude == doctest::Approx(-(kPiD - std::atan2(0.01, 1))));
   CHECK(back_left.segment(2).amplitude == doctest::Approx(std::hypot(1.0, 0.01)));
 
-  // A repeated waypoint is skipped; one at the start gives no segment at all.
+  // A repeated waypoint is skipped; a path whose waypoints all lie at the start has no
+  // segment at all and is refused (nothing to drive), holding the start pose.
   const Path rep = make({1, 0, 1, 0, 2, 0});
   REQUIRE(rep.segment_count() == 2);
   CHECK(rep.segment(1).waypoint == 2);
   CHECK(rep.segment(1).amplitude == doctest::Approx(1.0));
-  const Path none = make({0, 0});
+  Path none;
+  const double at_start[] = {0, 0, 0, 0};
+  CHECK(none.configure(at_start, 2, kLimits) == Status::BadTrajectory);
   CHECK(none.segment_count() == 0);
   CHECK(none.duration() == 0);
   CHECK(none.at(1).pose.x == 0);

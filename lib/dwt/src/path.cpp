@@ -56,8 +56,9 @@ Status Path::configure(const real* xy, int n, const PathLimits& lim) {
     at.y = xy[2 * i + 1];
   }
   // Coordinates (or limits) near the float range's end overflow a length or the time:
-  // refused, or at() would return NaN.
-  if (!__builtin_isfinite(duration_)) {
+  // refused, or at() would return NaN. So is a path with no segment at all (every
+  // waypoint at the start): there is nothing to drive.
+  if (!__builtin_isfinite(duration_) || count_ == 0) {
     count_ = 0;
     duration_ = 0;
     return Status::BadTrajectory;

@@ -19,13 +19,17 @@
 //   (UP/DN swapped, the encoder or the motor wired the other way round): braking, which
 //   also drives against the motion, always lowers the speed.
 // And one per wheel, where the feedback is right but the robot cannot do what it is told:
-// - Stalled: |wheel torque commanded| >= 50 % of the wheel torque limit while |wheel rate|
-//   < 0.5 rad/s (2 cm/s at the rim), for 0.75 s in all (a lower torque pauses the count, a
+// - Stalled: |wheel torque commanded| >= 20 % of the wheel torque limit while |wheel rate|
+//   < 0.5 rad/s (2 cm/s at the rim), for 1.5 s in all (a lower torque pauses the count, a
 //   wheel rate above clears it). A wheel blocked on the floor: its rotor still turns as
 //   alpha swings round, so the silent signature does not see it, while the robot pivots
-//   about the blocked wheel ever further off its path. Measured margins in docs/design.md
-//   (healthy runs at most 0.1 s; with Coulomb friction of 66 % of the torque limit at
-//   each rotor, 0.35 s).
+//   about the blocked wheel ever further off its path. The torque the loop puts on a
+//   blocked wheel grows with the speed it asks of it (about 25 % of the limit at 0.3 m/s
+//   under the paper law), and static friction can hold a healthy wheel as long as the
+//   torque stays below it; only time tells them apart: the loop's torque on a held wheel
+//   grows as the reference moves on and breaks it away. Measured margins in
+//   docs/design.md (healthy runs at most 0.05 s; with Coulomb friction of 66 % of the
+//   torque limit at each rotor, 0.8 s).
 #pragma once
 #include "control_loop.h"
 
@@ -43,9 +47,9 @@ enum FeedbackTrip : uint8_t {
 
 const real kSilentTime = real(0.25);    // [s]
 const real kReversedTime = real(0.3);   // [s]
-const real kStalledTime = real(0.75);   // [s]
+const real kStalledTime = real(1.5);    // [s]
 const real kStalledRate = real(0.5);    // [rad/s] of a wheel
-const real kStalledTorque = real(0.5);  // of Limits::wheel_torque
+const real kStalledTorque = real(0.2);  // of Limits::wheel_torque
 
 class FeedbackMonitor {
  public:
@@ -80,7 +84,7 @@ class FeedbackMonitor {
   bool stalled(uint16_t& steps, real tau, real rate, real tau_min) const;
 
   real v_silent_ = 0, v_reversed_ = 0, w_min_ = 0;
-  uint16_t silent_steps_ = 5, reversed_steps_ = 6, stalled_steps_ = 15;  // 50 ms until
+  uint16_t silent_steps_ = 5, reversed_steps_ = 6, stalled_steps_ = 30;  // 50 ms until
                                                                        // set_period()
   Watch m1_, m2_;
   uint16_t stall1_ = 0, stall2_ = 0;  // steps each wheel's stalled signature has held

@@ -43,7 +43,7 @@ enum Fault : uint16_t {
   kFaultSilent2 = 1u << 12,
   kFaultReversed1 = 1u << 13,
   kFaultReversed2 = 1u << 14,
-  // Stalled: a wheel held still under half its torque limit or more for 0.75 s (blocked
+  // Stalled: a wheel held still under a fifth of its torque limit or more for 1.5 s (blocked
   // on the floor, jammed); either wheel (the telemetry's wheel rates say which). Latched
   // like the four above.
   kFaultWheelStalled = 1u << 15,

@@ -50,9 +50,10 @@ class Path {
   static constexpr real kMinTurn = real(1e-3);     // rad
   static constexpr real kMinLength = real(1e-4);   // m
 
-  // n waypoints, xy = x0, y0, x1, y1, ... Refuses n < 1 or n > kMaxWaypoints or a
-  // non-finite coordinate or one so large that a length or the duration overflows
-  // (BadTrajectory) and a limit that is not > 0 and finite
+  // n waypoints, xy = x0, y0, x1, y1, ... Refuses n < 1 or n > kMaxWaypoints, a
+  // non-finite coordinate or one so large that a length or the duration overflows, or
+  // waypoints that all lie at the start (no segment) (BadTrajectory) and a limit that is
+  // not > 0 and finite
   // (BadLimit); a refused path is empty (the start pose held).
   Status configure(const real* xy, int n, const PathLimits& limits);
   // t < 0 holds the start pose, t >= duration() the last one, both with zero twist.
