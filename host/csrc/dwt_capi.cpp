@@ -108,6 +108,8 @@ DWT_CAPI void dwt_motor_params(double* out) {
   out[1] = m.k_tau;
   out[2] = m.k_emf;
   out[3] = m.battery;
+  out[4] = m.viscous;  // [N m s/rad] at the rotor (params.h: simulation only)
+  out[5] = m.coulomb;  // [N m] at the rotor
 }
 
 DWT_CAPI int dwt_validate_params(void) { return (int)dwt::validate(params()); }

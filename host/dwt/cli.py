@@ -28,7 +28,7 @@ subcommands:
   drive  drive the robot from the keyboard or a script of (v5, w5) set-points, and log it
   check  bring-up check of a robot: link, firmware status, motors, encoders, current sense
   info   print the model parameters and where the native binding is
-  fit    fit each motor's R and K_emf (= K_tau) from firmware logs (V = R i + K_emf phid)
+  fit    fit each motor's R, K_emf (= K_tau) and friction from firmware logs
 
 exit codes: 0 ok, 1 runtime error (e.g. missing port, lost port, binding not built),
 2 usage error (bad arguments), 130 run, drive or hil interrupted (Ctrl-C, SIGTERM)."""
@@ -336,7 +336,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Least squares on the DC motor equation |V - K_emf phid| = R |i| per "
                     "motor (V = pwm/255 x battery, phid the rotor speed from the wheel "
                     "rates and alpha, |i| the logged current magnitude); prints R, K_emf "
-                    "(= K_tau), samples used, RMS residual and the dwt::Params defaults. "
+                    "(= K_tau), samples used, RMS residual and the dwt::Params defaults; "
+                    "then each motor's rotor friction c sign(phid) + b phid from K_tau i = "
+                    "the rotor torque the logged motion needs (the model) + friction, or why "
+                    "it was refused. "
                     "Exit 1 when a log is unusable or has too few usable samples.")
     p.add_argument("csv", type=Path, nargs="+", help="firmware log CSV(s) (dwt log / dwt hil)")
     p.add_argument("--battery", type=_within(1, 60), default=None,

@@ -47,6 +47,54 @@ motor 1 is read at the start of step j (offset 0, before) and motor 2 at the sec
 poll, ~2 ms later, after the new compare value was written but usually before the
 simulator's next 100 us plant step took it up: offset ~2 ms / period, mostly before.
 With offset 0 for both motors R of motor 2 then reads ~1-2 % high at a 10-20 ms period.
+
+Friction (fit_friction; the report's §5, "modeling friction and dissipative forces"). With
+K_tau, R, the timing and the sense of the electrical fit (params.h's, offset 0, before,
+when that is refused), each current sample j gives the mechanical balance at the rotor
+
+    K_tau i(t_j) - tau_need(t_j) = c sign(phid) + b phid,    phid = w(t_j),
+
+tau_need the rotor torque the motion needs: the wheel torques I(alpha) thdd + C(alpha,
+thd) thd (eqs. 105-109, through the binding) mapped to the motors by eqs. 91-92
+(model.motor_torques) and divided by the gearhead, as the simulator and the firmware map
+them the other way. The wheel rates of rows j and j+1 are the means of the periods either
+side of t_j: thd(t_j) ~ their mean, thdd(t_j) ~ their difference over t_{j+1} - t_j (a
+central difference: exact for a speed linear within each period, and it is the mean of
+the accelerations just before and just after t_j, where the voltage steps; a one-sided
+difference would lag or lead by half a period, and fitting a smoother through the rates
+would spread each step's jump over several rows). The current is therefore taken as the
+mean of both sides of t_j too: the sample on its side (as the electrical fit assigned it)
+plus half the voltage step over R. alpha(t_j) is the row's alpha. The current's sign is
+that of V - K_emf w on the sample's side; rows where |V - K_emf w| < SIGN_SIGMAS x the
+electrical RMS residual (at least SIGN_FLOOR_V) are left out: there the sign is
+unknown, and so is the current to a few mA. Only rows with |phid| > MIN_ROTOR_SPEED are
+used: below it the simulator smooths sign() with tanh(phid / 1 rad/s) and a real motor
+sticks. c and b by least squares with the outlier trimming of the electrical fit; their
+standard errors from the residuals, with the lag-1 correlation of neighbouring rows
+(they share a period's mean rate, the differenced encoder steps correlate negatively) at
+Newey-West's weight 1/2. Refused (FrictionFit.refused says why) with fewer than
+MIN_FRICTION_ROWS rows, or when |phid| hardly varies (std/mean < MIN_SPEED_SPREAD): at one
+speed c sign(phid) and b phid are the same column.
+
+What it assumes, and where it is biased:
+- the model is the robot: I(alpha) and C as in params.h, an ideal gearhead. Whatever
+  else dissipates or drives (gear efficiency, rolling resistance, a slope, the wheels'
+  slip; the model has no dissipation, the simulator none besides its motor friction)
+  lands in c and b, as a rotor torque of that motor;
+- the current is sampled at an instant, the speed averaged over a period: the rate and
+  acceleration at t_j are off by O(T^2) of the speed's curvature, the motor friction
+  torque is taken at one speed per row. A reading late by f periods (the simulator's
+  motor 2, f ~ 0.2; see above) pairs the current with the acceleration of f T earlier:
+  an error of the order of the change of the motion torque over f T, which averages out
+  over a run's rises and falls but not within one;
+- the friction is c sign(phid) + b phid exactly: the simulator's tanh differs from
+  sign by < 4e-9 above 10 rad/s; a real motor's friction curve (Stribeck, the brushes)
+  is fitted by the line that is nearest above the threshold;
+- K_tau = K_emf (SI) from the electrical fit: a K off by x % scales c and b by x %, and
+  adds x % of the motion torque's share along sign(phid) and phid.
+On the simulator's logs (10 ms, step, circle and parking, c = 0.002 N m, b = 2e-6 N m
+s/rad) c came within 0.8 % and b within 1.1 standard errors; at 50 ms c within 0.7 %, b within 4 %
+(2.2 standard errors: the central difference's curvature error grows as T^2).
 """
 from __future__ import annotations
 
@@ -83,7 +131,7 @@ BAD_FAULTS = (1 << 2) | (1 << 3) | (1 << 4)   # watchdog-reset, overrun, encoder
 STATE_IDLE = 0
 
 REQUIRED_COLUMNS: Tuple[str, ...] = (
-    "step", "state", "faults", "thd1_radps", "thd2_radps", "alpha_rad", "pwm1", "pwm2",
+    "t_s", "step", "state", "faults", "thd1_radps", "thd2_radps", "alpha_rad", "pwm1", "pwm2",
     "i1_A", "i2_A")
 TRIM_SIGMAS = 4.0
 SWITCH_SIGMAS = 2.5
@@ -108,13 +156,16 @@ class MotorRows:
     #                                                 ending at the row [rad/s]; NaN: unknown
     amps: Array = field(default_factory=_empty)     # |i| [A], offset applied; NaN: unusable
     rows: int = 0                                   # log rows (without the separators)
+    tau_need: Array = field(default_factory=_empty)  # rotor torque the motion needs at the
+    #                                                  row's instant [N m]; NaN: unknown
 
     def extend(self, other: "MotorRows") -> "MotorRows":
         gap = np.full(SEPARATOR_ROWS, np.nan)
         cat = np.concatenate
         return MotorRows(cat([self.volts, gap, other.volts]),
                          cat([self.w_mean, gap, other.w_mean]),
-                         cat([self.amps, gap, other.amps]), self.rows + other.rows)
+                         cat([self.amps, gap, other.amps]), self.rows + other.rows,
+                         cat([self.tau_need, gap, other.tau_need]))
 
 
 @dataclass(frozen=True)
@@ -176,18 +227,20 @@ class FitResult:
     motors: List[MotorFit]
     files: List[str]
     battery: float
-    defaults: Dict[str, float]   # resistance, k_tau, k_emf, battery (dwt::Params)
+    defaults: Dict[str, float]   # resistance, k_tau, k_emf, battery, viscous, coulomb
+    friction: List["FrictionFit"] = field(default_factory=list)   # per motor; [] not asked
 
     def as_json(self) -> Dict[str, object]:
         return {"files": self.files, "battery_V": self.battery, "defaults": self.defaults,
-                "motors": [asdict(m) for m in self.motors]}
+                "motors": [asdict(m) for m in self.motors],
+                "friction": [asdict(f) for f in self.friction]}
 
 
 # ---- defaults ------------------------------------------------------------------------------
 
 def motor_defaults() -> Dict[str, float]:
-    """The Motor defaults of dwt::Params (resistance, k_tau, k_emf, battery), through the
-    binding, for comparison with the fit."""
+    """The Motor defaults of dwt::Params (resistance, k_tau, k_emf, battery, viscous,
+    coulomb), through the binding, for comparison with the fit."""
     return dict(model.motor_params())
 
 
@@ -202,6 +255,25 @@ def period_rotor_speeds(alpha: Array, thd1: Array, thd2: Array) -> Array:
     for j in range(1, alpha.size):
         out[j] = model.motor_speeds(float(alpha[j - 1]), (float(thd1[j]), float(thd2[j])))
     return g * out
+
+
+def rotor_torques_needed(t: Array, alpha: Array, thd: Array, w_ok: BoolArray) -> Array:
+    """The rotor torques [N m] the robot's motion needs at the row instants t_j, shape (N, 2),
+    NaN where a neighbouring period is unusable: the wheel torques I(alpha) thdd +
+    C(alpha, thd) thd (eqs. 105-109) with thd(t_j) ~ (thd_j + thd_{j+1}) / 2 and thdd(t_j)
+    ~ (thd_{j+1} - thd_j) / (t_{j+1} - t_j), the central difference of the two period means
+    around t_j (module docstring), mapped to the motors by eqs. 91-92 and the gearhead."""
+    g = model.params().gearhead
+    out = np.full((t.size, 2), np.nan)
+    for j in np.flatnonzero(w_ok[:-1] & w_ok[1:]):
+        dt = float(t[j + 1] - t[j])
+        if not dt > 0:
+            continue
+        rate = 0.5 * (thd[j] + thd[j + 1])
+        tau_wheel = (model.inertia(float(alpha[j])) @ ((thd[j + 1] - thd[j]) / dt) +
+                     model.coriolis(float(alpha[j]), rate) @ rate)
+        out[j] = model.motor_torques(tau_wheel) / g
+    return out
 
 
 def rows_from_run(run: csvlog.Run, battery: float,
@@ -223,6 +295,8 @@ def rows_from_run(run: csvlog.Run, battery: float,
     w_ok = np.zeros(n, dtype=bool)
     w_ok[1:] = (good[1:] & (np.diff(step) == 1) & np.isfinite(run["alpha_rad"][:-1]) &
                 np.isfinite(run["thd1_radps"][1:]) & np.isfinite(run["thd2_radps"][1:]))
+    thd = np.column_stack([run["thd1_radps"], run["thd2_radps"]])
+    tau = rotor_torques_needed(run["t_s"], run["alpha_rad"], thd, w_ok)
     out = []
     for m in (1, 2):
         pwm = run[f"pwm{m}"]
@@ -231,7 +305,8 @@ def rows_from_run(run: csvlog.Run, battery: float,
         i_ok = good & np.isfinite(amps) & (amps >= 0) & (amps < current_max)
         out.append(MotorRows(volts=np.where(v_ok, pwm / PWM_TOP * battery, np.nan),
                              w_mean=np.where(w_ok, w[:, m - 1], np.nan),
-                             amps=np.where(i_ok, amps + current_offset, np.nan), rows=n))
+                             amps=np.where(i_ok, amps + current_offset, np.nan), rows=n,
+                             tau_need=tau[:, m - 1]))
     return out
 
 
@@ -345,6 +420,20 @@ def _pair_system(s: MotorSamples, v: Array, sign: Array, amps: Array
     return a, y
 
 
+def _sides(s: MotorSamples, r: float, k: float, sigma: float
+           ) -> Tuple[Array, Array, Array, BoolArray]:
+    """Per sample the side its reading is taken from, under (r, k): the timing's, or the
+    other where the timing's misses clearly (beyond SWITCH_SIGMAS x sigma) and the other
+    fits better. Returns the voltage, the current's sign, |i| and where the other was
+    taken."""
+    sign0, res0 = _signed(s.v_primary, s.w_point, s.amps, r, k)
+    sign1, res1 = _signed(s.v_alt, s.w_point, s.amps_alt, r, k)
+    alt = (np.abs(res0) > max(SWITCH_SIGMAS * sigma, TRIM_FLOOR_V)) & \
+        (np.abs(res1) < np.abs(res0))                              # NaN compares False
+    return (np.where(alt, s.v_alt, s.v_primary), np.where(alt, sign1, sign0),
+            np.where(alt, s.amps_alt, s.amps), alt)
+
+
 def _fit_samples(s: MotorSamples, r: float, k: float, max_iterations: int) -> _State:
     """Alternating, trimmed least squares from (r, k) (module docstring)."""
     n = s.pairs.size
@@ -352,14 +441,8 @@ def _fit_samples(s: MotorSamples, r: float, k: float, max_iterations: int) -> _S
     both = np.zeros(s.amps.size, dtype=bool)
     both[s.pairs] = both[s.pairs + 1] = True
     for it in range(1, max_iterations + 1):
-        sign0, res0 = _signed(s.v_primary, s.w_point, s.amps, st.r, st.k)
-        sign1, res1 = _signed(s.v_alt, s.w_point, s.amps_alt, st.r, st.k)
         sigma = _mad_sigma(_signed(st.v, s.w_point, st.amps, st.r, st.k)[1][both])
-        # the other side where the preferred one misses clearly and the other fits better
-        alt = (np.abs(res0) > max(SWITCH_SIGMAS * sigma, TRIM_FLOOR_V)) & \
-            (np.abs(res1) < np.abs(res0))                          # NaN compares False
-        v, sign = np.where(alt, s.v_alt, s.v_primary), np.where(alt, sign1, sign0)
-        amps = np.where(alt, s.amps_alt, s.amps)
+        v, sign, amps, _ = _sides(s, st.r, st.k, sigma)
         a, y = _pair_system(s, v, sign, amps)
         keep = st.keep if st.keep.sum() >= 3 else np.ones(n, dtype=bool)
         x, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
@@ -374,15 +457,18 @@ def _fit_samples(s: MotorSamples, r: float, k: float, max_iterations: int) -> _S
     return st
 
 
-def _covariance(a: Array, res: Array, j: IndexArray) -> Array:
-    """Covariance of (K, R): sandwich with the lag-1 terms of neighbouring equations
-    (pairs j and j+1 share sample j+1, so their errors correlate), scaled n/(n-2)."""
+def _covariance(a: Array, res: Array, j: IndexArray, lag_weight: float = 1.0) -> Array:
+    """Covariance of the two unknowns of the equations `a` (K and R, or c and b): sandwich
+    with the lag-1 terms of neighbouring equations j (the electrical pairs j and j+1 share
+    sample j+1, the friction rows j and j+1 the period mean between them: their errors
+    correlate), scaled n/(n-2). lag_weight < 1 (Newey-West's 1/2) keeps it positive
+    definite where the lag-1 terms are large and negative (differenced speeds)."""
     n = res.size
     meat = (a * (res ** 2)[:, None]).T @ a
     adj = np.flatnonzero(np.diff(j) == 1)
     if adj.size:
         c = (a[adj] * (res[adj] * res[adj + 1])[:, None]).T @ a[adj + 1]
-        meat += c + c.T
+        meat += lag_weight * (c + c.T)
     bread = np.linalg.inv(a.T @ a)
     return bread @ meat @ bread * (n / max(n - 2, 1))
 
@@ -457,13 +543,113 @@ def fit_motor(rows: MotorRows, motor: int = 1, timing: Optional[Timing] = None,
                     iterations=st.iterations, sense=sense)
 
 
+# ---- friction --------------------------------------------------------------------------------
+
+MIN_ROTOR_SPEED = 10.0     # [rad/s] friction rows only above: tanh(10) = 1 - 4e-9 (the
+#                            simulator's smoothing), and a real motor's stiction is below
+MIN_FRICTION_ROWS = 50
+MIN_SPEED_SPREAD = 0.1     # std/mean of |phid| below: sign(phid) and phid nearly collinear
+SIGN_SIGMAS = 3.0          # |V - K_emf phid| below this x the electrical RMS residual: the
+SIGN_FLOOR_V = 0.05        # current's sign is ambiguous (and never below this [V])
+FRICTION_ITERATIONS = 20
+
+
+@dataclass(frozen=True)
+class FrictionFit:
+    """Rotor friction of one motor, c sign(phid) + b phid, or why it was refused."""
+    motor: int
+    coulomb: Optional[float]        # c [N m]
+    se_coulomb: Optional[float]
+    viscous: Optional[float]        # b [N m s/rad]
+    se_viscous: Optional[float]
+    rows: int                       # equations used
+    rms_residual: Optional[float]   # [N m]
+    k_tau: float                    # K_tau used [N m/A]
+    constants: str                  # where K_tau and R came from: "fit" or "params.h"
+    refused: Optional[str] = None   # why there is no fit (None: fitted)
+
+
+def _friction_equations(rows: MotorRows, s: MotorSamples, r: float, k: float,
+                        sigma: float) -> Tuple[IndexArray, Array, Array]:
+    """Rows j, their rotor speeds w(t_j) and y_j = K_tau i(t_j) - tau_need_j [N m] with i the
+    mean of the current just before and just after t_j: the reading's side plus half the
+    voltage step over R (the acceleration is the mean of both sides', a central
+    difference). The current's sign is that of V - K_emf w; rows where that is small are
+    left out, as are those below MIN_ROTOR_SPEED."""
+    v, sign, amps, alt = _sides(s, r, k, sigma)
+    v_other = np.where(alt, s.v_primary, s.v_alt)
+    clear = np.abs(v - k * s.w_point) > max(SIGN_SIGMAS * sigma, SIGN_FLOOR_V)
+    with np.errstate(invalid="ignore"):
+        ok = (clear & (np.abs(s.w_point) > MIN_ROTOR_SPEED) & np.isfinite(amps) &
+              np.isfinite(v_other) & np.isfinite(rows.tau_need))
+    j = np.flatnonzero(ok)
+    current = sign[j] * amps[j] + (v_other[j] - v[j]) / (2 * r)
+    return j, s.w_point[j], k * current - rows.tau_need[j]
+
+
+def _trimmed(a: Array, y: Array) -> BoolArray:
+    """The equations within TRIM_SIGMAS x 1.4826 MAD of the least-squares residual, refitted
+    until the set stops changing (never fewer than MIN_FRICTION_ROWS)."""
+    keep = np.ones(y.size, dtype=bool)
+    for _ in range(FRICTION_ITERATIONS):
+        x, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
+        res = y - a @ x
+        new = np.abs(res) <= TRIM_SIGMAS * _mad_sigma(res[keep])
+        if np.array_equal(new, keep) or new.sum() < MIN_FRICTION_ROWS:
+            break
+        keep = new
+    return keep
+
+
+def _refused(motor: int, k: float, constants: str, why: str, rows: int = 0) -> FrictionFit:
+    return FrictionFit(motor, None, None, None, None, rows, None, k, constants, why)
+
+
+def fit_friction(rows: MotorRows, motor: int = 1, electrical: Optional[MotorFit] = None,
+                 battery: Optional[float] = None) -> FrictionFit:
+    """c and b of one motor by least squares on K_tau i - tau_need = c sign(phid) + b phid
+    (module docstring), with K_tau, R, the timing and the sense of `electrical`, the fit of
+    the same rows, or params.h's (offset 0, before, instant) when it is None. Outliers
+    beyond TRIM_SIGMAS x 1.4826 MAD are left out, as in the electrical fit."""
+    d = motor_defaults()
+    constants = "fit" if electrical else "params.h"
+    r = electrical.resistance if electrical else d["resistance"]
+    k = electrical.k_emf if electrical else d["k_tau"]
+    timing = Timing.parse(electrical.timing) if electrical else Timing(0.0, "before")
+    filtered = electrical is not None and electrical.sense == "filtered"
+    if filtered and not (battery and battery > 0):
+        raise ValueError("a filtered sense needs the battery voltage")
+    s = samples(rows, timing, battery if filtered else None)
+    sigma = electrical.rms_residual if electrical else 0.0
+    j, w, y = _friction_equations(rows, s, r, k, sigma)
+    if j.size < MIN_FRICTION_ROWS:
+        return _refused(motor, k, constants, f"{j.size} rows with |phid| > {MIN_ROTOR_SPEED:g} "
+                        f"rad/s and a clear current sign, need {MIN_FRICTION_ROWS}", j.size)
+    speed = np.abs(w)
+    spread = float(np.std(speed) / np.mean(speed))
+    if spread < MIN_SPEED_SPREAD:
+        return _refused(motor, k, constants, f"the speeds span too little to separate c "
+                        f"from b (|phid| {speed.min():.0f}..{speed.max():.0f} rad/s, "
+                        f"std/mean {spread:.3f} < {MIN_SPEED_SPREAD:g})", j.size)
+    a = np.column_stack([np.sign(w), w])
+    keep = _trimmed(a, y)
+    x, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
+    res = y[keep] - a[keep] @ x
+    cov = _covariance(a[keep], res, j[keep], lag_weight=0.5)
+    return FrictionFit(motor, float(x[0]), float(np.sqrt(cov[0, 0])), float(x[1]),
+                       float(np.sqrt(cov[1, 1])), int(keep.sum()),
+                       float(np.sqrt(np.mean(res ** 2))), k, constants)
+
+
 def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
              current_offset: float = DEFAULT_CURRENT_OFFSET,
              current_max: float = DEFAULT_CURRENT_MAX,
              timing: Union[None, Timing, Sequence[Optional[Timing]]] = None,
-             min_samples: int = MIN_SAMPLES, sense: str = "instant") -> FitResult:
+             min_samples: int = MIN_SAMPLES, sense: str = "instant",
+             friction: bool = True) -> FitResult:
     """Both motors' constants from one or more firmware logs; timing: one for both motors
-    or one per motor (None: offset 0, side fitted); sense: one of SENSE_MODELS."""
+    or one per motor (None: offset 0, side fitted); sense: one of SENSE_MODELS; friction:
+    also each motor's rotor friction, with the fitted constants (fit_friction)."""
     defaults = motor_defaults()
     volts = defaults["battery"] if battery is None else battery
     timings: List[Optional[Timing]] = (
@@ -473,7 +659,9 @@ def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
     rows = load_rows(paths, volts, current_offset, current_max)
     motors = [fit_motor(r, m + 1, timings[m], min_samples, sense=sense, battery=volts)
               for m, r in enumerate(rows)]
-    return FitResult(motors, [str(p) for p in paths], volts, defaults)
+    fr = [fit_friction(r, m + 1, motors[m], volts) for m, r in enumerate(rows)] if friction \
+        else []
+    return FitResult(motors, [str(p) for p in paths], volts, defaults, fr)
 
 
 # ---- output --------------------------------------------------------------------------------
@@ -494,13 +682,44 @@ def format_table(res: FitResult) -> str:
     lines.append(f"{'params':<6}{_num(d['resistance'], '9.4f'):>9}{'':9}"
                  f"{_num(d['k_emf'], '12.6f'):>12}{'':12}  defaults (dwt::Params; k_tau "
                  f"{_num(d['k_tau'], 'g')}); battery {res.battery:g} V used")
+    if res.friction:
+        lines += _friction_lines(res)
     # One Motor in params.h serves both motors: their mean is what to put there.
     r = sum(m.resistance for m in res.motors) / len(res.motors)
     k = sum(m.k_emf for m in res.motors) / len(res.motors)
     lines.append(f"to use them: lib/dwt/src/dwt/params.h, struct Motor: resistance = "
-                 f"real({r:.4g}), k_tau = k_emf = real({k:.4g}) (the motors' mean), then "
-                 "flash again")
+                 f"real({r:.4g}), k_tau = k_emf = real({k:.4g}) (the motors' mean)"
+                 f"{_friction_params(res.friction)}, then flash again")
     return "\n".join(lines)
+
+
+def _friction_lines(res: FitResult) -> List[str]:
+    """The friction table: c and b +- standard error per motor, then the defaults."""
+    lines = [f"{'motor':<6}{'Coulomb c [N m]':>22}{'viscous b [N m s/rad]':>27}{'rows':>8}"
+             f"{'RMS resid [N m]':>17}  K_tau from"]
+    for f in res.friction:
+        if f.refused is not None:
+            lines.append(f"{f.motor:<6}friction refused: {f.refused}")
+            continue
+        lines.append(f"{f.motor:<6}{f.coulomb:>11.3e} +- {f.se_coulomb:<8.2e}"
+                     f"{f.viscous:>13.3e} +- {f.se_viscous:<10.2e}{f.rows:>6}"
+                     f"{f.rms_residual:>15.2e}  {f.constants}")
+    d = res.defaults
+    lines.append(f"{'params':<6}{_num(d['coulomb'], '11.3e'):>11}{'':12}"
+                 f"{_num(d['viscous'], '13.3e'):>13}{'':14}  defaults (dwt::Params, rotor "
+                 "friction: simulation only)")
+    return lines
+
+
+def _friction_params(friction: Sequence[FrictionFit]) -> str:
+    """The friction part of the params.h line: the motors' mean, when both were fitted."""
+    if not friction or any(f.refused is not None for f in friction):
+        return ""
+    # validate() refuses friction < 0: a fit below zero (within its errors) is none
+    c = max(0.0, sum(f.coulomb or 0.0 for f in friction) / len(friction))
+    b = max(0.0, sum(f.viscous or 0.0 for f in friction) / len(friction))
+    return (f", viscous = real({b:.3g}), coulomb = real({c:.3g}) (the motors' mean; the "
+            "firmware does not use them, the simulator's --motor-viscous/--motor-coulomb do)")
 
 
 def run_cli(args: argparse.Namespace) -> int:

@@ -68,10 +68,11 @@ def params() -> Params:
 
 def motor_params() -> Dict[str, float]:
     """The motor defaults of dwt::Params: resistance [ohm], k_tau [N m/A], k_emf [V s/rad],
-    battery [V]."""
-    out = np.empty(4)
+    battery [V], viscous [N m s/rad] and coulomb [N m] (rotor friction, simulation only)."""
+    out = np.empty(6)
     _native.lib().dwt_motor_params(_ptr(out))
-    return dict(zip(("resistance", "k_tau", "k_emf", "battery"), (float(x) for x in out)))
+    names = ("resistance", "k_tau", "k_emf", "battery", "viscous", "coulomb")
+    return dict(zip(names, (float(x) for x in out)))
 
 
 # ---- dynamics (eqs. 105, 108, 109, 116) --------------------------------------------------
