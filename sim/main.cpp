@@ -277,8 +277,13 @@ double wall_now() {
   return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
 }
 
-// --realtime: every 5 ms of simulated time, sleep until the wall clock has caught up.
+// --realtime: every 5 ms of simulated time, sleep until the wall clock has caught up. A
+// simulator that has fallen behind (a loaded machine) by more than kMaxLag drops the rest
+// of the lag instead of racing to catch up: a catch-up would pass a stretch of simulated
+// time in a moment of wall time, and a host's wall-clock keep-alives (every 100 ms) would
+// then miss the firmware's 200 ms command time-out, which no real robot sees.
 struct Pacer {
+  static constexpr double kMaxLag = 0.02;  // [s]
   sim::Board* b;
   double wall0, sim0;
   uint64_t every;
@@ -288,6 +293,8 @@ struct Pacer {
     if (ahead > 0) {
       timespec ts{time_t(ahead), long(std::fmod(ahead, 1.0) * 1e9)};
       nanosleep(&ts, nullptr);
+    } else if (-ahead > kMaxLag) {
+      p.wall0 += -ahead - kMaxLag;  // what is left of the lag is kMaxLag
     }
     return when + p.every;
   }

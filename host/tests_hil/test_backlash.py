@@ -20,7 +20,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 import pytest
 
-from dwt import model
+from dwt import link, model
 from dwt.csvlog import read_run
 
 import simrobot
@@ -82,15 +82,22 @@ def wheel_error_bound(half_play: float, alpha: np.ndarray) -> Tuple[np.ndarray, 
     return half_play * static, half_play * drift
 
 
-def test_zero_backlash_is_the_rigid_robot(elf: Path, tmp_path: Path) -> None:
-    """--backlash 0: the same telemetry, byte for byte, as without the option (the run is
-    deterministic: the firmware's log does not depend on wall-clock timing), and the new
-    figures are all 0."""
-    (tmp_path / "a").mkdir()
-    (tmp_path / "b").mkdir()
-    _, s0, _, _ = hil_run(elf, tmp_path / "a", "step", 0.0)
-    _, s_none, _, _ = hil_run(elf, tmp_path / "b", "step", None)
-    assert (tmp_path / "a" / "step.csv").read_bytes() == (tmp_path / "b" / "step.csv").read_bytes()
+def test_zero_backlash_is_the_rigid_robot(elf: Path) -> None:
+    """--backlash 0: the robot ends exactly where it ends without the option, and the new
+    figures are all 0. Driven by the simulated joystick (forward_button1.txt): that run
+    is deterministic, all in simulated time, while a host's commands arrive at simulated
+    times that depend on the wall clock (a `dwt hil` run is not repeatable to the bit)."""
+    data = Path(__file__).resolve().parents[2] / "test" / "data" / "joystick"
+    joy = ["--joystick-descriptor", str(data / "freedom24-synthetic.hex"),
+           "--joystick-script", str(data / "forward_button1.txt")]
+    summaries = []
+    for extra in (["--backlash", "0"], []):
+        with simrobot.SimRobot(elf, [*joy, *extra], duration=3.2) as robot:
+            frames = list(robot.frames())
+            summaries.append(robot.summary())
+        assert any(f.state == link.STATE_MANUAL and (f.pwm1 or f.pwm2) for f in frames)
+    s0, s_none = summaries
+    assert s0["plant"] == s_none["plant"]  # every figure of the robot's end state, exactly
     for s in (s0, s_none):
         b = s["backlash"]
         assert b["play_deg"] == 0
