@@ -182,9 +182,11 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--rotor-inertia") o.rotor_inertia = num(0, 100);
     // A gearhead's play is about a degree; tens of degrees would be a broken gear train.
     else if (a == "--backlash") o.backlash_deg = num(0, 30);
-    // Within dwt sim's ranges: 4x the inertia either way, the radius within 25 % of 40 mm.
+    // Within dwt sim's ranges: 4x the inertia either way, the radius within 25 % of
+    // params.h's r.
     else if (a == "--plant-inertia-scale") o.plant_inertia_scale = num(0.25, 4);
-    else if (a == "--plant-wheel-radius") o.plant_wheel_radius = num(0.030, 0.050);
+    else if (a == "--plant-wheel-radius")
+      o.plant_wheel_radius = num(0.75 * dwt::Geometry().r, 1.25 * dwt::Geometry().r);
     else if (a == "--no-usb-chip") o.joy.chip_present = false;
     else if (a == "--joystick-descriptor") o.joy.descriptor_file = val();
     else if (a == "--joystick-script") o.joy.script_file = val();
