@@ -9,6 +9,7 @@
 #include "atomic.h"
 #include "control_task.h"
 #include "motor_driver.h"
+#include "settings.h"
 #include "time_base.h"
 #include "usb_host.h"
 
@@ -84,6 +85,13 @@ bool valid(const uint8_t* p, size_t n) {
       memcpy(&c, p, sizeof c);
       return c.period_ms >= time_base::kMinPeriodUs / 1000 &&
              c.period_ms <= time_base::kMaxPeriodUs / 1000 && control_task::idle();
+    }
+    case kFriction: {  // while idle: it changes what the motors are asked for
+      FrictionCommand c;
+      if (n != sizeof c) return false;
+      memcpy(&c, p, sizeof c);
+      return (c.motor == 1 || c.motor == 2) && dwt::friction_ok({c.coulomb, c.viscous}) &&
+             control_task::idle();
     }
     default:
       return false;  // unknown type (including a Telemetry frame echoed back)
@@ -167,6 +175,15 @@ void apply_host(dwt::ControlLoop& loop, Applied& r, uint16_t period_us) {
       if (loop.state() != dwt::LoopState::Idle) return refuse(dwt::Status::BadPeriod);
       const uint16_t us = uint16_t(c.period_ms * 1000u);
       if (us != period_us) r.new_period_us = us;
+      break;
+    }
+    case kFriction: {
+      FrictionCommand c;
+      memcpy(&c, g_cmd, sizeof c);
+      if (loop.state() != dwt::LoopState::Idle) return refuse(dwt::Status::BadFriction);
+      const dwt::Status s = loop.set_friction(c.motor, {c.coulomb, c.viscous});
+      if (s != dwt::Status::Ok) return refuse(s);
+      settings::mark_dirty();
       break;
     }
   }

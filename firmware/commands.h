@@ -1,4 +1,4 @@
-// Host commands (dwt/link.h: Start, Manual, Stop, Config) and the joystick's actions
+// Host commands (dwt/link.h: Start, Manual, Stop, Config, Friction) and the joystick's actions
 // (lib/dwt dwt::JoystickDriver, run by joystick.cpp: its rules live there only; here
 // only who drives: a host command takes over, the joystick acts while the host does not
 // drive, and its Stop stops only the joystick's own motion).

@@ -143,9 +143,10 @@ void fill(Telemetry& f, const dwt::LoopOutput& o, const joystick::State& js,
   f.joy_x = js.x;
   f.joy_y = js.y;
   f.usb_state = js.usb_state;
-  // Not in the schema's field list: the last refused dwt::Status (configure or a
-  // command), 0 = none. Lets the host say why a command or the boot was refused.
-  f.reserved = g_ok ? commands::last_status() : g_status;
+  // The last refused dwt::Status (configure or a command), 0 = none: lets the host say why
+  // a command or the boot was refused. With a page of the friction record (link.h).
+  f.status_page =
+      dwt::link::status_page(g_ok ? commands::last_status() : g_status, friction(), g_seq);
 }
 
 // joystick::state() is written by loop() (USB task), which this ISR preempts: copy it
@@ -177,6 +178,20 @@ bool init(uint16_t period_us, uint16_t boot_faults) {
   if (boot_faults & kFaultWatchdogReset) commands::require_stop();
   encoders::snapshot(g_last1, g_last2);
   return g_ok;
+}
+
+static_assert(sizeof(dwt::Friction) * 2 == sizeof(FrictionRecord) &&
+                  offsetof(FrictionRecord, coulomb2) == sizeof(dwt::Friction),
+              "ControlLoop::frictions() is laid out as a FrictionRecord");
+
+const uint8_t* friction() { return reinterpret_cast<const uint8_t*>(g_loop.frictions()); }
+
+void use_friction(const uint8_t* record) {
+  dwt::Friction f[2];
+  memcpy(f, record, sizeof f);
+  if (g_loop.set_friction(1, f[0]) != dwt::Status::Ok ||
+      g_loop.set_friction(2, f[1]) != dwt::Status::Ok)
+    g_loop.set_friction(1, {0, 0});  // all or nothing (2 was refused: it kept its zero)
 }
 
 uint32_t steps() { return atomic_read(g_steps); }

@@ -10,6 +10,7 @@
 #include "control_task.h"
 #include "encoders.h"
 #include "motor_driver.h"
+#include "settings.h"
 #include "telemetry.h"
 #include "time_base.h"
 #include "usb_host.h"
@@ -38,8 +39,11 @@ void setup() {
   telemetry::init();
   motor::sense_init();
   // The ControlLoop refuses a bad period; then the motors stay off for good and every
-  // telemetry frame carries the Status (Telemetry::reserved). Bad Params do not compile.
+  // telemetry frame carries the Status (Telemetry::status_page). Bad Params do not compile.
   control_task::init(time_base::kDefaultPeriodUs, boot_faults);
+  // The friction compensation the host set last (settings.h), if the EEPROM holds it.
+  uint8_t stored[sizeof(dwt::link::FrictionRecord)];
+  if (settings::load(stored)) control_task::use_friction(stored);
   usb::init();
   // The time base last (interrupts are off until the end anyway): the first tick, 50 ms
   // after this, finds every part it uses configured.
@@ -58,6 +62,7 @@ void loop() {
   for (; g_decoder_errors != g_decoder.errors(); ++g_decoder_errors) commands::reject();
 
   telemetry::task();  // encodes a committed frame: ~5,000 cycles kept out of the step
+  settings::task();   // a new friction record to the EEPROM, a byte at a time
   usb::task(time_base::now_us());  // sets GPIOR0 kMarkerUsb itself (usb_host.cpp)
 
   const uint32_t n = control_task::steps();

@@ -28,6 +28,7 @@ extern "C" {
 
 #include "board.h"
 #include "dwt/validate.h"
+#include "eeprom_file.h"
 #include "elf_info.h"
 #include "faults.h"
 #include "ls7184.h"
@@ -68,6 +69,7 @@ struct Options {
   // The robot against the one the firmware is tuned for (report §5): its inertia as a
   // multiple of the report's, its wheel radius [m] (NaN: params.h's).
   double plant_inertia_scale = 1, plant_wheel_radius = NAN;
+  std::string eeprom;  // --eeprom FILE: the EEPROM kept between runs (eeprom_file.h)
 };
 
 void usage() {
@@ -80,7 +82,7 @@ void usage() {
       "  [--hang-at S] [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
       "  [--cut-encoder 1|2 [--cut-encoder-at S]]\n"
       "  [--sense-model instant|filtered] [--backlash DEG]\n"
-      "  [--plant-inertia-scale S] [--plant-wheel-radius M]\n"
+      "  [--plant-inertia-scale S] [--plant-wheel-radius M] [--eeprom FILE]\n"
       "  [--seed N] [--tick-test HZ [--tick-test-phase-us US] [--tick-test-commands-hz HZ]]\n"
       "  [--log N]\n"
       "  [--battery V] [--motor-resistance OHM] [--motor-k-tau NM_PER_A]\n"
@@ -187,6 +189,7 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--plant-inertia-scale") o.plant_inertia_scale = num(0.25, 4);
     else if (a == "--plant-wheel-radius")
       o.plant_wheel_radius = num(0.75 * dwt::Geometry().r, 1.25 * dwt::Geometry().r);
+    else if (a == "--eeprom") o.eeprom = val();
     else if (a == "--no-usb-chip") o.joy.chip_present = false;
     else if (a == "--joystick-descriptor") o.joy.descriptor_file = val();
     else if (a == "--joystick-script") o.joy.script_file = val();
@@ -378,6 +381,10 @@ int main(int argc, char** argv) {
   avr->vcc = avr->avcc = avr->aref = 5000;  // mV: the ADC's AVcc reference
   avr->sleep = nosleep;
   avr->log = uint8_t(o.log_level);
+  if (!o.eeprom.empty() && !sim::load_eeprom(avr, o.eeprom, &why)) {
+    std::fprintf(stderr, "dwt-robot-sim: --eeprom: %s\n", why.c_str());
+    return 2;
+  }
 
   sim::Board b;
   b.avr = avr;
@@ -485,6 +492,8 @@ int main(int argc, char** argv) {
     if (b.cycle() >= end) break;
   }
   const double wall = wall_now() - wall0;
+  if (!o.eeprom.empty() && !sim::save_eeprom(avr, o.eeprom, &why))
+    std::fprintf(stderr, "dwt-robot-sim: --eeprom: %s\n", why.c_str());
   if (!hist.empty()) {
     if (FILE* f = std::fopen(o.profile.c_str(), "w")) {
       for (size_t i = 0; i < hist.size(); i++)

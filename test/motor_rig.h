@@ -22,6 +22,9 @@ struct MotorRig {
   // counts (its cable unplugged). blocked = wheel N held on the floor (plant_step's
   // blocked). 0: none.
   int reversed = 0, cut = 0, blocked = 0;
+  // Rotor friction of both motors, as the simulated robot's (sim/motor.cpp): c tanh(phid /
+  // 1 rad/s) + b phid against each rotor. 0: none.
+  double coulomb = 0, viscous = 0;
 
   // One control period: returns the encoder counts of the interval.
   std::pair<int16_t, int16_t> advance(double period) {
@@ -34,7 +37,9 @@ struct MotorRig {
       const double a0 = plant.alpha;
       const Vec2 phid = G * motor_speeds(p, std::sin(plant.alpha), before);
       const Vec2 amps = (1 / p.motor.resistance) * (battery * duty - p.motor.k_emf * phid);
-      const Vec2 tau = wheel_torques(p.gears, (G * p.motor.k_tau) * amps);
+      const Vec2 drag = {coulomb * std::tanh(phid.a) + viscous * phid.a,
+                         coulomb * std::tanh(phid.b) + viscous * phid.b};
+      const Vec2 tau = wheel_torques(p.gears, G * (p.motor.k_tau * amps - drag));
       if (blocked) (blocked == 1 ? plant.thd1 : plant.thd2) = 0;
       plant_step(p.geometry, Dynamics::Full, plant, tau, 1e-3, uint8_t(blocked));
       mean_tau = mean_tau + (1.0 / n) * tau;

@@ -417,6 +417,23 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
 
 // ---- the serial link (link.h) -------------------------------------------------------------
 
+// ---- friction compensation (control.h) ----
+
+// {kCoulombMax [N m], kViscousMax [N m s/rad], kFrictionRamp [rad/s]}
+DWT_CAPI void dwt_friction_limits(double* out) {
+  out[0] = dwt::kCoulombMax;
+  out[1] = dwt::kViscousMax;
+  out[2] = dwt::kFrictionRamp;
+}
+DWT_CAPI int dwt_friction_ok(double coulomb, double viscous) {
+  return dwt::friction_ok({coulomb, viscous}) ? 1 : 0;
+}
+DWT_CAPI double dwt_friction_torque(double coulomb, double viscous, double phid_desired) {
+  return dwt::friction_torque({coulomb, viscous}, phid_desired);
+}
+DWT_CAPI size_t dwt_link_sizeof_friction(void) { return sizeof(dwt::link::FrictionCommand); }
+DWT_CAPI int dwt_link_friction_pages(void) { return dwt::link::kFrictionPages; }
+
 DWT_CAPI size_t dwt_link_sizeof_telemetry(void) { return sizeof(dwt::link::Telemetry); }
 DWT_CAPI size_t dwt_link_sizeof_start(void) { return sizeof(dwt::link::StartCommand); }
 DWT_CAPI size_t dwt_link_sizeof_manual(void) { return sizeof(dwt::link::ManualCommand); }
@@ -432,7 +449,7 @@ DWT_CAPI size_t dwt_link_max_payload(void) { return dwt::link::kMaxPayload; }
   X(thd1_ref) X(thd2_ref) X(thd1) X(thd2) X(x5_ref) X(y5_ref) X(x5) X(y5) X(th5)         \
   X(alpha) X(tau1) X(tau2) X(i1_mA) X(i2_mA) X(vtau1_mV) X(vtau2_mV) X(vemf1_mV)         \
   X(vemf2_mV) X(vf1_mV) X(vf2_mV) X(pwm1) X(pwm2) X(joy_buttons) X(joy_x) X(joy_y)       \
-  X(usb_state) X(reserved)
+  X(usb_state) X(status_page)
 
 #define DWT_COUNT_FIELD(name) +1
 #define DWT_OFFSET_FIELD(name) offsetof(dwt::link::Telemetry, name),

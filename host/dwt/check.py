@@ -75,9 +75,9 @@ def check_link(reader: link.Reader, frames: List[link.Telemetry], seconds: float
 
 def check_rest(last: link.Telemetry) -> List[Item]:
     items = []
-    if last.reserved:
+    if last.last_status:
         items.append(Item(FAIL, "firmware", f"it refused its configuration or the last "
-                          f"command (dwt::Status {last.reserved}); the motors stay off"))
+                          f"command (dwt::Status {last.last_status}); the motors stay off"))
     else:
         items.append(Item(PASS, "firmware", f"schema {last.version}, state {last.state}, "
                           f"step {last.step}"))

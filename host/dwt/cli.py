@@ -29,6 +29,7 @@ subcommands:
   check  bring-up check of a robot: link, firmware status, motors, encoders, current sense
   info   print the model parameters and where the native binding is
   fit    fit each motor's R, K_emf (= K_tau) and friction from firmware logs
+  friction  show or set the friction compensation the robot applies (kept in its EEPROM)
 
 exit codes: 0 ok, 1 runtime error (e.g. missing port, lost port, binding not built),
 2 usage error (bad arguments), 130 run, drive or hil interrupted (Ctrl-C, SIGTERM)."""
@@ -362,6 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "'=', e.g. --timing=-0.2,before; default: offset 0, side fitted per "
                         "motor")
 
+    from .friction import add_parser as add_friction_parser
+    add_friction_parser(sub, _finite, _positive(float))
+
     sub.add_parser("info", help="model parameters and the native binding",
                    description="Print the library's parameters and the binding's path.")
     return ap
@@ -529,6 +533,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return fit.run_cli(args)
 
 
+def cmd_friction(args: argparse.Namespace) -> int:
+    from . import friction
+    return friction.run_cli(args)
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from . import _native, model
     print(f"binding: {_native.library_path()}")
@@ -543,7 +552,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 COMMANDS: Dict[str, Callable[[argparse.Namespace], int]] = {
     "sim": cmd_sim, "plot": cmd_plot, "log": cmd_log, "run": cmd_run, "drive": cmd_drive,
     "check": cmd_check, "hil": cmd_hil, "info": cmd_info,
-    "fit": cmd_fit,
+    "fit": cmd_fit, "friction": cmd_friction,
 }
 
 
@@ -588,7 +597,7 @@ def _parse(ap: argparse.ArgumentParser, argv: Optional[List[str]]) -> argparse.N
 
 OUTPUT_ARGS = ("out", "plot", "json")
 INPUT_ARGS = ("csv", "script", "path", "joystick_script", "joystick_descriptor", "elf",
-              "simulator")
+              "simulator", "from_fit")
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -632,7 +641,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     from ._native import NativeLibraryError
     from .csvlog import CsvFormatError, PlotError
     from .logger import PortError
-    if args.command in ("log", "run", "drive", "check", "hil"):
+    if args.command in ("log", "run", "drive", "check", "hil", "friction"):
         signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         _check_outputs(args)

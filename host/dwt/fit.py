@@ -718,8 +718,9 @@ def _friction_params(friction: Sequence[FrictionFit]) -> str:
     # validate() refuses friction < 0: a fit below zero (within its errors) is none
     c = max(0.0, sum(f.coulomb or 0.0 for f in friction) / len(friction))
     b = max(0.0, sum(f.viscous or 0.0 for f in friction) / len(friction))
-    return (f", viscous = real({b:.3g}), coulomb = real({c:.3g}) (the motors' mean; the "
-            "firmware does not use them, the simulator's --motor-viscous/--motor-coulomb do)")
+    return (f", viscous = real({b:.3g}), coulomb = real({c:.3g}) (the motors' mean, for the "
+            "simulator's --motor-viscous/--motor-coulomb; the robot compensates each motor's "
+            "own with `dwt friction --port PORT --from-fit FIT.json` after `--json FIT.json`)")
 
 
 def run_cli(args: argparse.Namespace) -> int:

@@ -2,7 +2,8 @@
 
 A frame on the wire is COBS(payload || crc16_xmodem(payload) little-endian) 0x00. The robot
 sends one Telemetry frame (114-byte payload, schema version 1) per control step; the host
-sends Start, Manual, Stop and Config commands.
+sends Start, Manual, Stop, Config, Chassis and Friction commands. The friction
+compensation in force comes back a nibble per frame (FrictionPages).
 
 `Reader` turns a byte stream (a serial port or any object with read()) into Telemetry
 records and counts good, corrupt (COBS/CRC/length/version) and dropped (seq gap) frames,
@@ -23,6 +24,7 @@ TYPE_MANUAL = 0x11
 TYPE_STOP = 0x12
 TYPE_CONFIG = 0x13
 TYPE_CHASSIS = 0x14   # Manual's layout, carrying the chassis' (v6, w6)
+TYPE_FRICTION = 0x15  # one motor's friction compensation (while idle; kept in EEPROM)
 
 # Telemetry, field by field as in link.h (packed, little-endian).
 TELEMETRY_FORMAT = "<BBHIHBBBBHHHfiiffffffffffffffhhhhhhhhhhHbbBB"
@@ -129,7 +131,12 @@ class Telemetry:
     joy_x: int
     joy_y: int
     usb_state: int
-    reserved: int = 0
+    status_page: int = 0   # bits 0-3 the last refused dwt::Status, 4-7 a FrictionRecord nibble
+
+    @property
+    def last_status(self) -> int:
+        """The last dwt::Status a command (or the boot) was refused with; 0 = none."""
+        return self.status_page & 0x0F
 
     def pack(self) -> bytes:
         return _TELEMETRY.pack(*[getattr(self, f.name) for f in fields(self)])
@@ -252,6 +259,12 @@ def chassis_command(mode: int, rho: float, v6: float, w6: float) -> bytes:
     return struct.pack("<BBfff", TYPE_CHASSIS, mode, rho, v6, w6)
 
 
+def friction_command(motor: int, coulomb: float, viscous: float) -> bytes:
+    """FrictionCommand payload: motor 1 or 2's compensation, c [N m] and b [N m s/rad] at
+    the rotor (the robot refuses values outside dwt::friction_ok, and any while running)."""
+    return struct.pack("<BBff", TYPE_FRICTION, motor, coulomb, viscous)
+
+
 def stop_command() -> bytes:
     return struct.pack("<B", TYPE_STOP)
 
@@ -267,6 +280,51 @@ def stop_reasons(faults: int) -> List[str]:
 
 def fault_names(faults: int) -> List[str]:
     return [name for bit, name in FAULTS.items() if faults & bit]
+
+
+# ---- the friction record, a nibble per frame (link.h FrictionRecord) -----------------------
+
+FRICTION_PAGES = 32   # nibbles of the 16-byte record; frame seq carries nibble seq % 32
+
+
+@dataclass(frozen=True)
+class FrictionRecord:
+    """The robot's friction compensation in force: c [N m] and b [N m s/rad] per rotor."""
+    coulomb1: float
+    viscous1: float
+    coulomb2: float
+    viscous2: float
+
+
+class FrictionPages:
+    """Rebuilds the FrictionRecord from status_page's high nibbles. A record is complete
+    after FRICTION_PAGES frames of consecutive seq (a gap starts over: the nibbles of
+    lost frames are unknown), and taken as settled when two complete cycles agree (a
+    change mid-cycle would mix old and new bytes)."""
+
+    def __init__(self) -> None:
+        self._nibbles: List[Optional[int]] = [None] * FRICTION_PAGES
+        self._last_seq: Optional[int] = None
+        self._run = 0
+        self._previous: Optional[bytes] = None
+        self.record: Optional[FrictionRecord] = None   # the settled one, once there is
+
+    def feed(self, t: Telemetry) -> Optional[FrictionRecord]:
+        """One frame; returns the settled record once known (None before)."""
+        if self._last_seq is not None and t.seq != (self._last_seq + 1) & 0xFFFF:
+            self._nibbles = [None] * FRICTION_PAGES
+            self._run = 0
+            self._previous = None
+        self._last_seq = t.seq
+        self._nibbles[t.seq % FRICTION_PAGES] = t.status_page >> 4
+        self._run += 1
+        if self._run >= FRICTION_PAGES and t.seq % FRICTION_PAGES == FRICTION_PAGES - 1:
+            raw = bytes(n_lo | (n_hi << 4) for n_lo, n_hi in
+                        zip(self._nibbles[0::2], self._nibbles[1::2]))  # type: ignore[operator]
+            if raw == self._previous:
+                self.record = FrictionRecord(*struct.unpack("<4f", raw))
+            self._previous = raw
+        return self.record
 
 
 # ---- the stream reader ---------------------------------------------------------------------

@@ -75,6 +75,27 @@ def motor_params() -> Dict[str, float]:
     return dict(zip(names, (float(x) for x in out)))
 
 
+# ---- friction compensation (control.h, Friction) ------------------------------------------
+
+def friction_limits() -> Tuple[float, float, float]:
+    """(kCoulombMax [N m], kViscousMax [N m s/rad], kFrictionRamp [rad/s]): c and b are
+    accepted in [0, max), the Coulomb term ramps in over +-kFrictionRamp of rotor speed."""
+    out = np.empty(3)
+    _native.lib().dwt_friction_limits(_ptr(out))
+    return float(out[0]), float(out[1]), float(out[2])
+
+
+def friction_ok(coulomb: float, viscous: float) -> bool:
+    """What the firmware accepts (dwt::friction_ok)."""
+    return bool(_native.lib().dwt_friction_ok(float(coulomb), float(viscous)))
+
+
+def friction_torque(coulomb: float, viscous: float, phid_desired: float) -> float:
+    """The rotor torque [N m] the voltage law adds at a desired rotor speed [rad/s]."""
+    return float(_native.lib().dwt_friction_torque(float(coulomb), float(viscous),
+                                                   float(phid_desired)))
+
+
 # ---- dynamics (eqs. 105, 108, 109, 116) --------------------------------------------------
 
 def inertia(alpha: float) -> Array:

@@ -17,7 +17,7 @@ def sample(seq: int = 7, **kw: object) -> link.Telemetry:
                 y5=0.39, th5=2.0, alpha=0.25, tau1=0.01, tau2=-0.02, i1_mA=150, i2_mA=-20,
                 vtau1_mV=1200, vtau2_mV=-300, vemf1_mV=8000, vemf2_mV=7000, vf1_mV=5,
                 vf2_mV=-5, pwm1=120, pwm2=-255, joy_buttons=0x201, joy_x=-127, joy_y=127,
-                usb_state=3, reserved=0)
+                usb_state=3, status_page=0)
     vals.update(kw)
     return link.Telemetry(**vals)  # type: ignore[arg-type]
 

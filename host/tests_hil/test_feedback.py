@@ -22,7 +22,7 @@ from test_run_real import dwt
 SILENT = {1: 1 << 11, 2: 1 << 12}
 REVERSED = {1: 1 << 13, 2: 1 << 14}
 STALLED = 1 << 15  # either wheel
-NOT_ARMED = 11  # dwt::Status::NotArmed, in Telemetry.reserved
+NOT_ARMED = 11  # dwt::Status::NotArmed, in Telemetry.status_page (its low nibble)
 
 
 def hil(elf: Path, tmp: Path, sim_args: Sequence[str]) -> Tuple[subprocess.CompletedProcess,
@@ -96,7 +96,7 @@ def test_after_a_trip_motion_needs_a_stop(elf: Path) -> None:
                 s.send(start)
             elif phase == "again" and t.step > tripped_at + 3:
                 assert t.state == link.STATE_IDLE
-                refused = t.reserved == NOT_ARMED
+                refused = t.last_status == NOT_ARMED
                 s.send(link.stop_command())
                 phase = "stopped"
             elif phase == "stopped" and t.state == link.STATE_IDLE:

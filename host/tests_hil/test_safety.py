@@ -208,7 +208,7 @@ def test_bytes_lost_to_the_full_receive_ring_are_flagged(elf: Path) -> None:
     assert all(f.rx_rejects == rejects for f in after)  # no frame was refused for it
 
 
-NOT_ARMED = 11  # dwt::Status::NotArmed, in Telemetry.reserved (the last refused command)
+NOT_ARMED = 11  # dwt::Status::NotArmed, in Telemetry.status_page (its low nibble) (the last refused command)
 
 
 @pytest.mark.parametrize("cause", ["command-timeout", "watchdog-reset"])
@@ -231,7 +231,7 @@ def test_motion_after_a_loss_of_control_needs_a_stop_first(elf: Path, cause: str
                     phase = "refused"
             elif phase == "refused":
                 s.send(_manual())  # a host that did not notice
-                if t.reserved == NOT_ARMED and len([f for f in frames[-5:]
+                if t.last_status == NOT_ARMED and len([f for f in frames[-5:]
                                                     if f.state == link.STATE_IDLE]) == 5:
                     s.send(link.stop_command())
                     stop_step, phase = t.step, "rearmed"
@@ -240,7 +240,7 @@ def test_motion_after_a_loss_of_control_needs_a_stop_first(elf: Path, cause: str
         summ = s.summary()
     assert _moving([f for f in frames if f.step * 0.05 < T_CUT])
     assert stop_step is not None, "Manual was never refused as NotArmed"
-    refused = [f for f in frames if f.reserved == NOT_ARMED and f.step <= stop_step]
+    refused = [f for f in frames if f.last_status == NOT_ARMED and f.step <= stop_step]
     assert refused and all(f.state == link.STATE_IDLE and f.pwm1 == 0 for f in refused)
     after = [f for f in frames if f.step > stop_step + 3]
     assert after and any(f.state == link.STATE_MANUAL for f in after), "the Stop did not re-arm"

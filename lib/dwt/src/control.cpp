@@ -72,10 +72,10 @@ namespace {
 // when the error reverses. While the current (or the wheel torque: hold) is saturated the
 // integral holds as long as the error pushes the same way as the torque.
 __attribute__((noinline)) real voltage_one(const VoltageCoeffs& m, bool hold, real tau_rotor,
-                                           real phid_emf, real phid, real phid_desired,
-                                           real& integral,
+                                           real tau_f, real phid_emf, real phid,
+                                           real phid_desired, real& integral,
                                            real& v_tau, real& v_emf, real& v_f, real& current) {
-  real cur = tau_rotor * m.per_k_tau;
+  real cur = (nonzero(tau_f) ? tau_rotor + tau_f : tau_rotor) * m.per_k_tau;
   if (abs_above(cur, m.i_limit)) {
     cur = real(__builtin_copysign(m.i_limit, cur));
     hold = true;
@@ -113,14 +113,32 @@ __attribute__((noinline)) real voltage_one(const VoltageCoeffs& m, bool hold, re
 
 }  // namespace
 
+// On the sign bit and the magnitude's bits (abs_below): no float compare calls on the AVR,
+// and a NaN fails abs_below.
+bool friction_ok(const Friction& f) {
+  return !__builtin_signbit(f.coulomb) && abs_below(f.coulomb, kCoulombMax) &&
+         !__builtin_signbit(f.viscous) && abs_below(f.viscous, kViscousMax);
+}
+
+real friction_torque(const Friction& f, real phid_desired) {
+  if (!nonzero(f.coulomb) && !nonzero(f.viscous)) return 0;  // the default: no float work
+  const real ramp = clamp_abs(phid_desired * (1 / kFrictionRamp), 1);
+  return f.coulomb * ramp + f.viscous * phid_desired;
+}
+
+VoltageTerms VoltageLaw::step(const VoltageCoeffs& k, Vec2 tau_rotor, Vec2 tau_f, Vec2 phid_emf,
+                              Vec2 phid, Vec2 phid_desired, bool hold_integral) {
+  VoltageTerms o;
+  o.v.a = voltage_one(k, hold_integral, tau_rotor.a, tau_f.a, phid_emf.a, phid.a,
+                      phid_desired.a, integral_.a, o.v_tau.a, o.v_emf.a, o.v_f.a, o.current.a);
+  o.v.b = voltage_one(k, hold_integral, tau_rotor.b, tau_f.b, phid_emf.b, phid.b,
+                      phid_desired.b, integral_.b, o.v_tau.b, o.v_emf.b, o.v_f.b, o.current.b);
+  return o;
+}
+
 VoltageTerms VoltageLaw::step(const VoltageCoeffs& k, Vec2 tau_rotor, Vec2 phid_emf, Vec2 phid,
                               Vec2 phid_desired, bool hold_integral) {
-  VoltageTerms o;
-  o.v.a = voltage_one(k, hold_integral, tau_rotor.a, phid_emf.a, phid.a, phid_desired.a,
-                      integral_.a, o.v_tau.a, o.v_emf.a, o.v_f.a, o.current.a);
-  o.v.b = voltage_one(k, hold_integral, tau_rotor.b, phid_emf.b, phid.b, phid_desired.b,
-                      integral_.b, o.v_tau.b, o.v_emf.b, o.v_f.b, o.current.b);
-  return o;
+  return step(k, tau_rotor, {0, 0}, phid_emf, phid, phid_desired, hold_integral);
 }
 
 VoltageTerms VoltageLaw::step(const VoltageCoeffs& k, Vec2 tau_rotor, Vec2 phid,

@@ -47,12 +47,9 @@ Status ControlLoop::set_period(real period_s) {
   if (!period_ok(period_s) || k_.rad_per_count == 0) return Status::BadPeriod;
   period_ = period_s;
   phid_per_count_ = k_.rad_per_count / period_s;
-  quarter_period_ = real(0.25) * period_s;
   half_period_ = real(0.5) * period_s;
   hs_per_sum_ = k_.ratios.half_r * real(0.5) * period_s;
   h_per_diff_ = k_.ratios.r_over_l5 * real(0.5) * period_s;
-  still_min_steps_ = steps_of(kHoldStillTime, period_s);
-  hold_max_steps_ = steps_of(kHoldMaxTime, period_s);
   k_.volt.dt = period_s;
   stop();
   return Status::Ok;
@@ -107,7 +104,7 @@ Status ControlLoop::start(TrajectoryKind kind, ControllerMode mode, real rho) {
 Status ControlLoop::manual(Vec2 yd, ControllerMode mode, real rho) {
   const Status s = check_gain(mode, rho);
   if (s != Status::Ok) return s;
-  if (!(abs_of(yd.a) <= k_.v_max) || !(abs_of(yd.b) <= k_.w_max)) return Status::BadReference;
+  if (!(abs_of(yd.a) <= k_.v_max()) || !(abs_of(yd.b) <= k_.w_max())) return Status::BadReference;
   if (state_ != LoopState::Manual) begin_run(mode, rho, LoopState::Manual);
   else if (mode != mode_ || rho != rho_) set_law(mode, rho);
   manual_yd_ = yd;
@@ -121,13 +118,19 @@ Status ControlLoop::manual_chassis(Vec2 chassis, ControllerMode mode, real rho) 
   // Forward only (v6 >= 0): alpha is dead-reckoned from the counts, and reversing makes
   // its estimate's error grow at |v5| / l0 (eq. 103), as alpha itself would jackknife.
   // Reversing the chassis first needs an encoder on alpha (report §5).
-  if (!(chassis.a >= 0 && chassis.a <= k_.v_max) ||
-      !(abs_of(chassis.b) <= k_.v_max * k_.ratios.inv_l0))
+  const real v_max = k_.v_max();
+  if (!(chassis.a >= 0 && chassis.a <= v_max) || !(abs_of(chassis.b) <= v_max * k_.ratios.inv_l0))
     return Status::BadReference;
   if (state_ != LoopState::Manual) begin_run(mode, rho, LoopState::Manual);
   else if (mode != mode_ || rho != rho_) set_law(mode, rho);
-  chassis_sp_ = chassis_setpoint(1 / k_.ratios.inv_l0, chassis, k_.v_max);
+  chassis_sp_ = chassis_setpoint(1 / k_.ratios.inv_l0, chassis, v_max);
   chassis_ = true;
+  return Status::Ok;
+}
+
+Status ControlLoop::set_friction(uint8_t motor, const Friction& f) {
+  if ((motor != 1 && motor != 2) || !friction_ok(f)) return Status::BadFriction;
+  friction_[motor - 1] = f;
   return Status::Ok;
 }
 
@@ -195,7 +198,10 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
         ++still_steps_;
       else
         still_steps_ = 0;
-      if (still_steps_ >= still_min_steps_ || hold_steps_ > hold_max_steps_) {
+      // The two step counts from the period when asked (a division each, once a step of
+      // the Hold phase only, rather than 4 bytes of RAM).
+      if (still_steps_ >= steps_of(kHoldStillTime, period_) ||
+          hold_steps_ > steps_of(kHoldMaxTime, period_)) {
         stop();
         o.finished = true;
         return o;
@@ -213,9 +219,11 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   // held for half a period is their mean held for a period (carrier_step takes half of
   // that travel). Nothing to do once both are zero, as in the Hold phase.
   const Vec2 yd_sum = last_yd_ + o.ref.yd;
-  if (nonzero(yd_sum.a) || nonzero(yd_sum.b))
-    carrier_step(ref_pose_, ref_heading_, quarter_period_ * yd_sum.a,
-                 quarter_period_ * yd_sum.b, false);
+  if (nonzero(yd_sum.a) || nonzero(yd_sum.b)) {
+    const real quarter_period = real(0.5) * half_period_;  // a multiply, not 4 bytes of RAM
+    carrier_step(ref_pose_, ref_heading_, quarter_period * yd_sum.a,
+                 quarter_period * yd_sum.b, false);
+  }
   wrap_heading(ref_pose_.th5, ref_turns_);
   last_yd_ = o.ref.yd;
   report(o.ref_pose, ref_pose_, ref_turns_);
@@ -246,8 +254,11 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   const Vec2 phid_next = k_.rotor_map.motor_speeds(
       sin_cos_alpha_.s, o.thd + half_period_ * (last_thdd_ + o.cmd.thdd));
   last_thdd_ = o.cmd.thdd;
-  o.volts =
-      volt_.step(k_.volt, o.tau_rotor, phid_next, o.phid, phid_desired, torque_saturated);
+  // Friction compensation (control.h) at the desired rotor speeds; 0 unless set_friction().
+  const Vec2 tau_f = {friction_torque(friction_[0], phid_desired.a),
+                      friction_torque(friction_[1], phid_desired.b)};
+  o.volts = volt_.step(k_.volt, o.tau_rotor, tau_f, phid_next, o.phid, phid_desired,
+                       torque_saturated);
   o.duty = {clamp_abs(per_battery_ * o.volts.v.a, lim.pwm),
             clamp_abs(per_battery_ * o.volts.v.b, lim.pwm)};
   t_ += period_;

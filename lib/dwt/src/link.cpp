@@ -12,8 +12,11 @@ namespace link {
 
 static_assert(sizeof(Telemetry) == 114, "Telemetry is schema version 1: 114 bytes");
 static_assert(sizeof(StartCommand) == 7 && sizeof(ManualCommand) == 14 &&
-                  sizeof(StopCommand) == 1 && sizeof(ConfigCommand) == 3,
+                  sizeof(StopCommand) == 1 && sizeof(ConfigCommand) == 3 &&
+                  sizeof(FrictionCommand) == 10,
               "command layouts are part of the protocol");
+static_assert(sizeof(FrictionCommand) <= kMaxCommandPayload, "the robot's decoder takes it");
+static_assert(sizeof(FrictionRecord) * 2 == 32, "32 nibbles: seq % 32 pages survive the wrap");
 
 static inline uint16_t crc_update(uint16_t crc, uint8_t b) {
 #if defined(__AVR__)

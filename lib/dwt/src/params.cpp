@@ -18,6 +18,7 @@ const char* status_name(Status s) {
     case Status::BadMode: return "bad controller mode";
     case Status::BadReference: return "bad reference";
     case Status::NotArmed: return "not armed (send Stop first)";
+    case Status::BadFriction: return "bad friction compensation";
   }
   return "unknown";
 }

@@ -66,6 +66,30 @@ struct VoltageTerms {
 struct VoltageCoeffs {
   real resistance, k_emf, k_i, per_k_tau, per_k_i, v_limit, i_limit, dt;
 };
+// Rotor friction that the voltage law compensates (beyond the report; its §5 asks for
+// friction "based on an estimator", and `dwt fit` estimates c and b from logs): each motor
+// is asked for tau_f = c sat(phid_d / kFrictionRamp) + b phid_d on top of the law's rotor
+// torque, at the rotor speed phid_d that the desired wheel rates need. The desired speed,
+// not the measured one: a robot at rest is not pushed, and a sign taken from a measured
+// speed near zero would chatter. sat() instead of sign() ramps the Coulomb term in over
+// +-kFrictionRamp, where a reference crosses zero speed. Zero (the default) adds nothing.
+struct Friction {
+  real coulomb;  // c [N m] at the rotor
+  real viscous;  // b [N m s/rad] at the rotor
+};
+const real kFrictionRamp = real(5.0);  // [rad/s] of rotor speed: 0.26 rad/s at a wheel
+// Accepted ranges, upper bounds excluded. c: below 5 mN m, 83 % of the rotor torque the
+// wheel limit allows (0.1165 N m / 19.2 = 6.06 mN m); more would leave the law almost
+// nothing. b: below 1e-5 N m s/rad, whose drag at the rotor's top speed (25 rad/s x 19.2 =
+// 480 rad/s) is 4.8 mN m.
+const real kCoulombMax = real(0.005);
+const real kViscousMax = real(1e-5);
+// 0 <= c < kCoulombMax and 0 <= b < kViscousMax (a negative zero's sign bit refused too);
+// false for a NaN.
+bool friction_ok(const Friction& f);
+// tau_f of one motor [N m].
+real friction_torque(const Friction& f, real phid_desired);
+
 // min(limits.voltage, pwm x battery); 0 for a battery <= 0 (or NaN).
 constexpr real by_battery(const Limits& l, real battery) {
   return battery > 0 ? l.pwm * battery : real(0);
@@ -102,6 +126,10 @@ class VoltageLaw {
   // The same with V_emf (eq. 134) taken at phid_emf; V_f's error stays phid_desired - phid.
   VoltageTerms step(const VoltageCoeffs& k, Vec2 tau_rotor, Vec2 phid_emf, Vec2 phid,
                     Vec2 phid_desired, bool hold_integral);
+  // The same with friction torques tau_f [N m] (friction_torque) added to tau_rotor in the
+  // current and V_tau (the anti-windup still follows tau_rotor's direction).
+  VoltageTerms step(const VoltageCoeffs& k, Vec2 tau_rotor, Vec2 tau_f, Vec2 phid_emf,
+                    Vec2 phid, Vec2 phid_desired, bool hold_integral);
   Vec2 integral() const { return integral_; }
 
  private:

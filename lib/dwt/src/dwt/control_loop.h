@@ -57,7 +57,6 @@ struct LoopConstants {
   MotorMap rotor_map;      // wheel rates <-> rotor speeds (gearhead folded in)
   Vec2 rotor_per_wheel_torque = {0, 0};  // eqs. 91-92 and the gearhead: -1/(N1 G), 1/(N2 G)
   VoltageCoeffs volt = {0, 0, 0, 0, 0, 0, 0, 0};  // its dt and v_limit are set at run time
-  real v_max = 0, w_max = 0;  // manual reference limits: r wheel_rate, 2 r wheel_rate / l5
   LoopConstants() = default;
   constexpr explicit LoopConstants(const Params& p)
       : limits(p.limits),
@@ -66,10 +65,12 @@ struct LoopConstants {
         rotor_map(p, p.gears.gearhead),
         rotor_per_wheel_torque{-1 / (p.gears.n1() * p.gears.gearhead),
                                1 / (p.gears.n2() * p.gears.gearhead)},
-        volt(voltage_coeffs(p, 0, 0)),
-        // The limits themselves are accepted (1.0 m/s, 10 rad/s), also after float rounding.
-        v_max(p.geometry.r * p.limits.wheel_rate * real(1.000001)),
-        w_max(2 * v_max / p.geometry.l5) {}
+        volt(voltage_coeffs(p, 0, 0)) {}
+  // Manual reference limits, r wheel_rate and 2 r wheel_rate / l5, computed when a command
+  // asks (not kept: RAM is the Uno's other scarce resource). The limits themselves are
+  // accepted (1.0 m/s, 10 rad/s), also after float rounding.
+  real v_max() const { return ratios.half_r * limits.wheel_rate * real(2.000002); }
+  real w_max() const { return ratios.r_over_l5 * limits.wheel_rate * real(2.000002); }
 };
 
 // Call configure() (or, constructed from valid Params, set_period()) first: until then
@@ -107,6 +108,13 @@ class ControlLoop {
   Status manual_chassis(Vec2 chassis, ControllerMode mode, real rho);
   // The loop is Manual with the chassis' reference (false in every other state).
   bool chassis() const { return chassis_; }
+  // Rotor friction the voltage law compensates on motor 1 or 2 (control.h, Friction);
+  // refuses values outside friction_ok() and a motor other than 1 or 2 (BadFriction),
+  // changing nothing. Kept over stop(), start() and set_period(); zero at construction.
+  Status set_friction(uint8_t motor, const Friction& f);
+  Friction friction(uint8_t motor) const { return motor == 2 ? friction_[1] : friction_[0]; }
+  // Both, motor 1's first, as {c1, b1, c2, b2} (the firmware sends and stores these bytes).
+  const Friction* frictions() const { return friction_; }
   void stop();                      // Idle, integrator cleared, duty 0
   void reset_pose(const Pose& p);   // e.g. back to Fig. 22
 
@@ -143,14 +151,14 @@ class ControlLoop {
   real phid_per_count_ = 0;  // 2 pi / (counts_per_turn * ls7184_mode * period) [rad/s]
   real battery_ = 0, per_battery_ = 0;    // last battery voltage seen by step() and 1/it
   real hs_per_sum_ = 0, h_per_diff_ = 0;  // r dt / 4, r dt / (2 l5): (v5, w5) dt / 2 from thd
-  real quarter_period_ = 0, half_period_ = 0;
+  real half_period_ = 0;
   // The wheel accelerations commanded for the period now ending (0 from rest): with the
   // new ones they give the mean speed of the coming period (V_emf, see step()).
   Vec2 last_thdd_ = {0, 0};
   real half_dalpha_ = 0;     // half of alpha's change over the last interval (the solve)
   InertiaForm gain_;                        // rho I(alpha) (Paper) or I(alpha), per run
   uint16_t hold_steps_ = 0, still_steps_ = 0;  // Hold phase: steps held, steps standing still
-  uint16_t hold_max_steps_ = 0, still_min_steps_ = 0;
+  Friction friction_[2] = {{0, 0}, {0, 0}};
 
   Status check_gain(ControllerMode mode, real rho) const;
   void begin_run(ControllerMode mode, real rho, LoopState state);

@@ -21,6 +21,8 @@ enum FrameType : uint8_t {
   kConfig = 0x13,     // host -> robot: control period (only while idle)
   kChassis = 0x14,    // host -> robot: manual chassis (v6, w6), ManualCommand's layout;
                       // the same 200 ms (dwt::ControlLoop::manual_chassis)
+  kFriction = 0x15,   // host -> robot: one motor's friction compensation (only while
+                      // idle); the robot keeps it in EEPROM
 };
 
 // Fault bits in Telemetry::faults.
@@ -90,8 +92,25 @@ struct DWT_PACKED Telemetry {
   uint16_t joy_buttons;          // bit n = button n+1
   int8_t joy_x, joy_y;           // normalized stick, -127..127 (y forward positive)
   uint8_t usb_state;             // USB host state (0 = nothing attached)
-  uint8_t reserved;
+  uint8_t status_page;           // bits 0-3: the last refused dwt::Status (0 = none);
+                                 // bits 4-7: nibble seq % 32 of the FrictionRecord
 };
+
+// The friction compensation in force (dwt::ControlLoop::friction of motors 1 and 2), sent a
+// nibble per telemetry frame in status_page's high bits: nibble k = seq % 32 is byte k / 2's
+// low (k even) or high (k odd) nibble. 32 frames carry it all (1.6 s at 50 ms, 0.16 s at
+// 5 ms) at no cost in frame length or RAM.
+struct DWT_PACKED FrictionRecord {
+  float coulomb1, viscous1, coulomb2, viscous2;  // [N m], [N m s/rad] at the rotors
+};
+const uint8_t kFrictionPages = 2 * sizeof(FrictionRecord);  // 32: seq % 32 survives seq's wrap
+// The status_page byte of the frame with sequence number seq; record: a FrictionRecord's
+// 16 bytes.
+inline uint8_t status_page(uint8_t status, const uint8_t* record, uint16_t seq) {
+  const uint8_t k = uint8_t(seq) & (kFrictionPages - 1);
+  const uint8_t b = record[k >> 1];
+  return uint8_t((status & 0x0f) | ((k & 1) ? (b & 0xf0) : uint8_t(b << 4)));
+}
 
 struct DWT_PACKED StartCommand {
   uint8_t type;  // kStart
@@ -111,6 +130,12 @@ struct DWT_PACKED StopCommand {
 struct DWT_PACKED ConfigCommand {
   uint8_t type;        // kConfig
   uint16_t period_ms;  // 5..50
+};
+struct DWT_PACKED FrictionCommand {
+  uint8_t type;   // kFriction
+  uint8_t motor;  // 1 or 2
+  float coulomb;  // c [N m] at the rotor, 0..dwt::kCoulombMax
+  float viscous;  // b [N m s/rad] at the rotor, 0..dwt::kViscousMax
 };
 
 uint16_t crc16_xmodem(const uint8_t* data, size_t n);

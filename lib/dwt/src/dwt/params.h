@@ -19,8 +19,10 @@ enum class Status : uint8_t {
   BadTrajectory, // unknown kind or a trajectory parameter <= 0
   BadMode,       // unknown ControllerMode
   BadReference,  // manual reference beyond the wheel-rate limit (|v5| > r wr, |w5| > 2 r wr / l5)
-  NotArmed       // firmware: motion refused until a Stop, after a command time-out or a
+  NotArmed,      // firmware: motion refused until a Stop, after a command time-out or a
                  // watchdog reset (the host must say it is in charge again)
+  BadFriction    // friction compensation out of range (control.h, friction_ok), a motor
+                 // other than 1 or 2, or (firmware) sent while not Idle
 };
 
 struct Geometry {

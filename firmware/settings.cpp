@@ -1,0 +1,61 @@
+#include "settings.h"
+
+#include <avr/eeprom.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include "control_task.h"
+
+namespace settings {
+namespace {
+using dwt::link::FrictionRecord;
+
+constexpr uint8_t kMagic = 'F';
+constexpr uint8_t kVersion = 1;
+constexpr uint8_t kBody = 2 + sizeof(FrictionRecord);  // magic, version, record
+constexpr uint8_t kSize = kBody + 2;                   // and the CRC
+
+// Set by the step (ISR context), taken by loop(): a byte, written whole.
+volatile bool g_dirty = false;
+
+// The 20 bytes as they should be stored.
+void image(const uint8_t* record, uint8_t* out) {
+  out[0] = kMagic;
+  out[1] = kVersion;
+  memcpy(out + 2, record, sizeof(FrictionRecord));
+  const uint16_t crc = dwt::link::crc16_xmodem(out, kBody);
+  out[kBody] = uint8_t(crc);
+  out[kBody + 1] = uint8_t(crc >> 8);
+}
+}  // namespace
+
+bool load(uint8_t* record) {
+  uint8_t stored[kSize];
+  eeprom_read_block(stored, nullptr, kSize);
+  if (stored[0] != kMagic || stored[1] != kVersion) return false;
+  const uint16_t crc = uint16_t(stored[kBody] | (stored[kBody + 1] << 8));
+  if (dwt::link::crc16_xmodem(stored, kBody) != crc) return false;
+  memcpy(record, stored + 2, sizeof(FrictionRecord));
+  return true;
+}
+
+void mark_dirty() { g_dirty = true; }
+
+void task() {
+  if (!g_dirty || !eeprom_is_ready()) return;
+  // Cleared before the record is read, so that one the step accepts meanwhile (the read
+  // may then be half old, half new) raises it again and is looked at once more.
+  g_dirty = false;
+  uint8_t want[kSize];
+  image(control_task::friction(), want);
+  for (uint8_t i = 0; i < kSize; ++i) {
+    uint8_t* const at = reinterpret_cast<uint8_t*>(static_cast<uintptr_t>(i));
+    if (eeprom_read_byte(at) == want[i]) continue;
+    eeprom_write_byte(at, want[i]);  // ready: it starts the write and returns
+    g_dirty = true;                  // look again when this byte is done
+    return;
+  }
+}
+
+}  // namespace settings

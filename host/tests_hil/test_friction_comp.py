@@ -1,0 +1,159 @@
+"""Friction compensation on the simulated robot: `dwt friction` sets c and b, the firmware
+keeps them in its EEPROM (the simulator's --eeprom file stands for the chip's over a
+power-off), refuses them while running or out of range, and with the rotors' friction
+compensated a run comes back to the frictionless robot's."""
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+from typing import Iterator
+
+import pytest
+
+import simrobot
+from dwt import friction, link, logger
+from test_backlash import hil_run, path_rms_mm
+
+FITTED = link.FrictionRecord(0.002, 2e-6, 0.0021, 1.9e-6)
+
+
+class Port:
+    """The simulator's pty through pyserial, as `dwt friction` opens a robot's."""
+
+    def __init__(self, sim: simrobot.SimRobot) -> None:
+        self.sim = sim
+        sim.release()
+        self.port = logger.open_port(sim.pty)
+        self.reader = link.Reader(self.port, in_waiting=lambda: self.port.in_waiting)
+
+    def close(self) -> None:
+        self.port.close()
+        self.sim.reopen()
+
+
+@pytest.fixture
+def eeprom(tmp_path: Path) -> Path:
+    return tmp_path / "eeprom.bin"
+
+
+def robot(elf: Path, eeprom: Path, duration: float = 30.0) -> simrobot.SimRobot:
+    return simrobot.SimRobot(elf, ["--realtime", "--eeprom", str(eeprom)], duration=duration)
+
+
+def test_set_read_back_and_kept_over_a_power_off(elf: Path, eeprom: Path) -> None:
+    with robot(elf, eeprom) as sim:
+        p = Port(sim)
+        try:
+            assert friction.read(p.reader) == link.FrictionRecord(0, 0, 0, 0)  # erased
+            got = friction.write(p.reader, FITTED)
+        finally:
+            p.close()
+        sim.stop()  # the simulator writes its EEPROM to the file as it ends
+    assert got == friction.as_float32(FITTED)
+    raw = eeprom.read_bytes()
+    assert len(raw) == 1024
+    assert raw[:2] == b"F\x01"
+    assert struct.unpack("<4f", raw[2:18]) == pytest.approx(
+        (FITTED.coulomb1, FITTED.viscous1, FITTED.coulomb2, FITTED.viscous2), rel=1e-6)
+    assert struct.unpack("<H", raw[18:20])[0] == link.crc16(raw[:18])
+    with robot(elf, eeprom) as sim:  # powered on again
+        p = Port(sim)
+        try:
+            assert friction.read(p.reader) == friction.as_float32(FITTED)
+        finally:
+            p.close()
+
+
+def _stored(eeprom: Path, body: bytes, crc_ok: bool = True) -> None:
+    crc = link.crc16(body) ^ (0 if crc_ok else 0x0101)
+    eeprom.write_bytes(body + struct.pack("<H", crc) + b"\xff" * (1024 - len(body) - 2))
+
+
+@pytest.mark.parametrize("case", ["bad-crc", "out-of-range", "other-version"])
+def test_a_damaged_or_foreign_record_boots_uncompensated(elf: Path, eeprom: Path,
+                                                         case: str) -> None:
+    """A write cut by a power-off (bad CRC), values the firmware would refuse (a record of
+    another build), another layout version: no compensation rather than a wrong one."""
+    values = struct.pack("<4f", 0.002, 2e-6, 0.002, 2e-6)
+    if case == "bad-crc":
+        _stored(eeprom, b"F\x01" + values, crc_ok=False)
+    elif case == "out-of-range":
+        _stored(eeprom, b"F\x01" + struct.pack("<4f", 0.002, 2e-6, 0.02, 2e-6))
+    else:
+        _stored(eeprom, b"F\x02" + values)
+    with robot(elf, eeprom) as sim:
+        p = Port(sim)
+        try:
+            assert friction.read(p.reader) == link.FrictionRecord(0, 0, 0, 0)
+        finally:
+            p.close()
+
+
+def _frames(sim: simrobot.SimRobot, n: int) -> Iterator[link.Telemetry]:
+    for i, t in enumerate(sim.frames(wall_timeout=30)):
+        yield t
+        if i + 1 >= n:
+            return
+
+
+def test_refused_while_running_and_out_of_range_counted_and_nothing_changes(
+        elf: Path, eeprom: Path) -> None:
+    with robot(elf, eeprom) as sim:
+        first = next(iter(_frames(sim, 1)))
+        # Out of range (c = 5 mN m is the excluded bound), a negative b, a wrong length,
+        # a motor 3: refused by the robot's frame checks, counted.
+        for payload in (link.friction_command(1, 0.005, 0.0),
+                        link.friction_command(2, 0.001, -1e-7),
+                        link.friction_command(1, 0.001, 0.0)[:-1],
+                        link.friction_command(3, 0.001, 0.0)):
+            sim.send(payload)
+        frames = list(_frames(sim, 100))
+        assert (frames[-1].rx_rejects - first.rx_rejects) & 0xFF == 4
+        pages = link.FrictionPages()
+        for t in frames:
+            pages.feed(t)
+        assert pages.record == link.FrictionRecord(0, 0, 0, 0)
+        # Running: a Start, then friction.write must refuse without sending anything the
+        # robot would take.
+        sim.send(link.start_command(4, 0, 10.0))  # circle, paper law
+        running = next(t for t in sim.frames(30) if t.state == link.STATE_TRAJECTORY)
+        p = Port(sim)
+        try:
+            with pytest.raises(friction.FrictionError, match="running"):
+                friction.write(p.reader, FITTED)
+        finally:
+            p.close()
+        # Sent raw while running: refused by the robot's frame checks (not idle), counted.
+        sim.send(link.friction_command(1, 0.001, 0.0))
+        after = list(_frames(sim, 100))
+        assert after[-1].rx_rejects != running.rx_rejects
+        pages = link.FrictionPages()
+        for t in after:
+            pages.feed(t)
+        assert pages.record == link.FrictionRecord(0, 0, 0, 0)
+
+
+def test_compensating_the_rotors_friction_gives_the_frictionless_path_back(
+        elf: Path, tmp_path: Path, eeprom: Path) -> None:
+    """The simulated rotors lose c tanh(phid) + b phid (sim/motor.cpp); the firmware, told
+    the same c and b, asks for them on top of the law's torque. The oracle is the robot
+    without friction: the compensated run comes within 10 % (+ 1 mm) of its path error,
+    while the uncompensated one is several times worse."""
+    c, b = 0.002, 2e-6
+    with robot(elf, eeprom) as sim:
+        p = Port(sim)
+        try:
+            friction.write(p.reader, link.FrictionRecord(c, b, c, b))
+        finally:
+            p.close()
+        sim.stop()
+    lossy = ["--motor-coulomb", f"{c:g}", "--motor-viscous", f"{b:g}"]
+    rms = {}
+    for name, extra in (("frictionless", []), ("uncompensated", lossy),
+                        ("compensated", lossy + ["--eeprom", str(eeprom)])):
+        (tmp_path / name).mkdir()
+        r, _, run, _ = hil_run(elf, tmp_path / name, "circle", None, extra=extra)
+        rms[name] = path_rms_mm(r.stdout + r.stderr)
+    print("circle, paper law, path error RMS [mm]:", rms)
+    assert rms["compensated"] <= 1.1 * rms["frictionless"] + 1.0
+    assert rms["uncompensated"] >= 3 * rms["compensated"]
