@@ -6,11 +6,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Dict, List
+from typing import Dict, List, Tuple
 
 import pytest
 
 import simrobot
+from dwt import friction
+from test_backlash import path_rms_mm
+from test_friction_comp import Port
 from test_reference_inputs import _dwt
 
 C_SIM, B_SIM = 0.002, 2e-6        # [N m], [N m s/rad] at the rotor
@@ -29,29 +32,50 @@ FRICTION = ["--motor-coulomb", f"{C_SIM:g}", "--motor-viscous", f"{B_SIM:g}"]
 C_TOL, SE_BAND = 0.05, 3.0
 
 
-def _fit(logs: List[Path], tmp: Path) -> List[Dict[str, float]]:
-    out = tmp / "fit.json"
+def _fit(logs: List[Path], out: Path) -> List[Dict[str, float]]:
     r = _dwt(["fit", *map(str, logs), "--json", str(out)])
     assert r.returncode == 0, r.stderr
     print(r.stdout)
     return json.loads(out.read_text())["friction"]
 
 
+def _hil(elf: Path, kind: str, out: Path, extra: List[str]) -> float:
+    """`dwt hil` at 10 ms; returns its path error RMS [mm]."""
+    r = _dwt(["hil", "--trajectory", kind, "--period-ms", "10", "--out", str(out),
+              "--elf", str(elf), "--simulator", str(simrobot.SIM),
+              *[f"--sim-arg={a}" for a in extra]])
+    assert r.returncode == 0, r.stderr[-2000:]
+    return path_rms_mm(r.stdout + r.stderr)
+
+
 @pytest.fixture(scope="module")
-def fits(elf: Path, tmp_path_factory: pytest.TempPathFactory) -> Dict[str, List[Dict]]:
-    runs = {"circle-friction": ("circle", FRICTION), "parking-friction": ("parking", FRICTION),
-            "circle-none": ("circle", [])}
-    logs: Dict[str, Path] = {}
-    for name, (kind, extra) in runs.items():
-        logs[name] = tmp_path_factory.mktemp(name) / f"{kind}.csv"
-        r = _dwt(["hil", "--trajectory", kind, "--period-ms", "10", "--out", str(logs[name]),
-                  "--elf", str(elf), "--simulator", str(simrobot.SIM),
-                  *[f"--sim-arg={a}" for a in extra]])
-        assert r.returncode == 0, r.stderr[-2000:]
+def runs(elf: Path, tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Tuple[Path, float]]:
+    """The logs, and their path error RMS [mm]."""
+    kinds = {"circle-friction": ("circle", FRICTION), "parking-friction": ("parking", FRICTION),
+             "circle-none": ("circle", [])}
+    out: Dict[str, Tuple[Path, float]] = {}
+    for name, (kind, extra) in kinds.items():
+        log = tmp_path_factory.mktemp(name) / f"{kind}.csv"
+        out[name] = (log, _hil(elf, kind, log, extra))
+    return out
+
+
+@pytest.fixture(scope="module")
+def fit_files(runs: Dict[str, Tuple[Path, float]],
+              tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Path]:
     tmp = tmp_path_factory.mktemp("fits")
-    return {"friction": _fit([logs["circle-friction"], logs["parking-friction"]], tmp),
-            "circle": _fit([logs["circle-friction"]], tmp),
-            "none": _fit([logs["circle-none"]], tmp)}
+    logs = {"friction": ["circle-friction", "parking-friction"], "circle": ["circle-friction"],
+            "none": ["circle-none"]}
+    files = {}
+    for name, which in logs.items():
+        files[name] = tmp / f"{name}.json"
+        _fit([runs[w][0] for w in which], files[name])
+    return files
+
+
+@pytest.fixture(scope="module")
+def fits(fit_files: Dict[str, Path]) -> Dict[str, List[Dict]]:
+    return {name: json.loads(f.read_text())["friction"] for name, f in fit_files.items()}
 
 
 @pytest.mark.parametrize("which", ["friction", "circle"])
@@ -69,3 +93,33 @@ def test_fit_finds_none_without_friction(fits: Dict[str, List[Dict]]) -> None:
         assert abs(f["coulomb"]) < SE_BAND * f["se_coulomb"], f
         assert abs(f["viscous"]) < SE_BAND * f["se_viscous"], f
         assert f["se_coulomb"] < 0.02 * C_SIM, f       # 0 with errors small enough to mean it
+
+
+def test_the_fitted_friction_compensated_gives_the_frictionless_path_back(
+        elf: Path, runs: Dict[str, Tuple[Path, float]], fit_files: Dict[str, Path],
+        tmp_path: Path) -> None:
+    """The whole workflow of a new robot: logs of the uncompensated robot, `dwt fit --json`,
+    `dwt friction --from-fit` (into the simulated robot's EEPROM), then the circle again.
+    With what the fit found, the path error comes within 15 % (+ 2 mm) of the frictionless
+    robot's; uncompensated it is several times that."""
+    eeprom = tmp_path / "eeprom.bin"
+    with simrobot.SimRobot(elf, ["--realtime", "--eeprom", str(eeprom)], duration=30) as sim:
+        sim.release()
+        r = _dwt(["friction", "--port", sim.pty, "--from-fit", str(fit_files["friction"])])
+        assert r.returncode == 0, r.stderr
+        print(r.stdout)
+        sim.reopen()
+        p = Port(sim)
+        try:
+            held = friction.read(p.reader)
+        finally:
+            p.close()
+        sim.stop()
+    assert held == friction.as_float32(friction.from_fit_json(fit_files["friction"]))
+    assert held.coulomb1 == pytest.approx(C_SIM, rel=C_TOL)
+    compensated = _hil(elf, "circle", tmp_path / "circle.csv", FRICTION + ["--eeprom", str(eeprom)])
+    frictionless, uncompensated = runs["circle-none"][1], runs["circle-friction"][1]
+    print(f"circle at 10 ms, path error RMS: frictionless {frictionless:.2f} mm, "
+          f"uncompensated {uncompensated:.2f} mm, fitted compensation {compensated:.2f} mm")
+    assert compensated <= 1.15 * frictionless + 2.0
+    assert uncompensated >= 3 * compensated
