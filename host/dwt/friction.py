@@ -4,7 +4,8 @@ compensation").
 The firmware adds tau_f = c sat(phid_d / 5 rad/s) + b phid_d to each motor's rotor torque
 (lib/dwt control.h), with c [N m] and b [N m s/rad] per motor that it keeps in its EEPROM.
 They come back in telemetry a nibble per frame (link.FrictionPages), so reading them takes
-two cycles of 32 frames: 3.2 s at 50 ms. Setting them is refused while the robot runs.
+two whole cycles of 32 frames: 3.2 to 4.8 s at 50 ms. Setting them is refused while
+the robot runs.
 
     with open_port(...) as port:
         reader = link.Reader(port)
@@ -182,7 +183,7 @@ def add_parser(sub: "argparse._SubParsersAction", number: Callable[[str], float]
         description="The firmware adds c sat(phid_d / 5 rad/s) + b phid_d to each motor's "
                     "rotor torque (phid_d: the rotor speed the reference asks for) and keeps "
                     "c and b in its EEPROM. Without an option: print them (read from "
-                    "telemetry, about 3.2 s at 50 ms). --set, --from-fit or --clear change "
+                    "telemetry: 3.2 to 4.8 s at 50 ms). --set, --from-fit or --clear change "
                     "them (only while the robot is idle) and wait until telemetry shows "
                     "them. Exit 0 ok, 1 when the robot does not answer, refuses, runs, or "
                     "the fit file is unusable, 2 on bad arguments (values out of range).")
