@@ -1,7 +1,7 @@
 """`dwt check`: a bring-up check of a robot over its serial port, from its telemetry.
 
 Without motion: the link (frame rate, drops, CRC errors), the firmware's start-up status,
-its faults at rest and the USB host's state. With motion (asked for, or --yes): a slow
+its faults at rest, the friction compensation it applies and the USB host's state. With motion (asked for, or --yes): a slow
 Manual reference (0.05 m/s straight ahead) for at most 0.6 s, then Stop. The wiring
 mistakes it finds are the ones that telemetry can tell:
 - a motor that turns against its drive: a PWM of one sign, encoder counts of the other
@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional, TextIO
 
-from . import link, logger
+from . import friction, link, logger
 from .drive import KEEPALIVE_S
 from .runner import stop_and_close
 
@@ -86,6 +86,20 @@ def check_rest(last: link.Telemetry) -> List[Item]:
     items.append(Item(_passed(not bad), "faults at rest", ", ".join(faults) or "none"))
     items.append(Item(INFO, "usb", link.usb_state_name(last.usb_state)))
     return items
+
+
+def check_friction(reader: link.Reader, timeout: float = 6.0) -> Item:
+    """The friction compensation the robot applies (kept in its EEPROM): worth knowing at
+    bring-up, since values that do not fit the robot (another robot's, or stale) make it
+    track worse than none would."""
+    try:
+        r = friction.read(reader, timeout)
+    except friction.FrictionError as e:
+        return Item(WARN, "friction", f"not read: {e}")
+    if not any((r.coulomb1, r.viscous1, r.coulomb2, r.viscous2)):
+        return Item(INFO, "friction", "no compensation (see `dwt friction --help`)")
+    return Item(INFO, "friction", f"compensating {friction.format_record(r)} (from its "
+                "EEPROM; `dwt friction --clear` drops it)")
 
 
 def _motor(f: link.Telemetry, i: int) -> tuple:
@@ -236,6 +250,7 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
         say(check_motion(reader))
     else:
         say([Item(INFO, "motion", "not tested (--no-motion)")])
+    say([check_friction(reader)])  # last: it reads 3 to 5 s of frames at 50 ms
     return items
 
 

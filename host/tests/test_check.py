@@ -81,3 +81,27 @@ def test_the_stand_in_robot_passes_at_rest_and_fails_in_motion(robot: StandIn,
 def test_current_sense_judged_against_the_other_motor(amps: float, other: float,
                                                       status: str) -> None:
     assert current_item(1, amps, other).status == status
+
+
+class FramesReader:
+    """A Reader whose poll() hands out prepared frames, a few at a time."""
+
+    def __init__(self, frames: list) -> None:
+        self.frames = frames
+        self.counters = link.LinkCounters()
+
+    def poll(self) -> list:
+        out, self.frames = self.frames[:8], self.frames[8:]
+        return out
+
+
+def test_the_friction_compensation_is_reported() -> None:
+    from dwt.check import INFO, check_friction
+    from test_friction import RECORD, pages_of
+    item = check_friction(FramesReader(pages_of(RECORD, 3, 100)), timeout=2)  # type: ignore
+    assert item.status == INFO and "motor 2 c = 0.0032 N m" in item.text, item.text
+    none = check_friction(FramesReader(pages_of(link.FrictionRecord(0, 0, 0, 0), 0, 70)),
+                          timeout=2)  # type: ignore
+    assert none.status == INFO and "no compensation" in none.text
+    short = check_friction(FramesReader(pages_of(RECORD, 0, 40)), timeout=0.5)  # type: ignore
+    assert short.status == WARN and "no complete friction record" in short.text
