@@ -1,12 +1,8 @@
-// A brushed DC motor (maxon RE-max 21) behind its GP22A gearhead, as the plant sees it.
-//
-// Electrical model: i = (V - K_emf * phid) / R. The winding inductance is left out on
-// purpose: its time constant L/R is tens of microseconds for this class of motor, about
-// the 32 us PWM period and far below the 100 us plant step, so the current follows the
-// PWM-averaged terminal voltage within one step. (Discontinuous conduction at very low
-// duty is therefore not modelled.)
+// A brushed DC motor (maxon RE-max 21) behind its GP22A gearhead, as the plant sees it:
+// lib/dwt's dc_motor (dynamics.h: the model, its inductance left out, its friction), with
+// the driver's high-impedance state and the ideal gearhead.
 #pragma once
-#include "dwt/params.h"
+#include "dwt/dynamics.h"
 
 namespace sim {
 

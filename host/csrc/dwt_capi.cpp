@@ -11,10 +11,12 @@
 #include <string.h>
 
 #include "dwt/control.h"
+#include "dwt/control_loop.h"
 #include "dwt/dynamics.h"
 #include "dwt/kinematics.h"
 #include "dwt/validate.h"
 #include "dwt/link.h"
+#include "dwt/motor_rig.h"
 #include "dwt/params.h"
 #include "dwt/path.h"
 #include "dwt/trajectory.h"
@@ -113,6 +115,10 @@ DWT_CAPI void dwt_motor_params(double* out) {
 }
 
 DWT_CAPI int dwt_validate_params(void) { return (int)dwt::validate(params()); }
+
+DWT_CAPI const char* dwt_status_name(int status) {
+  return dwt::status_name((dwt::Status)status);
+}
 
 // ---- dynamics ----------------------------------------------------------------------------
 
@@ -293,6 +299,15 @@ struct dwt_sim_config {
   // multiple of the report's (plant_step's inertia_scale) and its wheel radius [m].
   double plant_inertia_scale;
   double plant_wheel_radius;
+  // loop 0: the torque law of §3.6 on the robot (the Simulink study). loop 1: the
+  // firmware's ControlLoop (counts in, duty out, every steps_per_control steps) driving the
+  // robot through its DC motors (dwt::MotorRig), with rotor friction motor_coulomb [N m]
+  // and motor_viscous [N m s/rad] on both motors, and the loop told comp_coulomb and
+  // comp_viscous for both (its friction compensation).
+  int32_t loop;
+  int32_t pad;
+  double motor_coulomb, motor_viscous;
+  double comp_coulomb, comp_viscous;
 };
 
 struct dwt_sim_stats {
@@ -315,6 +330,89 @@ DWT_CAPI int32_t dwt_sim_rows(const dwt_sim_config* c) {
   return c->n_steps / c->steps_per_sample + 2;
 }
 
+namespace {
+
+// loop 1 of dwt_simulate: the firmware's loop (dwt::ControlLoop) on the robot driven
+// through its motors. Rows as loop 0's, with the loop's last output held between its steps
+// (its y_d, desired wheel rates, reference pose, commanded wheel torques); the path error
+// compares the robot's true pose with the loop's reference pose at each control step, the
+// instant the loop's own estimate is of.
+int simulate_loop(const dwt_sim_config* c, double* out, dwt_sim_stats* stats) {
+  const dwt::Params& p = params();  // the controller's
+  dwt::ControlLoop loop;
+  dwt::Status st = loop.configure(p, c->steps_per_control * c->dt);
+  if (st == dwt::Status::Ok) st = loop.set_friction(1, {c->comp_coulomb, c->comp_viscous});
+  if (st == dwt::Status::Ok) st = loop.set_friction(2, {c->comp_coulomb, c->comp_viscous});
+  const dwt::Pose start = make_pose(c->x5, c->y5, c->th5, c->alpha);
+  loop.reset_pose(start);
+  if (st == dwt::Status::Ok)
+    st = loop.start((dwt::TrajectoryKind)c->kind, (dwt::ControllerMode)c->mode, c->rho);
+  if (st != dwt::Status::Ok) return (int)st;
+
+  dwt::MotorRig rig;  // the robot
+  rig.p.geometry.r = c->plant_wheel_radius;
+  rig.p.motor.coulomb = c->motor_coulomb;
+  rig.p.motor.viscous = c->motor_viscous;
+  rig.inertia_scale = c->plant_inertia_scale;
+  rig.dynamics = (dwt::Dynamics)c->dynamics;
+  rig.plant.x5 = c->x5;
+  rig.plant.y5 = c->y5;
+  rig.plant.th5 = c->th5;
+  rig.plant.alpha = c->alpha;
+  const dwt::Mat2 h = dwt::output_matrix(rig.p.geometry);
+
+  dwt::LoopOutput o = loop.step(0, 0, p.motor.battery);  // t = 0: the first reference
+  rig.duty = o.duty;
+  int32_t counts1 = 0, counts2 = 0, rows = 0, samples = 0;
+  double peak1 = 0, peak2 = 0, sum_e2 = 0, max_e = 0;
+  auto error = [&] {
+    const double e = hypot(rig.plant.x5 - o.ref_pose.x5, rig.plant.y5 - o.ref_pose.y5);
+    sum_e2 += e * e;
+    if (e > max_e) max_e = e;
+    ++samples;
+  };
+  auto record = [&](double t) {
+    double* row = out + (size_t)rows * kColCount;
+    const dwt::PlantState& s = rig.plant;
+    const dwt::Vec2 y = h * dwt::Vec2{s.thd1, s.thd2};
+    const dwt::ChassisPose ch = dwt::chassis_pose(rig.p.geometry, pose_of(s));
+    const double vals[kColCount] = {
+        t, o.ref.yd.a, y.a, o.ref.yd.b, y.b, o.cmd.xd.a, s.thd1, o.cmd.xd.b, s.thd2,
+        o.ref_pose.x5, o.ref_pose.y5, s.x5, s.y5, s.th5, s.alpha, ch.x6, ch.y6, ch.th6,
+        o.cmd.tau.a, o.cmd.tau.b};
+    memcpy(row, vals, sizeof vals);
+    ++rows;
+  };
+  error();
+  for (int32_t k = 0; k <= c->n_steps; ++k) {
+    if (k > 0 && k % c->steps_per_control == 0) {  // a control step, at t = k dt
+      o = loop.step(int16_t(counts1), int16_t(counts2), p.motor.battery);
+      rig.duty = o.duty;
+      counts1 = counts2 = 0;
+      error();
+    }
+    if (k % c->steps_per_sample == 0 || k == c->n_steps) record(k * c->dt);
+    if (k == c->n_steps) break;
+    peak1 = fmax(peak1, fabs(o.cmd.tau.a));
+    peak2 = fmax(peak2, fabs(o.cmd.tau.b));
+    const std::pair<int16_t, int16_t> n = rig.advance(c->dt, c->dt);
+    counts1 += n.first;
+    counts2 += n.second;
+  }
+  if (stats) {
+    stats->peak_tau1 = peak1;
+    stats->peak_tau2 = peak2;
+    stats->rms_path_error = sqrt(sum_e2 / samples);
+    stats->max_path_error = max_e;
+    stats->final_energy = dwt::kinetic_energy(rig.plant, c->plant_inertia_scale);
+    stats->rows = rows;
+    stats->reserved = 0;
+  }
+  return 0;
+}
+
+}  // namespace
+
 // Simulates the whole run: continuous plant (RK4 plant_step at c->dt) under the torque law
 // wheel_torque evaluated every steps_per_control integration steps and held in between
 // (zero-order hold). The reference pose is integrated from y_d (midpoint of each step).
@@ -331,6 +429,13 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
   if (!(c->plant_inertia_scale > 0) || !(c->plant_wheel_radius > 0) ||
       !isfinite(c->plant_inertia_scale) || !isfinite(c->plant_wheel_radius))
     return -7;
+  if (c->loop == 1) {
+    if (!(c->motor_coulomb >= 0) || !(c->motor_viscous >= 0) || !isfinite(c->motor_coulomb) ||
+        !isfinite(c->motor_viscous) || c->kind == 0)
+      return -8;
+    return simulate_loop(c, out, stats);
+  }
+  if (c->loop != 0) return -9;
 
   const dwt::Params& p = params();  // the controller's
   dwt::Geometry g = p.geometry;     // the robot's

@@ -42,6 +42,12 @@ class SimConfig(ctypes.Structure):
         ("alpha", ctypes.c_double),
         ("plant_inertia_scale", ctypes.c_double),
         ("plant_wheel_radius", ctypes.c_double),
+        ("loop", ctypes.c_int32),
+        ("pad", ctypes.c_int32),
+        ("motor_coulomb", ctypes.c_double),
+        ("motor_viscous", ctypes.c_double),
+        ("comp_coulomb", ctypes.c_double),
+        ("comp_viscous", ctypes.c_double),
     ]
 
 
@@ -98,6 +104,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dwt_params": (vp, [c_double_p]),
         "dwt_motor_params": (vp, [c_double_p]),
         "dwt_validate_params": (i, []),
+        "dwt_status_name": (ctypes.c_char_p, [i]),
         "dwt_inertia": (vp, [d, c_double_p]),
         "dwt_inertia_derivative": (vp, [d, c_double_p]),
         "dwt_coriolis": (vp, [d, d, d, c_double_p]),

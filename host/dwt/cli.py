@@ -141,7 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "discrete at --period-ms with a zero-order hold or --continuous; "
                     "wheel-rate and torque saturations as in the library. Initial pose "
                     "Fig. 22. Writes the CSV of docs/design.md and prints one summary line: "
-                    "peak |tau1|, |tau2| and the RMS and max planet-carrier path error.")
+                    "peak |tau1|, |tau2| and the RMS and max planet-carrier path error. "
+                    "With --loop firmware, the firmware's own control loop instead (what "
+                    "`dwt hil` runs in simavr, here natively and deterministic), with DC "
+                    "motors, rotor friction and its compensation.")
     _add_run_options(p)
     p.add_argument("--dynamics", choices=("full", "linearized"), default="full",
                    help="plant model: full (eq. 105) or linearized (C = 0, §3.2)")
@@ -164,6 +167,22 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--plant-wheel-radius", type=_positive(float), default=None, metavar="M",
                    help="the simulated robot's wheel radius [m], within 25 %% of the "
                    "controller's (params.h: 0.040 m, the default)")
+    f = p.add_argument_group(
+        "the firmware's loop (lib ControlLoop, as the Uno runs it) instead of the torque law")
+    f.add_argument("--loop", choices=("torque", "firmware"), default="torque",
+                   help="torque: the torque law on the robot, the report's §3.6 study (the "
+                   "default); firmware: the firmware's control loop, from encoder counts to "
+                   "the voltage law and the duty, driving the robot through its DC motors")
+    f.add_argument("--motor-coulomb", type=_within(0, 100), default=0.0, metavar="C",
+                   help="Coulomb friction c [N m] at each rotor: c tanh(phid / 1 rad/s), as "
+                   "the simulated robot's (firmware loop; default 0)")
+    f.add_argument("--motor-viscous", type=_within(0, 100), default=0.0, metavar="B",
+                   help="viscous friction b [N m s/rad] at each rotor (firmware loop; "
+                   "default 0)")
+    f.add_argument("--compensate-friction", type=_finite, nargs=2, default=None,
+                   metavar=("C", "B"),
+                   help="the friction compensation the loop is told for both motors, as "
+                   "`dwt friction` sets the robot's (firmware loop; default none)")
     p.add_argument("-v", "--verbose", action="store_true",
                    help="also print rows, simulated time and wall time to stderr")
 
@@ -398,7 +417,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
                           period_ms=None if args.continuous else args.period_ms,
                           duration=args.duration, dt_ms=args.dt_ms, sample_ms=args.sample_ms,
                           plant_inertia_scale=args.plant_inertia_scale,
-                          plant_wheel_radius=args.plant_wheel_radius)
+                          plant_wheel_radius=args.plant_wheel_radius, loop=args.loop,
+                          motor_coulomb=args.motor_coulomb, motor_viscous=args.motor_viscous,
+                          compensation=tuple(args.compensate_friction or (0.0, 0.0)))
     try:
         res = sim.simulate(opts)
     except sim.SimError as e:

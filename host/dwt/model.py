@@ -75,6 +75,11 @@ def motor_params() -> Dict[str, float]:
     return dict(zip(names, (float(x) for x in out)))
 
 
+def status_name(status: int) -> str:
+    """dwt::Status's name (params.h), e.g. "bad gain"."""
+    return str(_native.lib().dwt_status_name(int(status)).decode())
+
+
 # ---- friction compensation (control.h, Friction) ------------------------------------------
 
 def friction_limits() -> Tuple[float, float, float]:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 import numpy.typing as npt
@@ -41,6 +41,14 @@ class SimOptions:
     # configuration-dependent control fit for other inertial or geometric parameters?)
     plant_inertia_scale: float = 1.0     # its I(alpha) and C as a multiple of the report's
     plant_wheel_radius: Optional[float] = None  # [m]; default: the controller's (params.h)
+    # loop "torque": the torque law on the robot (§3.6). "firmware": the firmware's control
+    # loop (lib ControlLoop: encoder counts, the voltage law, duty) driving the robot
+    # through its DC motors, whose rotors lose motor_coulomb c tanh(phid) + motor_viscous b
+    # phid, with the loop compensating `compensation` (c, b) on both motors.
+    loop: str = "torque"
+    motor_coulomb: float = 0.0           # [N m] at each rotor
+    motor_viscous: float = 0.0           # [N m s/rad]
+    compensation: Tuple[float, float] = (0.0, 0.0)
 
 
 # Accepted plant mismatch: within a factor of 4 of the report's inertia, within 25 % of
@@ -85,7 +93,41 @@ class SimResult:
             plant += f" plant-inertia x{o.plant_inertia_scale:g}"
         if o.plant_wheel_radius is not None:
             plant += f" plant-r={o.plant_wheel_radius * 1000:g} mm"
+        if o.loop == "firmware":
+            plant += " firmware-loop"
+            if o.motor_coulomb or o.motor_viscous:
+                plant += f" friction c={o.motor_coulomb:g} b={o.motor_viscous:g}"
+            if any(o.compensation):
+                plant += f" compensated c={o.compensation[0]:g} b={o.compensation[1]:g}"
         return (f"{o.trajectory} {o.controller} {o.dynamics} rho={self.rho:g} {per}{plant}")
+
+
+LOOPS = {"torque": 0, "firmware": 1}
+MOTOR_FRICTION_MAX = 100.0   # the simulated robot's --motor-coulomb/--motor-viscous bound
+
+
+def _check_loop(opts: SimOptions) -> None:
+    """The firmware loop's options: only with it, in range, and with a period the loop takes."""
+    if opts.loop not in LOOPS:
+        raise SimError(f"unknown loop {opts.loop!r} (torque or firmware)")
+    if opts.loop == "torque":
+        if opts.motor_coulomb or opts.motor_viscous or any(opts.compensation):
+            raise SimError("motor friction and its compensation need the firmware loop "
+                           "(--loop firmware): the torque loop has no motors")
+        return
+    if opts.period_ms is None:
+        raise SimError("the firmware loop runs at a period (--period-ms), not --continuous")
+    if not 1.0 <= opts.period_ms <= 100.0:
+        raise SimError(f"the firmware loop takes periods of 1..100 ms, not {opts.period_ms:g}")
+    for name, v in (("motor Coulomb friction", opts.motor_coulomb),
+                    ("motor viscous friction", opts.motor_viscous)):
+        if not (math.isfinite(v) and 0 <= v <= MOTOR_FRICTION_MAX):
+            raise SimError(f"{name} must be in [0, {MOTOR_FRICTION_MAX:g}], not {v:g}")
+    c, b = opts.compensation
+    if not model.friction_ok(c, b):
+        c_max, b_max, _ = model.friction_limits()
+        raise SimError(f"the compensation c = {c:g} N m, b = {b:g} N m s/rad is outside what "
+                       f"the loop takes (0 <= c < {c_max:g}, 0 <= b < {b_max:g})")
 
 
 def _steps(ms: float, dt_ms: float, what: str, way_out: str) -> int:
@@ -129,6 +171,7 @@ def simulate(opts: SimOptions) -> SimResult:
                        f"{wheel_radius * 1000:g} mm")
     if not 0 < opts.dt_ms <= 1.0:
         raise SimError("the integration step must be in (0, 1] ms")
+    _check_loop(opts)
     if opts.period_ms is None:
         per_control = 1
         # Continuous: the law is evaluated at every integration step, so the step is the
@@ -175,7 +218,10 @@ def simulate(opts: SimOptions) -> SimResult:
         dynamics=model.DYNAMICS[opts.dynamics], steps_per_control=per_control,
         steps_per_sample=per_sample, n_steps=n_steps, rho=rho, dt=dt,
         x5=x5, y5=y5, th5=th5, alpha=alpha,
-        plant_inertia_scale=opts.plant_inertia_scale, plant_wheel_radius=wheel_radius)
+        plant_inertia_scale=opts.plant_inertia_scale, plant_wheel_radius=wheel_radius,
+        loop=LOOPS[opts.loop], motor_coulomb=opts.motor_coulomb,
+        motor_viscous=opts.motor_viscous, comp_coulomb=opts.compensation[0],
+        comp_viscous=opts.compensation[1])
     rows = int(lib.dwt_sim_rows(cfg))
     if rows != n_rows:   # the config did not reach the library as meant
         raise SimError(f"the library counts {rows} rows for {n_rows}: config not taken as given")
@@ -187,7 +233,8 @@ def simulate(opts: SimOptions) -> SimResult:
     rc = lib.dwt_simulate(cfg, out.ctypes.data_as(_native.c_double_p), rows, stats)
     wall = time.perf_counter() - t0
     if rc != 0:
-        raise SimError(f"the library refused the simulation (code {rc})")
+        why = model.status_name(rc) if opts.loop == "firmware" and rc > 0 else f"code {rc}"
+        raise SimError(f"the library refused the simulation ({why})")
     data = out if stats.rows == rows else out[: stats.rows].copy()
     summary = Summary(stats.peak_tau1, stats.peak_tau2, stats.rms_path_error,
                       stats.max_path_error)

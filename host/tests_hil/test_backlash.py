@@ -36,18 +36,19 @@ MONITOR_BITS = SILENT[1] | SILENT[2] | REVERSED[1] | REVERSED[2] | STALLED  # bi
 
 
 def hil_run(elf: Path, tmp: Path, kind: str, backlash: Optional[float],
-            trace_hz: Optional[float] = None, extra: Sequence[str] = ()
-            ) -> Tuple[object, Dict, Dict, Optional[Dict]]:
-    """`dwt hil --trajectory kind` with --backlash (None: the option left out) and other
-    simulator options `extra`; returns the process, the simulator's summary, the CSV
-    columns and the trace columns."""
+            trace_hz: Optional[float] = None, extra: Sequence[str] = (),
+            controller: Optional[str] = None) -> Tuple[object, Dict, Dict, Optional[Dict]]:
+    """`dwt hil --trajectory kind` (--controller, if given) with --backlash (None: the
+    option left out) and other simulator options `extra`; returns the process, the
+    simulator's summary, the CSV columns and the trace columns."""
     csv, summ, trace = tmp / f"{kind}.csv", tmp / f"{kind}.json", tmp / f"{kind}-tr.csv"
     sim = ["--summary", str(summ), *extra]
     if backlash is not None:
         sim += ["--backlash", f"{backlash:g}"]
     if trace_hz is not None:
         sim += ["--trace-csv", str(trace), "--trace-hz", f"{trace_hz:g}"]
-    r = _dwt(["hil", "--trajectory", kind, "--out", str(csv), "--elf", str(elf),
+    law = ["--controller", controller] if controller else []
+    r = _dwt(["hil", "--trajectory", kind, *law, "--out", str(csv), "--elf", str(elf),
               "--simulator", str(simrobot.SIM), *[f"--sim-arg={a}" for a in sim]])
     assert r.returncode == 0, r.stderr[-2000:]
     tr = np.genfromtxt(trace, delimiter=",", names=True) if trace_hz is not None else None

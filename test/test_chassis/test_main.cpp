@@ -3,11 +3,11 @@
 
 #include <cmath>
 
-#include "../motor_rig.h"
+#include "dwt/motor_rig.h"
 #include "dwt/control_loop.h"
 
 using namespace dwt;
-using dwt::test::MotorRig;
+using dwt::MotorRig;
 
 namespace {
 

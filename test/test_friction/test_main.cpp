@@ -7,10 +7,10 @@
 #include <limits>
 
 #include "dwt/control_loop.h"
-#include "../motor_rig.h"
+#include "dwt/motor_rig.h"
 
 using namespace dwt;
-using dwt::test::MotorRig;
+using dwt::MotorRig;
 
 TEST_CASE("friction_torque: c sat(phid / 5 rad/s) + b phid, nothing when both are zero") {
   const Friction f = {0.002, 3e-6};
@@ -88,8 +88,8 @@ Run drive(double rig_c, double rig_b, Friction compensation) {
   REQUIRE(loop.set_friction(2, compensation) == Status::Ok);
   REQUIRE(loop.manual({0.3, 0.5}, ControllerMode::Paper, 10) == Status::Ok);
   MotorRig rig;
-  rig.coulomb = rig_c;
-  rig.viscous = rig_b;
+  rig.p.motor.coulomb = rig_c;
+  rig.p.motor.viscous = rig_b;
   Run r = {};
   LoopOutput o = {};
   for (int i = 0; i < 120; ++i) {

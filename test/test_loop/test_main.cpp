@@ -5,10 +5,10 @@
 #include <utility>
 
 #include "dwt/control_loop.h"
-#include "../motor_rig.h"
+#include "dwt/motor_rig.h"
 
 using namespace dwt;
-using dwt::test::MotorRig;
+using dwt::MotorRig;
 
 namespace {
 

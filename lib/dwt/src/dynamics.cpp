@@ -155,4 +155,10 @@ real kinetic_energy(const PlantState& s, real inertia_scale) {
   return real(0.5) * inertia_scale * dot(thd, inertia(s.alpha) * thd);
 }
 
+MotorOutput dc_motor(const Motor& m, real volts, real rotor_speed) {
+  const real amps = (volts - m.k_emf * rotor_speed) / m.resistance;
+  return {amps, m.k_tau * amps - m.viscous * rotor_speed -
+                    m.coulomb * real(tanh(rotor_speed / kCoulombSmoothing))};
+}
+
 }  // namespace dwt

@@ -58,4 +58,19 @@ void plant_step(const Geometry& g, Dynamics d, PlantState& s, Vec2 tau, real dt,
 // 1/2 thd^T (inertia_scale I(alpha)) thd [J]
 real kinetic_energy(const PlantState& s, real inertia_scale = 1);
 
+// A brushed DC motor (maxon RE-max 21) as the plant sees it, for the simulations (the
+// simulated robot, dwt sim's firmware loop, the native tests' rig): i = (V - K_emf phid) / R
+// and the rotor torque K_tau i - b phid - c tanh(phid / kCoulombSmoothing), with Motor's
+// resistance, k_tau, k_emf, viscous b and coulomb c. The winding inductance is left out:
+// L/R is tens of microseconds for this class of motor, about the 32 us PWM period and far
+// below any plant step used, so the current follows the PWM-averaged voltage. tanh over
+// +-1 rad/s instead of sign(): an exact sign chatters around zero speed with an explicit
+// step, and below 1 rad/s of rotor speed the encoder (512 counts a turn) cannot tell.
+const real kCoulombSmoothing = real(1.0);  // [rad/s]
+struct MotorOutput {
+  real amps;          // winding current [A], signed
+  real rotor_torque;  // after friction [N m]
+};
+MotorOutput dc_motor(const Motor& m, real volts, real rotor_speed);
+
 }  // namespace dwt

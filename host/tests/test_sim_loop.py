@@ -1,0 +1,78 @@
+"""`dwt sim --loop firmware`: the firmware's control loop (lib ControlLoop) driving the robot
+through its DC motors, natively. Expected figures from the reference inputs of Appendix B
+(where each one ends), from the frictionless robot (what exact compensation must give
+back), and from the option rules; tests_hil/test_sim_loop.py compares it with the ELF."""
+from __future__ import annotations
+
+import math
+from typing import List
+
+import numpy as np
+import pytest
+
+from conftest import run_dwt
+from dwt import sim
+
+START = (0.0, 0.0, math.pi / 2)   # Fig. 22: x5, y5, th5
+
+
+def run(kind: str, controller: str = "paper", **kw: object) -> sim.SimResult:
+    return sim.simulate(sim.SimOptions(kind, controller=controller, loop="firmware",
+                                       **kw))  # type: ignore[arg-type]
+
+
+def end_pose(r: sim.SimResult) -> np.ndarray:
+    return np.array([r.column(c)[-1] for c in ("x5_m", "y5_m", "th5_rad")])
+
+
+# B.2: 2 m straight ahead; B.3: a whole turn on the spot; B.4: a whole circle back to the
+# start. Tolerances: computed torque tracks within millimetres, the paper law (no feed-
+# forward) lags and overshoots by centimetres.
+@pytest.mark.parametrize("kind, moved", [
+    ("straight", (0.0, 2.0, 0.0)), ("rotation", (0.0, 0.0, 2 * math.pi)),
+    ("circle", (0.0, 0.0, 2 * math.pi))])
+@pytest.mark.parametrize("controller, tol_m, tol_rad", [
+    ("computed-torque", 0.005, 0.01), ("paper", 0.05, 0.1)])
+def test_each_input_ends_where_appendix_b_puts_it_and_at_rest(
+        kind: str, moved: tuple, controller: str, tol_m: float, tol_rad: float) -> None:
+    r = run(kind, controller)
+    want = np.array(START) + np.array(moved)
+    got = end_pose(r)
+    assert np.hypot(*(got[:2] - want[:2])) < tol_m, got
+    assert abs(got[2] - want[2]) < tol_rad, got
+    assert r.final_energy < 1e-8   # the Hold phase ran until the wheels stood still
+
+
+@pytest.mark.parametrize("kind", ["circle", "parking"])
+def test_compensating_the_rotors_friction_gives_the_frictionless_run_back(kind: str) -> None:
+    lossy = dict(motor_coulomb=0.002, motor_viscous=2e-6)
+    none = run(kind).summary.rms_path_error
+    uncompensated = run(kind, **lossy).summary.rms_path_error
+    compensated = run(kind, compensation=(0.002, 2e-6), **lossy).summary.rms_path_error
+    assert compensated <= 1.1 * none + 0.001
+    assert uncompensated >= 3 * compensated
+
+
+def test_it_is_deterministic_and_honours_the_period() -> None:
+    a, b = run("parking", "computed-torque"), run("parking", "computed-torque")
+    assert np.array_equal(a.data, b.data)
+    fast = run("parking", "computed-torque", period_ms=5.0)
+    # The commanded torque changes at control steps only: at 50 ms it is held over 5 rows
+    # of 10 ms, at 5 ms it changes from row to row.
+    tau50, tau5 = a.column("tau1_Nm"), fast.column("tau1_Nm")
+    assert np.mean(np.diff(tau50[:300]) != 0) < 0.25
+    assert np.mean(np.diff(tau5[:300]) != 0) > 0.9
+
+
+@pytest.mark.parametrize("args, why", [
+    (["--motor-coulomb", "0.001"], "need the firmware loop"),
+    (["--compensate-friction", "0.001", "0"], "need the firmware loop"),
+    (["--loop", "firmware", "--continuous"], "not --continuous"),
+    (["--loop", "firmware", "--compensate-friction", "0.005", "0"], "outside what the loop"),
+    (["--loop", "firmware", "--period-ms", "200", "--rho", "2"], "1..100 ms"),
+])
+def test_refused_options(tmp_path, args: List[str], why: str) -> None:  # type: ignore
+    out = tmp_path / "o.csv"
+    r = run_dwt(["sim", "--trajectory", "circle", "--out", str(out), *args])
+    assert r.returncode == 2 and why in r.stderr, r.stderr
+    assert not out.exists()
