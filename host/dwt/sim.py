@@ -1,6 +1,8 @@
 """The Simulink study of report §3.6: the continuous robot (lib plant_step, RK4) under the
-torque law (lib wheel_torque), discrete with a zero-order hold or continuous. The whole run
-is one call into the native binding (dwt_simulate); Python only sets it up."""
+torque law (lib wheel_torque), discrete with a zero-order hold or continuous. Or, with
+loop "firmware", the firmware's control loop (lib ControlLoop) on the robot driven through
+its DC motors (lib MotorRig). The whole run is one call into the native binding
+(dwt_simulate); Python only sets it up."""
 from __future__ import annotations
 
 import math
