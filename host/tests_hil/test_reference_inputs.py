@@ -2,7 +2,7 @@
 (`dwt hil`), each compared with `dwt sim` at the same settings (paper controller, the
 trajectory's default rho, period 50 ms, full dynamics), over the trajectory's duration.
 
-Two comparisons per run:
+Three comparisons per run:
  1. the firmware's own estimate of the planet-carrier path (telemetry x5, y5, what `dwt
     hil` logs) against where the simulated robot really is (--trace-csv, 1 kHz). Tight:
     10 mm + 2 % of the path length. Only encoder quantization (one count is 2 pi / (512 x
@@ -18,6 +18,13 @@ Two comparisons per run:
     total heading swing, plus the drift one PWM count can cause before V_f trims it (see
     pwm_heading_drift), and each wheel rate may differ from `dwt sim`'s by at most
     10 % of the 25 rad/s limit.
+
+ 3. the simulated robot's true motion against `dwt sim --loop firmware`, the same lib
+    ControlLoop run natively (in double, on a 1 ms RK4 plant, with the DC motors of
+    dynamics.h's dc_motor) instead of as the ELF in simavr (float, 10 kHz plant). Tight:
+    the path within 2 mm + 0.3 % of its length, the heading within 0.02 rad, each wheel
+    rate within 1 rad/s (4 % of the limit); measured <= 3.3 mm (circle), 0.0062 rad and
+    0.24 rad/s (parking) when this was set.
 
 Time alignment: the trace's fw_steps column counts the firmware's control steps (GPIOR0
 markers); the telemetry frame of step k was computed in marker k + 1, so the run's t = 0
@@ -124,3 +131,22 @@ def test_reference_input_matches_dwt_sim(elf: Path, kind: str, tmp_path: Path) -
     assert hil_path <= tol_path, f"true path {hil_path*1e3:.0f} mm off the reference"
     assert hil_head <= tol_head, f"true heading {hil_head:.3f} rad off the reference"
     assert rate <= RATE_TOL, f"wheel rate off dwt sim by {rate:.2f} rad/s"
+
+    # 3. the truth against the firmware's loop simulated natively
+    loop_csv = tmp_path / "loop.csv"
+    r = _dwt(["sim", "--trajectory", kind, "--period-ms", "50", "--loop", "firmware",
+              "--out", str(loop_csv)])
+    assert r.returncode == 0, r.stderr[-2000:]
+    lp = read_run(loop_csv)
+    tl = lp["t_s"]
+    m = tl <= T
+    loop_path = np.hypot(true_at("x5_m", tl[m]) - lp["x5_m"][m],
+                         true_at("y5_m", tl[m]) - lp["y5_m"][m]).max()
+    loop_head = np.abs(true_at("th5_rad", tl[m]) - lp["th5_rad"][m]).max()
+    loop_rate = max(np.abs(true_at(c, tl[m]) - lp[c][m]).max()
+                    for c in ("thd1_radps", "thd2_radps"))
+    print(f"{kind}: against dwt sim --loop firmware: path {loop_path*1e3:.1f} mm, heading "
+          f"{loop_head:.4f} rad, wheel rate {loop_rate:.3f} rad/s")
+    assert loop_path <= 0.002 + 0.003 * length
+    assert loop_head <= 0.02
+    assert loop_rate <= 1.0
