@@ -688,8 +688,11 @@ def format_table(res: FitResult) -> str:
     r = sum(m.resistance for m in res.motors) / len(res.motors)
     k = sum(m.k_emf for m in res.motors) / len(res.motors)
     lines.append(f"to use them: lib/dwt/src/dwt/params.h, struct Motor: resistance = "
-                 f"real({r:.4g}), k_tau = k_emf = real({k:.4g}) (the motors' mean)"
-                 f"{_friction_params(res.friction)}, then flash again")
+                 f"real({r:.4g}), k_tau = k_emf = real({k:.4g}) (the motors' mean), then "
+                 "flash again")
+    friction = _friction_params(res.friction)
+    if friction:
+        lines.append(friction)
     return "\n".join(lines)
 
 
@@ -712,15 +715,15 @@ def _friction_lines(res: FitResult) -> List[str]:
 
 
 def _friction_params(friction: Sequence[FrictionFit]) -> str:
-    """The friction part of the params.h line: the motors' mean, when both were fitted."""
+    """What to do with the friction fit, when both motors were fitted ('' otherwise)."""
     if not friction or any(f.refused is not None for f in friction):
         return ""
     # validate() refuses friction < 0: a fit below zero (within its errors) is none
     c = max(0.0, sum(f.coulomb or 0.0 for f in friction) / len(friction))
     b = max(0.0, sum(f.viscous or 0.0 for f in friction) / len(friction))
-    return (f", viscous = real({b:.3g}), coulomb = real({c:.3g}) (the motors' mean, for the "
-            "simulator's --motor-viscous/--motor-coulomb; the robot compensates each motor's "
-            "own with `dwt friction --port PORT --from-fit FIT.json` after `--json FIT.json`)")
+    return ("friction: the robot compensates each motor's own with `dwt friction --port PORT "
+            "--from-fit FIT.json` (this fit with --json FIT.json), no flashing; the motors' mean "
+            f"for the simulated robot: --motor-viscous {b:.3g} --motor-coulomb {c:.3g}")
 
 
 def run_cli(args: argparse.Namespace) -> int:

@@ -112,7 +112,8 @@ def test_cli_table_and_json(tmp_path: Path) -> None:
     assert lines[3].startswith("params")
     fitted = json.loads(out.read_text())["motors"]
     mean_r = sum(m["resistance"] for m in fitted) / 2
-    assert f"resistance = real({mean_r:.4g})" in lines[-1]   # after the friction table
+    to_use = next(ln for ln in lines if ln.startswith("to use them:"))  # after the tables
+    assert f"resistance = real({mean_r:.4g})" in to_use and to_use.endswith("flash again")
     data = json.loads(out.read_text())
     assert [m["motor"] for m in data["motors"]] == [1, 2]
     assert data["motors"][1]["k_emf"] == pytest.approx(K_TRUE[1], rel=1e-6)

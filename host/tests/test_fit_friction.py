@@ -125,7 +125,9 @@ def test_cli_prints_friction_and_json(logs: Dict[str, Path], tmp_path: Path) -> 
     assert float(lines[5].split()[1]) == pytest.approx(fr[0]["coulomb"], rel=1e-3)
     assert data["defaults"]["coulomb"] == 0.0 and data["defaults"]["viscous"] == 0.0
     mean_c = (fr[0]["coulomb"] + fr[1]["coulomb"]) / 2
-    assert f"coulomb = real({mean_c:.3g})" in lines[-1] and "viscous = real(" in lines[-1]
+    assert lines[-1].startswith("friction: the robot compensates each motor's own")
+    assert "dwt friction --port PORT --from-fit FIT.json" in lines[-1]
+    assert f"--motor-coulomb {mean_c:.3g}" in lines[-1] and "--motor-viscous " in lines[-1]
 
 
 # ---- refusals (params.h's constants: no electrical fit given) ------------------------------
