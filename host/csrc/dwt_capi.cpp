@@ -116,6 +116,9 @@ DWT_CAPI void dwt_motor_params(double* out) {
 
 DWT_CAPI int dwt_validate_params(void) { return (int)dwt::validate(params()); }
 
+// dwt::kRhoMin [1/s], the smallest closed-loop pole ControlLoop (and so the firmware) takes.
+DWT_CAPI double dwt_rho_min(void) { return dwt::kRhoMin; }
+
 DWT_CAPI const char* dwt_status_name(int status) {
   return dwt::status_name((dwt::Status)status);
 }

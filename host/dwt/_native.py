@@ -105,6 +105,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dwt_motor_params": (vp, [c_double_p]),
         "dwt_validate_params": (i, []),
         "dwt_status_name": (ctypes.c_char_p, [i]),
+        "dwt_rho_min": (d, []),
         "dwt_inertia": (vp, [d, c_double_p]),
         "dwt_inertia_derivative": (vp, [d, c_double_p]),
         "dwt_coriolis": (vp, [d, d, d, c_double_p]),

@@ -35,9 +35,6 @@ exit codes: 0 ok, 1 runtime error (e.g. missing port, lost port, binding not bui
 2 usage error (bad arguments), 130 run, drive or hil interrupted (Ctrl-C, SIGTERM)."""
 
 
-RHO_MIN = 0.1  # dwt::kRhoMin (lib/dwt/src/dwt/control_loop.h), what Start/Manual accept
-
-
 class UsageError(Exception):
     """Arguments that parse but do not make sense together (exit 2)."""
 
@@ -483,8 +480,10 @@ def _check_period_and_gain(period_ms: int, rho: Optional[float]) -> None:
         raise UsageError("--period-ms must be 5..50 (the firmware refuses others)")
     if rho is not None and rho * period_ms / 1000.0 >= 1:
         raise UsageError("rho x period must be < 1 (the firmware refuses others)")
-    if rho is not None and rho < RHO_MIN:
-        raise UsageError(f"rho must be >= {RHO_MIN:g} 1/s (the firmware refuses less)")
+    if rho is not None:
+        from .model import rho_min  # dwt::kRhoMin, through the binding
+        if rho < rho_min():
+            raise UsageError(f"rho must be >= {rho_min():g} 1/s (the firmware refuses less)")
 
 
 def _check_robot_run(args: argparse.Namespace) -> None:

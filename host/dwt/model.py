@@ -75,6 +75,11 @@ def motor_params() -> Dict[str, float]:
     return dict(zip(names, (float(x) for x in out)))
 
 
+def rho_min() -> float:
+    """dwt::kRhoMin [1/s]: the smallest rho the control loop (and the firmware) takes."""
+    return float(_native.lib().dwt_rho_min())
+
+
 def status_name(status: int) -> str:
     """dwt::Status's name (params.h), e.g. "bad gain"."""
     return str(_native.lib().dwt_status_name(int(status)).decode())

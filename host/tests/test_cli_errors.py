@@ -76,6 +76,9 @@ def test_an_unknown_option_shows_the_subcommands_usage() -> None:
     (["sim", "--trajectory", "step", "--rho", "-inf"], "--rho: must be finite"),
     (["sim", "--trajectory", "step", "--rho", "-1e-3"], "--rho: must be finite and > 0"),
     (["fit", "x.csv", "--current-offset", "-1e3"], "--current-offset: must be in [-0.1, 0.1]"),
+    # dwt::kRhoMin (0.1 1/s, control_loop.h): what the firmware's Start/Manual refuse
+    (["run", "--port", "p", "--trajectory", "circle", "--rho", "0.09", "--out", "o.csv"],
+     "rho must be >= 0.1 1/s"),
 ])
 def test_values_out_of_range_are_usage_errors(tmp_path: Path, args: List[str],
                                               message: str) -> None:
