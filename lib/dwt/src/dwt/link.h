@@ -134,8 +134,8 @@ struct DWT_PACKED ConfigCommand {
 struct DWT_PACKED FrictionCommand {
   uint8_t type;   // kFriction
   uint8_t motor;  // 1 or 2
-  float coulomb;  // c [N m] at the rotor, 0..dwt::kCoulombMax
-  float viscous;  // b [N m s/rad] at the rotor, 0..dwt::kViscousMax
+  float coulomb;  // c [N m] at the rotor, in [0, dwt::kCoulombMax)
+  float viscous;  // b [N m s/rad] at the rotor, in [0, dwt::kViscousMax)
 };
 
 uint16_t crc16_xmodem(const uint8_t* data, size_t n);
