@@ -335,6 +335,44 @@ DWT_CAPI int32_t dwt_sim_rows(const dwt_sim_config* c) {
 
 namespace {
 
+// One output row: the time, the reference (y_d, desired wheel rates, reference pose), the
+// robot's true state (its y = H thd, wheel rates, pose, chassis pose) and the wheel torques.
+void put_row(double* row, double t, dwt::Vec2 yd, dwt::Vec2 xd, const dwt::Pose& ref_pose,
+             const dwt::Geometry& g, const dwt::PlantState& s, dwt::Vec2 tau) {
+  const dwt::Vec2 y = dwt::output_matrix(g) * dwt::Vec2{s.thd1, s.thd2};
+  const dwt::ChassisPose ch = dwt::chassis_pose(g, pose_of(s));
+  const double vals[kColCount] = {
+      t, yd.a, y.a, yd.b, y.b, xd.a, s.thd1, xd.b, s.thd2, ref_pose.x5, ref_pose.y5,
+      s.x5, s.y5, s.th5, s.alpha, ch.x6, ch.y6, ch.th6, tau.a, tau.b};
+  memcpy(row, vals, sizeof vals);
+}
+
+// A run's summary as it goes: peak |tau| per wheel, the path error's RMS and maximum.
+struct RunStats {
+  double peak1 = 0, peak2 = 0, sum_e2 = 0, max_e = 0;
+  int32_t samples = 0;
+  void torque(dwt::Vec2 tau) {
+    peak1 = fmax(peak1, fabs(tau.a));
+    peak2 = fmax(peak2, fabs(tau.b));
+  }
+  void path(const dwt::PlantState& s, const dwt::Pose& ref) {
+    const double e = hypot(s.x5 - ref.x5, s.y5 - ref.y5);
+    sum_e2 += e * e;
+    max_e = fmax(max_e, e);
+    ++samples;
+  }
+  void put(dwt_sim_stats* out, double energy, int32_t rows) const {
+    if (!out) return;
+    out->peak_tau1 = peak1;
+    out->peak_tau2 = peak2;
+    out->rms_path_error = samples > 0 ? sqrt(sum_e2 / samples) : 0.0;
+    out->max_path_error = max_e;
+    out->final_energy = energy;
+    out->rows = rows;
+    out->reserved = 0;
+  }
+};
+
 // loop 1 of dwt_simulate: the firmware's loop (dwt::ControlLoop) on the robot driven
 // through its motors. Rows as loop 0's, with the loop's last output held between its steps
 // (its y_d, desired wheel rates, reference pose, commanded wheel torques); the path error
@@ -362,55 +400,31 @@ int simulate_loop(const dwt_sim_config* c, double* out, dwt_sim_stats* stats) {
   rig.plant.y5 = c->y5;
   rig.plant.th5 = c->th5;
   rig.plant.alpha = c->alpha;
-  const dwt::Mat2 h = dwt::output_matrix(rig.p.geometry);
 
   dwt::LoopOutput o = loop.step(0, 0, p.motor.battery);  // t = 0: the first reference
   rig.duty = o.duty;
-  int32_t counts1 = 0, counts2 = 0, rows = 0, samples = 0;
-  double peak1 = 0, peak2 = 0, sum_e2 = 0, max_e = 0;
-  auto error = [&] {
-    const double e = hypot(rig.plant.x5 - o.ref_pose.x5, rig.plant.y5 - o.ref_pose.y5);
-    sum_e2 += e * e;
-    if (e > max_e) max_e = e;
-    ++samples;
-  };
+  int32_t counts1 = 0, counts2 = 0, rows = 0;
+  RunStats run;
   auto record = [&](double t) {
-    double* row = out + (size_t)rows * kColCount;
-    const dwt::PlantState& s = rig.plant;
-    const dwt::Vec2 y = h * dwt::Vec2{s.thd1, s.thd2};
-    const dwt::ChassisPose ch = dwt::chassis_pose(rig.p.geometry, pose_of(s));
-    const double vals[kColCount] = {
-        t, o.ref.yd.a, y.a, o.ref.yd.b, y.b, o.cmd.xd.a, s.thd1, o.cmd.xd.b, s.thd2,
-        o.ref_pose.x5, o.ref_pose.y5, s.x5, s.y5, s.th5, s.alpha, ch.x6, ch.y6, ch.th6,
-        o.cmd.tau.a, o.cmd.tau.b};
-    memcpy(row, vals, sizeof vals);
-    ++rows;
+    put_row(out + (size_t)rows++ * kColCount, t, o.ref.yd, o.cmd.xd, o.ref_pose,
+            rig.p.geometry, rig.plant, o.cmd.tau);
   };
-  error();
+  run.path(rig.plant, o.ref_pose);
   for (int32_t k = 0; k <= c->n_steps; ++k) {
     if (k > 0 && k % c->steps_per_control == 0) {  // a control step, at t = k dt
       o = loop.step(int16_t(counts1), int16_t(counts2), p.motor.battery);
       rig.duty = o.duty;
       counts1 = counts2 = 0;
-      error();
+      run.path(rig.plant, o.ref_pose);
     }
     if (k % c->steps_per_sample == 0 || k == c->n_steps) record(k * c->dt);
     if (k == c->n_steps) break;
-    peak1 = fmax(peak1, fabs(o.cmd.tau.a));
-    peak2 = fmax(peak2, fabs(o.cmd.tau.b));
+    run.torque(o.cmd.tau);
     const std::pair<int16_t, int16_t> n = rig.advance(c->dt, c->dt);
     counts1 += n.first;
     counts2 += n.second;
   }
-  if (stats) {
-    stats->peak_tau1 = peak1;
-    stats->peak_tau2 = peak2;
-    stats->rms_path_error = sqrt(sum_e2 / samples);
-    stats->max_path_error = max_e;
-    stats->final_energy = dwt::kinetic_energy(rig.plant, c->plant_inertia_scale);
-    stats->rows = rows;
-    stats->reserved = 0;
-  }
+  run.put(stats, dwt::kinetic_energy(rig.plant, c->plant_inertia_scale), rows);
   return 0;
 }
 
@@ -443,7 +457,6 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
   const dwt::Params& p = params();  // the controller's
   dwt::Geometry g = p.geometry;     // the robot's
   g.r = c->plant_wheel_radius;
-  const dwt::Mat2 h = dwt::output_matrix(g);
   const dwt::ControllerMode mode = (dwt::ControllerMode)c->mode;
   const dwt::Dynamics dyn = (dwt::Dynamics)c->dynamics;
 
@@ -459,35 +472,11 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
   dwt::Pose ref_pose = make_pose(c->x5, c->y5, c->th5, c->alpha);
 
   dwt::TorqueCommand held = {{0, 0}, {0, 0}, {0, 0}};
-  double peak1 = 0, peak2 = 0, sum_e2 = 0, max_e = 0;
+  RunStats run;
   int32_t rows = 0;
 
   auto record = [&](double t, const dwt::Reference& ref, const dwt::TorqueCommand& now) {
-    double* row = out + (size_t)rows * kColCount;
-    const dwt::Vec2 thd = {s.thd1, s.thd2};
-    const dwt::Vec2 y = h * thd;
-    const dwt::ChassisPose ch = dwt::chassis_pose(g, pose_of(s));
-    row[kColT] = t;
-    row[kColV5Ref] = ref.yd.a;
-    row[kColV5] = y.a;
-    row[kColW5Ref] = ref.yd.b;
-    row[kColW5] = y.b;
-    row[kColThd1Ref] = now.xd.a;
-    row[kColThd1] = s.thd1;
-    row[kColThd2Ref] = now.xd.b;
-    row[kColThd2] = s.thd2;
-    row[kColX5Ref] = ref_pose.x5;
-    row[kColY5Ref] = ref_pose.y5;
-    row[kColX5] = s.x5;
-    row[kColY5] = s.y5;
-    row[kColTh5] = s.th5;
-    row[kColAlpha] = s.alpha;
-    row[kColX6] = ch.x6;
-    row[kColY6] = ch.y6;
-    row[kColTh6] = ch.th6;
-    row[kColTau1] = held.tau.a;
-    row[kColTau2] = held.tau.b;
-    ++rows;
+    put_row(out + (size_t)rows++ * kColCount, t, ref.yd, now.xd, ref_pose, g, s, held.tau);
   };
 
   for (int32_t k = 0; k <= c->n_steps; ++k) {
@@ -499,27 +488,13 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
     if (k % c->steps_per_sample == 0 || k == c->n_steps) record(t, ref, now);
     if (k == c->n_steps) break;
 
-    const double a1 = fabs(held.tau.a), a2 = fabs(held.tau.b);
-    if (a1 > peak1) peak1 = a1;
-    if (a2 > peak2) peak2 = a2;
+    run.torque(held.tau);
     dwt::plant_step(g, dyn, s, held.tau, c->dt, 0, c->plant_inertia_scale);
     const dwt::Reference mid = tr.at(t + 0.5 * c->dt);
     dwt::integrate_carrier(ref_pose, mid.yd, c->dt);
-    const double ex = s.x5 - ref_pose.x5, ey = s.y5 - ref_pose.y5;
-    const double e = sqrt(ex * ex + ey * ey);
-    sum_e2 += e * e;
-    if (e > max_e) max_e = e;
+    run.path(s, ref_pose);
   }
-
-  if (stats) {
-    stats->peak_tau1 = peak1;
-    stats->peak_tau2 = peak2;
-    stats->rms_path_error = c->n_steps > 0 ? sqrt(sum_e2 / c->n_steps) : 0.0;
-    stats->max_path_error = max_e;
-    stats->final_energy = dwt::kinetic_energy(s, c->plant_inertia_scale);
-    stats->rows = rows;
-    stats->reserved = 0;
-  }
+  run.put(stats, dwt::kinetic_energy(s, c->plant_inertia_scale), rows);
   return 0;
 }
 
