@@ -69,6 +69,7 @@ struct Options {
   // The robot against the one the firmware is tuned for (report §5): its inertia as a
   // multiple of the report's, its wheel radius [m] (NaN: params.h's).
   double plant_inertia_scale = 1, plant_wheel_radius = NAN;
+  dwt::JointFriction joint;  // friction at the alpha joint (dynamics.h)
   std::string eeprom;  // --eeprom FILE: the EEPROM kept between runs (eeprom_file.h)
 };
 
@@ -83,6 +84,7 @@ void usage() {
       "  [--cut-encoder 1|2 [--cut-encoder-at S]]\n"
       "  [--sense-model instant|filtered] [--backlash DEG]\n"
       "  [--plant-inertia-scale S] [--plant-wheel-radius M] [--eeprom FILE]\n"
+      "  [--joint-viscous NMS_PER_RAD] [--joint-coulomb NM]\n"
       "  [--seed N] [--tick-test HZ [--tick-test-phase-us US] [--tick-test-commands-hz HZ]]\n"
       "  [--log N]\n"
       "  [--battery V] [--motor-resistance OHM] [--motor-k-tau NM_PER_A]\n"
@@ -190,6 +192,10 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--plant-wheel-radius")
       o.plant_wheel_radius = num(0.75 * dwt::Geometry().r, 1.25 * dwt::Geometry().r);
     else if (a == "--eeprom") o.eeprom = val();
+    // Friction at the carrier-chassis joint: bounded like the motors' (a plant's, not the
+    // firmware's: the firmware does not know of it).
+    else if (a == "--joint-viscous") o.joint.viscous = num(0, 100);
+    else if (a == "--joint-coulomb") o.joint.coulomb = num(0, 100);
     else if (a == "--no-usb-chip") o.joy.chip_present = false;
     else if (a == "--joystick-descriptor") o.joy.descriptor_file = val();
     else if (a == "--joystick-script") o.joy.script_file = val();
@@ -439,6 +445,7 @@ int main(int argc, char** argv) {
   po.sense_filtered = o.sense_filtered;
   po.backlash = o.backlash_deg * M_PI / 180.0;
   po.inertia_scale = o.plant_inertia_scale;
+  po.joint = o.joint;
   if (o.tick_test_hz > 0) {
     // The plant still runs (motor currents for the ADC) but its encoders are cut off.
     plant.reset(new sim::Plant(b, params, po, nullptr, nullptr));

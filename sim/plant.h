@@ -37,6 +37,7 @@ struct PlantOptions {
   bool sense_filtered = false;
   double backlash = 0;  // free play at each gearhead output [rad]; 0 = rigid (backlash.h)
   double inertia_scale = 1;  // the robot's I(alpha) and C x this (dwt::plant_step)
+  dwt::JointFriction joint;  // friction at the alpha joint (dwt::plant_step; none by default)
 };
 
 // What the backlash did over the run (summary): per motor the Backlash's own figures,
@@ -65,6 +66,7 @@ class Plant {
   double energy_in() const { return energy_in_; }  // electrical energy drawn [J]
   const Backlash& backlash(int k) const { return k == 0 ? bl1_ : bl2_; }
   double inertia_scale() const { return o_.inertia_scale; }
+  const dwt::JointFriction& joint() const { return o_.joint; }
   double wheel_radius() const { return p_.geometry.r; }  // [m], the robot's
   const BacklashFigures& wheel_error() const { return werr_; }
 

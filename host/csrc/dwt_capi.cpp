@@ -311,6 +311,8 @@ struct dwt_sim_config {
   int32_t pad;
   double motor_coulomb, motor_viscous;
   double comp_coulomb, comp_viscous;
+  // Friction at the alpha joint (dynamics.h JointFriction), either loop.
+  double joint_viscous, joint_coulomb;
 };
 
 struct dwt_sim_stats {
@@ -396,6 +398,7 @@ int simulate_loop(const dwt_sim_config* c, double* out, dwt_sim_stats* stats) {
   rig.p.motor.viscous = c->motor_viscous;
   rig.inertia_scale = c->plant_inertia_scale;
   rig.dynamics = (dwt::Dynamics)c->dynamics;
+  rig.joint = {c->joint_viscous, c->joint_coulomb};
   rig.plant.x5 = c->x5;
   rig.plant.y5 = c->y5;
   rig.plant.th5 = c->th5;
@@ -446,6 +449,9 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
   if (!(c->plant_inertia_scale > 0) || !(c->plant_wheel_radius > 0) ||
       !isfinite(c->plant_inertia_scale) || !isfinite(c->plant_wheel_radius))
     return -7;
+  if (!(c->joint_viscous >= 0) || !(c->joint_coulomb >= 0) || !isfinite(c->joint_viscous) ||
+      !isfinite(c->joint_coulomb))
+    return -10;
   if (c->loop == 1) {
     if (!(c->motor_coulomb >= 0) || !(c->motor_viscous >= 0) || !isfinite(c->motor_coulomb) ||
         !isfinite(c->motor_viscous) || c->kind == 0)
@@ -459,6 +465,7 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
   g.r = c->plant_wheel_radius;
   const dwt::ControllerMode mode = (dwt::ControllerMode)c->mode;
   const dwt::Dynamics dyn = (dwt::Dynamics)c->dynamics;
+  const dwt::JointFriction joint = {c->joint_viscous, c->joint_coulomb};
 
   dwt::Trajectory tr;
   const dwt::Status st = tr.configure(dwt::default_spec((dwt::TrajectoryKind)c->kind));
@@ -489,7 +496,7 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
     if (k == c->n_steps) break;
 
     run.torque(held.tau);
-    dwt::plant_step(g, dyn, s, held.tau, c->dt, 0, c->plant_inertia_scale);
+    dwt::plant_step(g, dyn, s, held.tau, c->dt, 0, c->plant_inertia_scale, joint);
     const dwt::Reference mid = tr.at(t + 0.5 * c->dt);
     dwt::integrate_carrier(ref_pose, mid.yd, c->dt);
     run.path(s, ref_pose);

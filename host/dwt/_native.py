@@ -48,6 +48,8 @@ class SimConfig(ctypes.Structure):
         ("motor_viscous", ctypes.c_double),
         ("comp_coulomb", ctypes.c_double),
         ("comp_viscous", ctypes.c_double),
+        ("joint_viscous", ctypes.c_double),
+        ("joint_coulomb", ctypes.c_double),
     ]
 
 

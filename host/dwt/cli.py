@@ -164,6 +164,13 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--plant-wheel-radius", type=_positive(float), default=None, metavar="M",
                    help="the simulated robot's wheel radius [m], within 25 %% of the "
                    "controller's (params.h: 0.040 m, the default)")
+    m.add_argument("--joint-viscous", type=_within(0, 100), default=0.0, metavar="B",
+                   help="viscous friction b [N m s/rad] at the joint between the planet-"
+                   "carrier and the chassis (report §5's first friction source), on alpha "
+                   "(default 0)")
+    m.add_argument("--joint-coulomb", type=_within(0, 100), default=0.0, metavar="C",
+                   help="Coulomb friction c [N m] at that joint: c tanh(alpha_dot / 0.01 "
+                   "rad/s) (default 0)")
     f = p.add_argument_group(
         "the firmware's loop (lib ControlLoop, as the Uno runs it) instead of the torque law")
     f.add_argument("--loop", choices=("torque", "firmware"), default="torque",
@@ -416,7 +423,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
                           plant_inertia_scale=args.plant_inertia_scale,
                           plant_wheel_radius=args.plant_wheel_radius, loop=args.loop,
                           motor_coulomb=args.motor_coulomb, motor_viscous=args.motor_viscous,
-                          compensation=tuple(args.compensate_friction or (0.0, 0.0)))
+                          compensation=tuple(args.compensate_friction or (0.0, 0.0)),
+                          joint_viscous=args.joint_viscous, joint_coulomb=args.joint_coulomb)
     try:
         res = sim.simulate(opts)
     except sim.SimError as e:

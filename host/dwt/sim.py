@@ -51,6 +51,10 @@ class SimOptions:
     motor_coulomb: float = 0.0           # [N m] at each rotor
     motor_viscous: float = 0.0           # [N m s/rad]
     compensation: Tuple[float, float] = (0.0, 0.0)
+    # Friction at the joint between the planet-carrier and the chassis (either loop): a
+    # torque -(b alpha_dot + c tanh(alpha_dot / 0.01 rad/s)) on alpha.
+    joint_viscous: float = 0.0           # b [N m s/rad]
+    joint_coulomb: float = 0.0           # c [N m]
 
 
 # Accepted plant mismatch: within a factor of 4 of the report's inertia, within 25 % of
@@ -95,6 +99,8 @@ class SimResult:
             plant += f" plant-inertia x{o.plant_inertia_scale:g}"
         if o.plant_wheel_radius is not None:
             plant += f" plant-r={o.plant_wheel_radius * 1000:g} mm"
+        if o.joint_viscous or o.joint_coulomb:
+            plant += f" joint-friction c={o.joint_coulomb:g} b={o.joint_viscous:g}"
         if o.loop == "firmware":
             plant += " firmware-loop"
             if o.motor_coulomb or o.motor_viscous:
@@ -105,13 +111,17 @@ class SimResult:
 
 
 LOOPS = {"torque": 0, "firmware": 1}
-MOTOR_FRICTION_MAX = 100.0   # the simulated robot's --motor-coulomb/--motor-viscous bound
+MOTOR_FRICTION_MAX = 100.0   # the simulated robot's bound on its --motor-*/--joint-* friction
 
 
 def _check_loop(opts: SimOptions) -> None:
     """The firmware loop's options: only with it, in range, and with a period the loop takes."""
     if opts.loop not in LOOPS:
         raise SimError(f"unknown loop {opts.loop!r} (torque or firmware)")
+    for name, v in (("joint viscous friction", opts.joint_viscous),
+                    ("joint Coulomb friction", opts.joint_coulomb)):
+        if not (math.isfinite(v) and 0 <= v <= MOTOR_FRICTION_MAX):
+            raise SimError(f"{name} must be in [0, {MOTOR_FRICTION_MAX:g}], not {v:g}")
     if opts.loop == "torque":
         if opts.motor_coulomb or opts.motor_viscous or any(opts.compensation):
             raise SimError("motor friction and its compensation need the firmware loop "
@@ -223,7 +233,8 @@ def simulate(opts: SimOptions) -> SimResult:
         plant_inertia_scale=opts.plant_inertia_scale, plant_wheel_radius=wheel_radius,
         loop=LOOPS[opts.loop], motor_coulomb=opts.motor_coulomb,
         motor_viscous=opts.motor_viscous, comp_coulomb=opts.compensation[0],
-        comp_viscous=opts.compensation[1])
+        comp_viscous=opts.compensation[1], joint_viscous=opts.joint_viscous,
+        joint_coulomb=opts.joint_coulomb)
     rows = int(lib.dwt_sim_rows(cfg))
     if rows != n_rows:   # the config did not reach the library as meant
         raise SimError(f"the library counts {rows} rows for {n_rows}: config not taken as given")

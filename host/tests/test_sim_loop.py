@@ -64,12 +64,27 @@ def test_it_is_deterministic_and_honours_the_period() -> None:
     assert np.mean(np.diff(tau5[:300]) != 0) > 0.9
 
 
+@pytest.mark.parametrize("loop", ["torque", "firmware"])
+def test_joint_friction_costs_tracking_and_none_changes_nothing(loop: str) -> None:
+    """Friction at the alpha joint (dynamics.h; its energy balance is in test/test_model)
+    brakes the chassis' swing against the planet-carrier, which neither law knows of."""
+    def circle(**kw: float) -> sim.SimResult:
+        return sim.simulate(sim.SimOptions("circle", controller="computed-torque", loop=loop,
+                                           **kw))  # type: ignore[arg-type]
+    plain = circle()
+    assert np.array_equal(circle(joint_viscous=0.0, joint_coulomb=0.0).data, plain.data)
+    rms = [circle(joint_viscous=b).summary.rms_path_error for b in (0.001, 0.005, 0.02)]
+    assert plain.summary.rms_path_error < rms[1] < rms[2]
+    assert rms[2] > 3 * plain.summary.rms_path_error
+
+
 @pytest.mark.parametrize("args, why", [
     (["--motor-coulomb", "0.001"], "need the firmware loop"),
     (["--compensate-friction", "0.001", "0"], "need the firmware loop"),
     (["--loop", "firmware", "--continuous"], "not --continuous"),
     (["--loop", "firmware", "--compensate-friction", "0.005", "0"], "outside what the loop"),
     (["--loop", "firmware", "--period-ms", "200", "--rho", "2"], "1..100 ms"),
+    (["--joint-viscous", "101"], "--joint-viscous: must be in [0, 100]"),
 ])
 def test_refused_options(tmp_path, args: List[str], why: str) -> None:  # type: ignore
     out = tmp_path / "o.csv"

@@ -66,6 +66,8 @@ BAD = [
     ("--plant-inertia-scale", ["0.2"]), ("--plant-inertia-scale", ["nan"]),
     ("--plant-inertia-scale", ["4.5"]), ("--plant-wheel-radius", ["0.029"]),
     ("--plant-wheel-radius", ["40"]),  # millimetres where metres are asked
+    ("--joint-viscous", ["-1"]), ("--joint-coulomb", ["101"]), ("--joint-coulomb", ["nan"]),
+    ("--eeprom", ["/nonexistent-dir/eeprom.bin"]),  # cannot be created
     ("--joystick-nak-rate", ["abc"]), ("--joystick-nak-rate", ["1"]),
     ("--joystick-plug", ["inf"]), ("--joystick-unplug", ["1e20"]),
     ("--joystick-replug", ["--joystick-unplug", "1.0", "--joystick-replug", "0.5"]),

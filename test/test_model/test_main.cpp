@@ -187,6 +187,54 @@ TEST_CASE("plant_step with an inertia scale: (s I)^-1 tau from rest, work = kine
   }
 }
 
+// Friction at the alpha joint, a torque -(b alpha_dot + c tanh(alpha_dot / 0.01)) between
+// the planet-carrier and the chassis: a coasting robot loses, as kinetic energy, exactly the
+// work that torque does on alpha, the integral of (b alpha_dot + c tanh(.)) alpha_dot, and
+// the torques at the wheels are J^T tau_joint with alpha_dot = J thd (eq. 103).
+TEST_CASE("joint friction: generalized wheel torques J^T tau_joint, energy lost = its work") {
+  const Geometry g;
+  const JointFriction none;
+  const JointFriction j = {2e-3, 1e-3};
+  const double sa = std::sin(0.4);
+  const Vec2 thd = {12.0, -3.0};
+  const double rate = alpha_rate(g, sa, thd);
+  const double e1 = alpha_rate(g, sa, {1, 0}), e2 = alpha_rate(g, sa, {0, 1});
+  const double tau_joint = -(2e-3 * rate + 1e-3 * std::tanh(rate / 0.01));
+  const Vec2 q = joint_friction_torques(g, j, sa, thd);
+  CHECK(q.a == doctest::Approx(tau_joint * e1).epsilon(1e-12));
+  CHECK(q.b == doctest::Approx(tau_joint * e2).epsilon(1e-12));
+  CHECK(q.a * thd.a + q.b * thd.b == doctest::Approx(tau_joint * rate).epsilon(1e-12));
+  const Vec2 zero = joint_friction_torques(g, none, sa, thd);
+  CHECK(zero.a == 0.0);
+  CHECK(zero.b == 0.0);
+
+  for (const double scale : {1.0, 1.7}) {
+    CAPTURE(scale);
+    PlantState s;
+    s.thd1 = 10;
+    s.thd2 = -5;
+    s.alpha = 0.3;
+    const double e0 = kinetic_energy(s, scale), dt = 1e-4;
+    auto loss = [&](const PlantState& x) {  // power the joint takes out [W]
+      const double r = alpha_rate(g, std::sin(x.alpha), {x.thd1, x.thd2});
+      return (j.viscous * r + j.coulomb * std::tanh(r / 0.01)) * r;
+    };
+    double lost = 0, injected = 0, worst = 0, e = e0;
+    for (int i = 0; i < 20000; ++i) {  // 2 s
+      const double l0 = loss(s), r0 = rounding_power(g, s);
+      plant_step(g, Dynamics::Full, s, {0, 0}, dt, 0, scale, j);
+      lost += 0.5 * dt * (l0 + loss(s));
+      injected -= 0.5 * dt * scale * (r0 + rounding_power(g, s));
+      e = kinetic_energy(s, scale);
+      worst = std::fmax(worst, std::fabs(e - (e0 - lost + injected)));
+    }
+    MESSAGE("kinetic energy " << e0 << " -> " << e << " J, lost to the joint " << lost
+                              << " J, worst imbalance " << worst << " J");
+    CHECK(lost > 0.2 * e0);  // the joint did take a good part of it
+    CHECK(worst < 1e-6 * e0);
+  }
+}
+
 TEST_CASE("the linearized model (C = 0) has thdd = I^-1 tau; the full one differs when moving") {
   const Vec2 thd = {10, 20}, tau = {0.05, -0.02};
   const Vec2 lin = forward_dynamics(Dynamics::Linearized, 0.4, thd, tau);

@@ -101,11 +101,13 @@ Vec2 blocked_dynamics(Dynamics d, SinCos sa, Vec2 thd, Vec2 tau, uint8_t blocked
   return blocked == 1 ? Vec2{0, rhs.b / m.m22} : Vec2{rhs.a / m.m11, 0};
 }
 
-// Time derivative of the whole plant state (wheel angles, rates and the pose, eq. 9, 103).
-PlantState derivative(const Geometry& g, Dynamics d, const PlantState& s, Vec2 tau,
-                      uint8_t blocked) {
+// Time derivative of the whole plant state (wheel angles, rates and the pose, eq. 9, 103);
+// the joint friction's torques scaled like tau (plant_step).
+PlantState derivative(const Geometry& g, Dynamics d, const PlantState& s, Vec2 tau_in,
+                      uint8_t blocked, const JointFriction& joint, real joint_scale) {
   const Vec2 thd = {s.thd1, s.thd2};
   const SinCos sa = sincos_of(s.alpha);
+  const Vec2 tau = tau_in + joint_scale * joint_friction_torques(g, joint, sa.s, thd);
   const Vec2 thdd = blocked == 1 || blocked == 2 ? blocked_dynamics(d, sa, thd, tau, blocked)
                                                  : forward_dynamics(d, sa, thd, tau);
   const real v5 = (g.r / 2) * (thd.a + thd.b);
@@ -137,13 +139,23 @@ PlantState axpy(const PlantState& s, real h, const PlantState& k) {
 
 }  // namespace
 
+Vec2 joint_friction_torques(const Geometry& g, const JointFriction& j, real sin_alpha, Vec2 thd) {
+  if (j.viscous == 0 && j.coulomb == 0) return {0, 0};
+  // alpha_dot is linear in thd (eq. 103): J's columns are the rates of unit wheel rates.
+  const Vec2 jac = {alpha_rate(g, sin_alpha, {1, 0}), alpha_rate(g, sin_alpha, {0, 1})};
+  const real rate = dot(jac, thd);
+  const real tau_joint = -(j.viscous * rate + j.coulomb * real(tanh(rate / kJointSmoothing)));
+  return tau_joint * jac;
+}
+
 void plant_step(const Geometry& g, Dynamics d, PlantState& s, Vec2 tau_in, real dt,
-                uint8_t blocked, real inertia_scale) {
-  const Vec2 tau = (1 / inertia_scale) * tau_in;  // the scaled robot, see dynamics.h
-  const PlantState k1 = derivative(g, d, s, tau, blocked);
-  const PlantState k2 = derivative(g, d, axpy(s, dt / 2, k1), tau, blocked);
-  const PlantState k3 = derivative(g, d, axpy(s, dt / 2, k2), tau, blocked);
-  const PlantState k4 = derivative(g, d, axpy(s, dt, k3), tau, blocked);
+                uint8_t blocked, real inertia_scale, const JointFriction& joint) {
+  const real k = 1 / inertia_scale;  // the scaled robot, see dynamics.h
+  const Vec2 tau = k * tau_in;
+  const PlantState k1 = derivative(g, d, s, tau, blocked, joint, k);
+  const PlantState k2 = derivative(g, d, axpy(s, dt / 2, k1), tau, blocked, joint, k);
+  const PlantState k3 = derivative(g, d, axpy(s, dt / 2, k2), tau, blocked, joint, k);
+  const PlantState k4 = derivative(g, d, axpy(s, dt, k3), tau, blocked, joint, k);
   PlantState sum = axpy(k1, 2, k2);
   sum = axpy(sum, 2, k3);
   sum = axpy(sum, 1, k4);

@@ -44,6 +44,19 @@ struct PlantState {
   real x5 = 0, y5 = 0, th5 = kHalfPi, alpha = 0;  // Fig. 22
 };
 
+// Friction at the joint between the planet-carrier and the chassis, acting on alpha (the
+// report's §5 names it first among the prototype's friction sources): a torque
+// -(b alpha_dot + c tanh(alpha_dot / kJointSmoothing)) between the two bodies. alpha is not a
+// coordinate of the model (eq. 103 gives alpha_dot = J(alpha) thd), so the joint acts on the
+// wheels as the generalized torques J^T tau_joint: its power tau_joint alpha_dot is theirs.
+struct JointFriction {
+  real viscous = 0;  // b [N m s/rad]
+  real coulomb = 0;  // c [N m]
+};
+const real kJointSmoothing = real(0.01);  // [rad/s]
+// J^T tau_joint [N m] at the wheels, for wheel rates thd at sin(alpha).
+Vec2 joint_friction_torques(const Geometry& g, const JointFriction& j, real sin_alpha, Vec2 thd);
+
 // One RK4 step of length dt with the wheel torques held. `tau` are wheel torques [N m].
 // blocked = 1 or 2: that wheel is held (a stall; its rate must already be 0): the
 // constraint torque lambda on it keeps thdd_k = 0 in I thdd + C thd = tau + lambda e_k,
@@ -51,9 +64,10 @@ struct PlantState {
 // inertia_scale > 0: a robot whose inertia is that multiple of the report's (a payload,
 // or a study of the controller against a plant it was not tuned for, report §5). C is
 // derived from I, so it scales alike: s I thdd + s C thd = tau, i.e. tau / s on the
-// report's robot.
+// report's robot. joint: friction at the alpha joint (none by default), acting within the
+// step as the state moves.
 void plant_step(const Geometry& g, Dynamics d, PlantState& s, Vec2 tau, real dt,
-                uint8_t blocked = 0, real inertia_scale = 1);
+                uint8_t blocked = 0, real inertia_scale = 1, const JointFriction& joint = {});
 
 // 1/2 thd^T (inertia_scale I(alpha)) thd [J]
 real kinetic_energy(const PlantState& s, real inertia_scale = 1);

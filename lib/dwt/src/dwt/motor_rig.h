@@ -24,6 +24,7 @@ struct MotorRig {
   Vec2 mean_tau = {0, 0};  // wheel torques the motors gave, averaged over the last period
   double inertia_scale = 1;  // plant_step's: a robot heavier or lighter than the report's
   Dynamics dynamics = Dynamics::Full;
+  JointFriction joint;  // friction at the alpha joint (dynamics.h): none by default
   // Encoder faults: reversed = N counts the wrong way (UP/DN swapped); cut = N sends no
   // counts (its cable unplugged). blocked = wheel N held on the floor (plant_step's
   // blocked). 0: none.
@@ -44,7 +45,7 @@ struct MotorRig {
       const MotorOutput m2 = dc_motor(p.motor, battery * duty.b, phid.b);
       const Vec2 tau = wheel_torques(p.gears, G * Vec2{m1.rotor_torque, m2.rotor_torque});
       if (blocked) (blocked == 1 ? plant.thd1 : plant.thd2) = 0;
-      plant_step(p.geometry, dynamics, plant, tau, dt, uint8_t(blocked), inertia_scale);
+      plant_step(p.geometry, dynamics, plant, tau, dt, uint8_t(blocked), inertia_scale, joint);
       mean_tau = mean_tau + (1.0 / n) * tau;
       const Vec2 mid = 0.5 * (before + Vec2{plant.thd1, plant.thd2});
       const Vec2 wm = motor_speeds(p, std::sin(0.5 * (a0 + plant.alpha)), mid);
