@@ -4,9 +4,10 @@ power-off), refuses them while running or out of range, and with the rotors' fri
 compensated a run comes back to the frictionless robot's."""
 from __future__ import annotations
 
+import itertools
 import struct
 from pathlib import Path
-from typing import Iterator
+from typing import List
 
 import pytest
 
@@ -89,17 +90,15 @@ def test_a_damaged_or_foreign_record_boots_uncompensated(elf: Path, eeprom: Path
             p.close()
 
 
-def _frames(sim: simrobot.SimRobot, n: int) -> Iterator[link.Telemetry]:
-    for i, t in enumerate(sim.frames(wall_timeout=30)):
-        yield t
-        if i + 1 >= n:
-            return
+def _frames(sim: simrobot.SimRobot, n: int) -> List[link.Telemetry]:
+    """The next n frames (fewer if the simulator ends within 30 s)."""
+    return list(itertools.islice(sim.frames(wall_timeout=30), n))
 
 
 def test_refused_while_running_and_out_of_range_counted_and_nothing_changes(
         elf: Path, eeprom: Path) -> None:
     with robot(elf, eeprom) as sim:
-        first = next(iter(_frames(sim, 1)))
+        first = _frames(sim, 1)[0]
         # Out of range (c = 5 mN m is the excluded bound), a negative b, a wrong length,
         # a motor 3: refused by the robot's frame checks, counted.
         for payload in (link.friction_command(1, 0.005, 0.0),
@@ -107,7 +106,7 @@ def test_refused_while_running_and_out_of_range_counted_and_nothing_changes(
                         link.friction_command(1, 0.001, 0.0)[:-1],
                         link.friction_command(3, 0.001, 0.0)):
             sim.send(payload)
-        frames = list(_frames(sim, 100))
+        frames = _frames(sim, 100)
         assert (frames[-1].rx_rejects - first.rx_rejects) & 0xFF == 4
         pages = link.FrictionPages()
         for t in frames:
@@ -125,7 +124,7 @@ def test_refused_while_running_and_out_of_range_counted_and_nothing_changes(
             p.close()
         # Sent raw while running: refused by the robot's frame checks (not idle), counted.
         sim.send(link.friction_command(1, 0.001, 0.0))
-        after = list(_frames(sim, 100))
+        after = _frames(sim, 100)
         assert after[-1].rx_rejects != running.rx_rejects
         pages = link.FrictionPages()
         for t in after:
