@@ -1,8 +1,9 @@
 """`dwt check`: a bring-up check of a robot over its serial port, from its telemetry.
 
 Without motion: the link (frame rate, drops, CRC errors), the firmware's start-up status,
-its faults at rest, the friction compensation it applies and the USB host's state. With motion (asked for, or --yes): a slow
-Manual reference (0.05 m/s straight ahead) for at most 0.6 s, then Stop. The wiring
+its faults at rest, the friction compensation it applies and the USB host's state. With
+motion (asked for, or --yes): a slow Manual reference (0.05 m/s straight ahead) for at
+most 0.6 s, then Stop. The wiring
 mistakes it finds are the ones that telemetry can tell:
 - a motor that turns against its drive: a PWM of one sign, encoder counts of the other
   (motor leads or the encoder's A/B swapped, or the encoder mounted the other way). The

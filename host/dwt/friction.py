@@ -38,14 +38,14 @@ class FitFileError(ValueError):
     """A `dwt fit --json` file without a usable friction fit for both motors."""
 
 
-def as_float32(r: link.FrictionRecord) -> link.FrictionRecord:
-    """The record as the robot stores it (binary32): what read() gives back."""
-    return link.FrictionRecord(*struct.unpack("<4f", struct.pack(
-        "<4f", r.coulomb1, r.viscous1, r.coulomb2, r.viscous2)))
-
-
 def _f32(x: float) -> float:
     return float(struct.unpack("<f", struct.pack("<f", x))[0])
+
+
+def as_float32(r: link.FrictionRecord) -> link.FrictionRecord:
+    """The record as the robot stores it (binary32): what read() gives back."""
+    return link.FrictionRecord(*(_f32(x) for x in (r.coulomb1, r.viscous1, r.coulomb2,
+                                                   r.viscous2)))
 
 
 def check(r: link.FrictionRecord) -> None:
