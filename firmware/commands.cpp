@@ -90,8 +90,7 @@ bool valid(const uint8_t* p, size_t n) {
       FrictionCommand c;
       if (n != sizeof c) return false;
       memcpy(&c, p, sizeof c);
-      return (c.motor == 1 || c.motor == 2) && dwt::friction_ok({c.coulomb, c.viscous}) &&
-             control_task::idle();
+      return dwt::friction_ok_at(c.motor, {c.coulomb, c.viscous}) && control_task::idle();
     }
     default:
       return false;  // unknown type (including a Telemetry frame echoed back)

@@ -180,18 +180,19 @@ bool init(uint16_t period_us, uint16_t boot_faults) {
   return g_ok;
 }
 
-static_assert(sizeof(dwt::Friction) * 2 == sizeof(FrictionRecord) &&
-                  offsetof(FrictionRecord, coulomb2) == sizeof(dwt::Friction),
+static_assert(sizeof(dwt::Friction) * 3 == sizeof(FrictionRecord) &&
+                  offsetof(FrictionRecord, coulomb2) == sizeof(dwt::Friction) &&
+                  offsetof(FrictionRecord, coulomb_joint) == 2 * sizeof(dwt::Friction),
               "ControlLoop::frictions() is laid out as a FrictionRecord");
 
 const uint8_t* friction() { return reinterpret_cast<const uint8_t*>(g_loop.frictions()); }
 
 void use_friction(const uint8_t* record) {
-  dwt::Friction f[2];
+  dwt::Friction f[3];
   memcpy(f, record, sizeof f);
-  if (g_loop.set_friction(1, f[0]) != dwt::Status::Ok ||
-      g_loop.set_friction(2, f[1]) != dwt::Status::Ok)
-    g_loop.set_friction(1, {0, 0});  // all or nothing (2 was refused: it kept its zero)
+  for (uint8_t at = 1; at <= 3; ++at)
+    if (!dwt::friction_ok_at(at, f[at - 1])) return;  // all or nothing
+  for (uint8_t at = 1; at <= 3; ++at) g_loop.set_friction(at, f[at - 1]);
 }
 
 uint32_t steps() { return atomic_read(g_steps); }

@@ -14,12 +14,12 @@ void step();          // from the Timer1 ISR only
 uint32_t steps();     // control steps completed since boot
 bool idle();          // the loop is Idle (read by loop() to check a Config command)
 
-// The friction compensation in force, as a link::FrictionRecord's 16 bytes. Read by loop()
+// The friction compensation in force, as a link::FrictionRecord's 24 bytes. Read by loop()
 // (settings.cpp) while the step may change it: a read may be torn, which settings.cpp
 // allows for.
 const uint8_t* friction();
-// At boot, before the time base starts: the stored compensation (16 bytes as above). A
-// value out of range (dwt::friction_ok) leaves both motors uncompensated.
+// At boot, before the time base starts: the stored compensation (24 bytes as above). A
+// value out of range (dwt::friction_ok_at) leaves all three uncompensated.
 void use_friction(const uint8_t* record);
 
 }  // namespace control_task

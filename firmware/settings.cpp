@@ -12,14 +12,18 @@ namespace {
 using dwt::link::FrictionRecord;
 
 constexpr uint8_t kMagic = 'F';
-constexpr uint8_t kVersion = 1;
+constexpr uint8_t kVersion = 2;
 constexpr uint8_t kBody = 2 + sizeof(FrictionRecord);  // magic, version, record
 constexpr uint8_t kSize = kBody + 2;                   // and the CRC
+// Version 1 (before the joint): the two motors' 16 bytes only.
+constexpr uint8_t kMotorsBytes = 4 * sizeof(float);
+static_assert(offsetof(FrictionRecord, coulomb_joint) == kMotorsBytes,
+              "a version-1 record is the start of a version-2 one");
 
 // Set by the step (ISR context), taken by loop(): a byte, written whole.
 volatile bool g_dirty = false;
 
-// The 20 bytes as they should be stored.
+// The 28 bytes as they should be stored.
 void image(const uint8_t* record, uint8_t* out) {
   out[0] = kMagic;
   out[1] = kVersion;
@@ -33,10 +37,14 @@ void image(const uint8_t* record, uint8_t* out) {
 bool load(uint8_t* record) {
   uint8_t stored[kSize];
   eeprom_read_block(stored, nullptr, kSize);
-  if (stored[0] != kMagic || stored[1] != kVersion) return false;
-  const uint16_t crc = uint16_t(stored[kBody] | (stored[kBody + 1] << 8));
-  if (dwt::link::crc16_xmodem(stored, kBody) != crc) return false;
-  memcpy(record, stored + 2, sizeof(FrictionRecord));
+  if (stored[0] != kMagic || (stored[1] != kVersion && stored[1] != 1)) return false;
+  // A version-1 record, as the firmware before the joint stored it, is kept: its motors,
+  // and no joint compensation.
+  const uint8_t bytes = stored[1] == 1 ? kMotorsBytes : uint8_t(sizeof(FrictionRecord));
+  const uint16_t crc = uint16_t(stored[2 + bytes] | (stored[3 + bytes] << 8));
+  if (dwt::link::crc16_xmodem(stored, uint8_t(2 + bytes)) != crc) return false;
+  memset(record, 0, sizeof(FrictionRecord));
+  memcpy(record, stored + 2, bytes);
   return true;
 }
 

@@ -311,8 +311,10 @@ struct dwt_sim_config {
   int32_t pad;
   double motor_coulomb, motor_viscous;
   double comp_coulomb, comp_viscous;
-  // Friction at the alpha joint (dynamics.h JointFriction), either loop.
+  // Friction at the alpha joint (dynamics.h JointFriction), either loop, and (loop 1) the
+  // loop's compensation of it (control.h joint_compensation).
   double joint_viscous, joint_coulomb;
+  double comp_joint_coulomb, comp_joint_viscous;
 };
 
 struct dwt_sim_stats {
@@ -386,6 +388,8 @@ int simulate_loop(const dwt_sim_config* c, double* out, dwt_sim_stats* stats) {
   dwt::Status st = loop.configure(p, c->steps_per_control * c->dt);
   if (st == dwt::Status::Ok) st = loop.set_friction(1, {c->comp_coulomb, c->comp_viscous});
   if (st == dwt::Status::Ok) st = loop.set_friction(2, {c->comp_coulomb, c->comp_viscous});
+  if (st == dwt::Status::Ok)
+    st = loop.set_friction(dwt::kJointFriction, {c->comp_joint_coulomb, c->comp_joint_viscous});
   const dwt::Pose start = make_pose(c->x5, c->y5, c->th5, c->alpha);
   loop.reset_pose(start);
   if (st == dwt::Status::Ok)
@@ -520,6 +524,15 @@ DWT_CAPI int dwt_friction_ok(double coulomb, double viscous) {
 }
 DWT_CAPI double dwt_friction_torque(double coulomb, double viscous, double phid_desired) {
   return dwt::friction_torque({coulomb, viscous}, phid_desired);
+}
+// {kJointCoulombMax [N m], kJointViscousMax [N m s/rad], kJointRamp [rad/s]}
+DWT_CAPI void dwt_joint_friction_limits(double* out) {
+  out[0] = dwt::kJointCoulombMax;
+  out[1] = dwt::kJointViscousMax;
+  out[2] = dwt::kJointRamp;
+}
+DWT_CAPI int dwt_joint_friction_ok(double coulomb, double viscous) {
+  return dwt::joint_friction_ok({coulomb, viscous}) ? 1 : 0;
 }
 DWT_CAPI size_t dwt_link_sizeof_friction(void) { return sizeof(dwt::link::FrictionCommand); }
 DWT_CAPI int dwt_link_friction_pages(void) { return dwt::link::kFrictionPages; }

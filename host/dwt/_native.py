@@ -50,6 +50,8 @@ class SimConfig(ctypes.Structure):
         ("comp_viscous", ctypes.c_double),
         ("joint_viscous", ctypes.c_double),
         ("joint_coulomb", ctypes.c_double),
+        ("comp_joint_coulomb", ctypes.c_double),
+        ("comp_joint_viscous", ctypes.c_double),
     ]
 
 
@@ -141,6 +143,8 @@ def _declare(lib: ctypes.CDLL) -> None:
                              ctypes.POINTER(SimStats)]),
         "dwt_friction_limits": (vp, [c_double_p]),
         "dwt_friction_ok": (i, [d, d]),
+        "dwt_joint_friction_limits": (vp, [c_double_p]),
+        "dwt_joint_friction_ok": (i, [d, d]),
         "dwt_friction_torque": (d, [d, d, d]),
         "dwt_link_sizeof_friction": (sz, []),
         "dwt_link_friction_pages": (i, []),

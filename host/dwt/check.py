@@ -89,7 +89,7 @@ def check_rest(last: link.Telemetry) -> List[Item]:
     return items
 
 
-def check_friction(reader: link.Reader, timeout: float = 6.0) -> Item:
+def check_friction(reader: link.Reader, timeout: float = 12.0) -> Item:
     """The friction compensation the robot applies (kept in its EEPROM): worth knowing at
     bring-up, since values that do not fit the robot (another robot's, or stale) make it
     track worse than none would."""
@@ -97,7 +97,7 @@ def check_friction(reader: link.Reader, timeout: float = 6.0) -> Item:
         r = friction.read(reader, timeout)
     except friction.FrictionError as e:
         return Item(WARN, "friction", f"not read: {e}")
-    if not any((r.coulomb1, r.viscous1, r.coulomb2, r.viscous2)):
+    if not any(r.values()):
         return Item(INFO, "friction", "no compensation (see `dwt friction --help`)")
     return Item(INFO, "friction", f"compensating {friction.format_record(r)} (from its "
                 "EEPROM; `dwt friction --clear` drops it)")
@@ -251,7 +251,7 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
         say(check_motion(reader))
     else:
         say([Item(INFO, "motion", "not tested (--no-motion)")])
-    say([check_friction(reader)])  # last: it reads 3 to 5 s of frames at 50 ms
+    say([check_friction(reader)])  # last: it reads 6.4 to 9.6 s of frames at 50 ms
     return items
 
 

@@ -187,6 +187,10 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar=("C", "B"),
                    help="the friction compensation the loop is told for both motors, as "
                    "`dwt friction` sets the robot's (firmware loop; default none)")
+    f.add_argument("--compensate-joint", type=_finite, nargs=2, default=None,
+                   metavar=("C", "B"),
+                   help="the compensation of the joint's friction the loop is told, as `dwt "
+                   "friction --joint` sets the robot's (firmware loop; default none)")
     p.add_argument("-v", "--verbose", action="store_true",
                    help="also print rows, simulated time and wall time to stderr")
 
@@ -424,7 +428,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
                           plant_wheel_radius=args.plant_wheel_radius, loop=args.loop,
                           motor_coulomb=args.motor_coulomb, motor_viscous=args.motor_viscous,
                           compensation=tuple(args.compensate_friction or (0.0, 0.0)),
-                          joint_viscous=args.joint_viscous, joint_coulomb=args.joint_coulomb)
+                          joint_viscous=args.joint_viscous, joint_coulomb=args.joint_coulomb,
+                          joint_compensation=tuple(args.compensate_joint or (0.0, 0.0)))
     try:
         res = sim.simulate(opts)
     except sim.SimError as e:

@@ -15,7 +15,7 @@ import struct
 from dataclasses import dataclass, fields
 from typing import Callable, Iterable, List, Optional, Protocol, Tuple
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2   # 2: the friction record paged in status_page has the joint's too
 MAX_PAYLOAD = 128
 
 TYPE_TELEMETRY = 0x01
@@ -24,7 +24,8 @@ TYPE_MANUAL = 0x11
 TYPE_STOP = 0x12
 TYPE_CONFIG = 0x13
 TYPE_CHASSIS = 0x14   # Manual's layout, carrying the chassis' (v6, w6)
-TYPE_FRICTION = 0x15  # one motor's friction compensation (while idle; kept in EEPROM)
+TYPE_FRICTION = 0x15  # one motor's or the joint's friction compensation (while idle; kept in
+#                       EEPROM)
 
 # Telemetry, field by field as in link.h (packed, little-endian).
 TELEMETRY_FORMAT = "<BBHIHBBBBHHHfiiffffffffffffffhhhhhhhhhhHbbBB"
@@ -132,6 +133,7 @@ class Telemetry:
     joy_y: int
     usb_state: int
     status_page: int = 0   # bits 0-3 the last refused dwt::Status, 4-7 a FrictionRecord nibble
+    #                        (nibble seq % 64; 0 past the record's 48)
 
     @property
     def last_status(self) -> int:
@@ -261,7 +263,9 @@ def chassis_command(mode: int, rho: float, v6: float, w6: float) -> bytes:
 
 def friction_command(motor: int, coulomb: float, viscous: float) -> bytes:
     """FrictionCommand payload: motor 1 or 2's compensation, c [N m] and b [N m s/rad] at
-    the rotor (the robot refuses values outside dwt::friction_ok, and any while running)."""
+    the rotor, or (motor = JOINT_FRICTION) the carrier-chassis joint's, c and b at alpha.
+    The robot refuses values outside dwt::friction_ok (joint_friction_ok for the joint),
+    and any while running."""
     return struct.pack("<BBff", TYPE_FRICTION, motor, coulomb, viscous)
 
 
@@ -284,23 +288,33 @@ def fault_names(faults: int) -> List[str]:
 
 # ---- the friction record, a nibble per frame (link.h FrictionRecord) -----------------------
 
-FRICTION_PAGES = 32   # nibbles of the 16-byte record; frame seq carries nibble seq % 32
+FRICTION_PAGES = 64   # frame seq carries nibble seq % 64 of the 24-byte record, 0 past it
+FRICTION_RECORD_BYTES = 24
+JOINT_FRICTION = 3    # friction_command's `motor` for the carrier-chassis joint
 
 
 @dataclass(frozen=True)
 class FrictionRecord:
-    """The robot's friction compensation in force: c [N m] and b [N m s/rad] per rotor."""
+    """The robot's friction compensation in force: c [N m] and b [N m s/rad] per rotor,
+    and at the joint between the planet-carrier and the chassis (alpha)."""
     coulomb1: float
     viscous1: float
     coulomb2: float
     viscous2: float
+    coulomb_joint: float = 0.0
+    viscous_joint: float = 0.0
+
+    def values(self) -> Tuple[float, ...]:
+        return (self.coulomb1, self.viscous1, self.coulomb2, self.viscous2,
+                self.coulomb_joint, self.viscous_joint)
 
 
 class FrictionPages:
     """Rebuilds the FrictionRecord from status_page's high nibbles. A record is complete
     after FRICTION_PAGES frames of consecutive seq (a gap starts over: the nibbles of
     lost frames are unknown), and taken as settled when two complete cycles agree (a
-    change mid-cycle would mix old and new bytes)."""
+    change mid-cycle would mix old and new bytes) and the nibbles past the record are 0
+    (as the robot sends them: anything else is not this layout)."""
 
     def __init__(self) -> None:
         self._nibbles: List[Optional[int]] = [None] * FRICTION_PAGES
@@ -321,8 +335,9 @@ class FrictionPages:
         if self._run >= FRICTION_PAGES and t.seq % FRICTION_PAGES == FRICTION_PAGES - 1:
             raw = bytes(n_lo | (n_hi << 4) for n_lo, n_hi in
                         zip(self._nibbles[0::2], self._nibbles[1::2]))  # type: ignore[operator]
-            if raw == self._previous:
-                self.record = FrictionRecord(*struct.unpack("<4f", raw))
+            padding_ok = not any(raw[FRICTION_RECORD_BYTES:])
+            if raw == self._previous and padding_ok:
+                self.record = FrictionRecord(*struct.unpack("<6f", raw[:FRICTION_RECORD_BYTES]))
             self._previous = raw
         return self.record
 

@@ -106,6 +106,19 @@ def friction_torque(coulomb: float, viscous: float, phid_desired: float) -> floa
                                                    float(phid_desired)))
 
 
+def joint_friction_limits() -> Tuple[float, float, float]:
+    """(kJointCoulombMax [N m], kJointViscousMax [N m s/rad], kJointRamp [rad/s]): the
+    compensation of the carrier-chassis joint's friction, as friction_limits for a motor."""
+    out = np.empty(3)
+    _native.lib().dwt_joint_friction_limits(_ptr(out))
+    return float(out[0]), float(out[1]), float(out[2])
+
+
+def joint_friction_ok(coulomb: float, viscous: float) -> bool:
+    """What the firmware accepts for the joint (dwt::joint_friction_ok)."""
+    return bool(_native.lib().dwt_joint_friction_ok(float(coulomb), float(viscous)))
+
+
 # ---- dynamics (eqs. 105, 108, 109, 116) --------------------------------------------------
 
 def inertia(alpha: float) -> Array:

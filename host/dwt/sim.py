@@ -55,6 +55,9 @@ class SimOptions:
     # torque -(b alpha_dot + c tanh(alpha_dot / 0.01 rad/s)) on alpha.
     joint_viscous: float = 0.0           # b [N m s/rad]
     joint_coulomb: float = 0.0           # c [N m]
+    # The firmware loop's compensation of it (c, b), as `dwt friction --joint` sets the
+    # robot's (control.h joint_compensation).
+    joint_compensation: Tuple[float, float] = (0.0, 0.0)
 
 
 # Accepted plant mismatch: within a factor of 4 of the report's inertia, within 25 % of
@@ -107,6 +110,9 @@ class SimResult:
                 plant += f" friction c={o.motor_coulomb:g} b={o.motor_viscous:g}"
             if any(o.compensation):
                 plant += f" compensated c={o.compensation[0]:g} b={o.compensation[1]:g}"
+            if any(o.joint_compensation):
+                plant += (f" joint-compensated c={o.joint_compensation[0]:g} "
+                          f"b={o.joint_compensation[1]:g}")
         return (f"{o.trajectory} {o.controller} {o.dynamics} rho={self.rho:g} {per}{plant}")
 
 
@@ -123,7 +129,8 @@ def _check_loop(opts: SimOptions) -> None:
         if not (math.isfinite(v) and 0 <= v <= MOTOR_FRICTION_MAX):
             raise SimError(f"{name} must be in [0, {MOTOR_FRICTION_MAX:g}], not {v:g}")
     if opts.loop == "torque":
-        if opts.motor_coulomb or opts.motor_viscous or any(opts.compensation):
+        if (opts.motor_coulomb or opts.motor_viscous or any(opts.compensation) or
+                any(opts.joint_compensation)):
             raise SimError("motor friction and its compensation need the firmware loop "
                            "(--loop firmware): the torque loop has no motors")
         return
@@ -140,6 +147,11 @@ def _check_loop(opts: SimOptions) -> None:
         c_max, b_max, _ = model.friction_limits()
         raise SimError(f"the compensation c = {c:g} N m, b = {b:g} N m s/rad is outside what "
                        f"the loop takes (0 <= c < {c_max:g}, 0 <= b < {b_max:g})")
+    c, b = opts.joint_compensation
+    if not model.joint_friction_ok(c, b):
+        c_max, b_max, _ = model.joint_friction_limits()
+        raise SimError(f"the joint's compensation c = {c:g} N m, b = {b:g} N m s/rad is "
+                       f"outside what the loop takes (0 <= c < {c_max:g}, 0 <= b < {b_max:g})")
 
 
 def _steps(ms: float, dt_ms: float, what: str, way_out: str) -> int:
@@ -234,7 +246,8 @@ def simulate(opts: SimOptions) -> SimResult:
         loop=LOOPS[opts.loop], motor_coulomb=opts.motor_coulomb,
         motor_viscous=opts.motor_viscous, comp_coulomb=opts.compensation[0],
         comp_viscous=opts.compensation[1], joint_viscous=opts.joint_viscous,
-        joint_coulomb=opts.joint_coulomb)
+        joint_coulomb=opts.joint_coulomb, comp_joint_coulomb=opts.joint_compensation[0],
+        comp_joint_viscous=opts.joint_compensation[1])
     rows = int(lib.dwt_sim_rows(cfg))
     if rows != n_rows:   # the config did not reach the library as meant
         raise SimError(f"the library counts {rows} rows for {n_rows}: config not taken as given")

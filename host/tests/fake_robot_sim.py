@@ -116,7 +116,7 @@ def main() -> int:
             ref[:2] = manual
         xd = model.output_matrix_inverse() @ ref[:2]
         tel = link.Telemetry(
-            type=1, version=1, seq=seq & 0xFFFF, step=step, period_us=period_us, state=state,
+            type=1, version=link.SCHEMA_VERSION, seq=seq & 0xFFFF, step=step, period_us=period_us, state=state,
             mode=mode, kind=kind, rx_rejects=0, faults=faults, overruns=0, step_cycles=20000,
             t=t_run, count1=0, count2=0, v5_ref=ref[0], w5_ref=ref[1], thd1_ref=xd[0],
             thd2_ref=xd[1], thd1=xd[0], thd2=xd[1], x5_ref=pose[0], y5_ref=pose[1],

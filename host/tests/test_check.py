@@ -17,7 +17,7 @@ from dwt.check import FAIL, MIN_COUNTS, MIN_CURRENT_A, PASS, WARN, against_drive
 
 def frame(step: int, pwm1: int, count1: int, state: int = link.STATE_MANUAL) -> link.Telemetry:
     fields = {name: 0 for name in link.Telemetry.__dataclass_fields__}
-    fields.update(type=1, version=1, step=step, period_us=50000, state=state, t=0.0,
+    fields.update(type=1, version=link.SCHEMA_VERSION, step=step, period_us=50000, state=state, t=0.0,
                   pwm1=pwm1, count1=count1)
     return link.Telemetry(**fields)
 
@@ -98,10 +98,11 @@ class FramesReader:
 def test_the_friction_compensation_is_reported() -> None:
     from dwt.check import INFO, check_friction
     from test_friction import RECORD, pages_of
-    item = check_friction(FramesReader(pages_of(RECORD, 3, 100)), timeout=2)  # type: ignore
+    item = check_friction(FramesReader(pages_of(RECORD, 3, 200)), timeout=2)  # type: ignore
     assert item.status == INFO and "motor 2 c = 0.0032 N m" in item.text, item.text
-    none = check_friction(FramesReader(pages_of(link.FrictionRecord(0, 0, 0, 0), 0, 70)),
+    assert "the joint c = 0.006 N m, b = 0.025 N m s/rad" in item.text, item.text
+    none = check_friction(FramesReader(pages_of(link.FrictionRecord(0, 0, 0, 0), 0, 140)),
                           timeout=2)  # type: ignore
     assert none.status == INFO and "no compensation" in none.text
-    short = check_friction(FramesReader(pages_of(RECORD, 0, 40)), timeout=0.5)  # type: ignore
+    short = check_friction(FramesReader(pages_of(RECORD, 0, 100)), timeout=0.5)  # type: ignore
     assert short.status == WARN and "no complete friction record" in short.text

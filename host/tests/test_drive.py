@@ -78,7 +78,7 @@ class FakeReader:
 def frame(step: int, state: int = link.STATE_IDLE, period_us: int = 50000,
           faults: int = 0) -> link.Telemetry:
     fields = {name: 0 for name in link.Telemetry.__dataclass_fields__}
-    fields.update(type=1, version=1, step=step, period_us=period_us, state=state,
+    fields.update(type=1, version=link.SCHEMA_VERSION, step=step, period_us=period_us, state=state,
                   faults=faults, t=0.0)
     return link.Telemetry(**fields)
 

@@ -14,18 +14,19 @@ from conftest import run_dwt
 from dwt import friction, link, model
 from test_link import sample
 
-RECORD = link.FrictionRecord(0.0021, 1.9e-6, 0.0032, 7.5e-7)
+RECORD = link.FrictionRecord(0.0021, 1.9e-6, 0.0032, 7.5e-7, 0.006, 0.025)
 
 
 def pages_of(r: link.FrictionRecord, start: int, n: int, status: int = 0) -> List[link.Telemetry]:
     """Frames seq = start.. carrying r as docs/protocol.md says: frame seq holds nibble
-    k = seq % 32 of the record's 16 bytes in its status_page's high 4 bits; nibble 2j is
-    byte j's low half, 2j + 1 its high half."""
-    raw = struct.pack("<4f", r.coulomb1, r.viscous1, r.coulomb2, r.viscous2)
+    k = seq % 64 of the record's 24 bytes (c1, b1, c2, b2, c_J, b_J), 0 for k >= 48, in its
+    status_page's high 4 bits; nibble 2j is byte j's low half, 2j + 1 its high half."""
+    raw = struct.pack("<6f", r.coulomb1, r.viscous1, r.coulomb2, r.viscous2,
+                      r.coulomb_joint, r.viscous_joint) + bytes(8)
     out = []
     for i in range(n):
         seq = (start + i) & 0xFFFF
-        k = seq % 32
+        k = seq % 64
         nibble = (raw[k // 2] >> (4 * (k % 2))) & 0xF
         out.append(sample(seq=seq, step=seq + 100000, status_page=(nibble << 4) | status))
     return out
@@ -38,42 +39,53 @@ def feed(pages: link.FrictionPages, frames: List[link.Telemetry]) -> object:
     return got
 
 
-@pytest.mark.parametrize("start", [0, 5, 31, 65530])
+@pytest.mark.parametrize("start", [0, 5, 63, 65530])
 def test_two_agreeing_cycles_give_the_record(start: int) -> None:
     pages = link.FrictionPages()
-    frames = pages_of(RECORD, start, 100)
+    frames = pages_of(RECORD, start, 200)
     seen = [pages.feed(t) for t in frames]
     first = next(i for i, r in enumerate(seen) if r is not None)
-    # The first cycle that starts at a page 0 and the next one: never fewer than 64 frames.
-    assert 64 <= first + 1 <= 64 + 31
+    # The first cycle that starts at a page 0 and the next one: never fewer than 128 frames.
+    assert 128 <= first + 1 <= 128 + 63
     assert seen[-1] == friction.as_float32(RECORD)
     assert all(t.last_status == 0 for t in frames)
 
 
 def test_the_status_stays_in_the_low_nibble() -> None:
-    frames = pages_of(RECORD, 0, 64, status=11)
+    frames = pages_of(RECORD, 0, 128, status=11)
     assert {t.last_status for t in frames} == {11}
     assert feed(link.FrictionPages(), frames) == friction.as_float32(RECORD)
 
 
 def test_a_lost_frame_starts_over() -> None:
-    frames = pages_of(RECORD, 0, 128)
+    frames = pages_of(RECORD, 0, 256)
     del frames[40]  # seq 40 lost
     pages = link.FrictionPages()
     seen = [pages.feed(t) for t in frames]
-    # After the gap, two whole cycles from page 0 (seq 64..127) are needed again.
-    assert all(r is None for r in seen[:126])
-    assert seen[126] == friction.as_float32(RECORD)
+    # After the gap, two whole cycles from page 0 (seq 64..127 and 128..191) are needed
+    # again: seq 191 is frame 190 once seq 40 is gone.
+    assert all(r is None for r in seen[:190])
+    assert seen[190] == friction.as_float32(RECORD)
+
+
+def test_nibbles_past_the_record_must_be_zero() -> None:
+    # A firmware of schema 1 paged a 16-byte record at seq % 32: read at seq % 64 its
+    # motors would show again where the joint's and the padding are. Not taken.
+    frames = pages_of(RECORD, 0, 256)
+    frames = [f if f.seq % 64 < 48 else sample(seq=f.seq, step=f.step, status_page=0x50)
+              for f in frames]
+    pages = link.FrictionPages()
+    assert all(pages.feed(t) is None for t in frames)
 
 
 def test_a_change_mid_cycle_is_not_taken_until_it_settles() -> None:
-    new = link.FrictionRecord(0.001, 0.0, 0.001, 0.0)
-    frames = pages_of(RECORD, 0, 48) + pages_of(new, 48, 112)
+    new = link.FrictionRecord(0.001, 0.0, 0.001, 0.0, 0.0, 0.01)
+    frames = pages_of(RECORD, 0, 96) + pages_of(new, 96, 224)
     pages = link.FrictionPages()
     seen = [pages.feed(t) for t in frames]
-    # seq 0-31 old, 32-63 mixed, 64-95 new, 96-127 new: new settles at seq 127.
-    assert seen[63] is None and seen[95] is None
-    assert seen[127] == friction.as_float32(new)
+    # seq 0-63 old, 64-127 mixed, 128-191 new, 192-255 new: new settles at seq 255.
+    assert seen[127] is None and seen[191] is None
+    assert seen[255] == friction.as_float32(new)
 
 
 def test_the_ranges_are_the_libraries() -> None:
@@ -84,6 +96,19 @@ def test_the_ranges_are_the_libraries() -> None:
                 link.FrictionRecord(0, 0, float("nan"), 0)):
         with pytest.raises(ValueError, match="motor"):
             friction.check(bad)
+
+
+def test_the_joint_ranges_are_the_libraries() -> None:
+    # control.h: c_J < 0.1 N m, b_J < 0.1 N m s/rad, ramped over 0.05 rad/s of alphadot.
+    assert model.joint_friction_limits() == pytest.approx((0.1, 0.1, 0.05), rel=1e-7)
+    friction.check(link.FrictionRecord(0, 0, 0, 0, 0.0999, 0.0999))
+    for bad in (link.FrictionRecord(0, 0, 0, 0, 0.1, 0), link.FrictionRecord(0, 0, 0, 0, 0, -0.0),
+                link.FrictionRecord(0, 0, 0, 0, float("inf"), 0)):
+        with pytest.raises(ValueError, match="the joint"):
+            friction.check(bad)
+    # A joint value is no motor value: 0.01 N m is fine at the joint, not at a rotor.
+    with pytest.raises(ValueError, match="motor 1"):
+        friction.check(link.FrictionRecord(0.01, 0, 0, 0, 0.01, 0))
 
 
 def test_the_torque_through_the_binding() -> None:
@@ -104,6 +129,27 @@ def test_values_from_a_fit(tmp_path: Path) -> None:
     assert friction.from_fit_json(f) == link.FrictionRecord(0.002, 2e-6, 0.0, 1.5e-6)
 
 
+def test_values_from_a_fit_with_the_joint(tmp_path: Path) -> None:
+    # The joint fit's own motor values win over the motor-only ones: they were fitted with
+    # the joint's friction beside them.
+    f = tmp_path / "fit.json"
+    joint = {"coulomb": 0.005, "viscous": 0.02, "refused": None,
+             "motors": [{"motor": 1, "coulomb": 0.0019, "viscous": 2.1e-6},
+                        {"motor": 2, "coulomb": 0.0021, "viscous": -1e-8}]}
+    f.write_text(json.dumps({"friction": [
+        {"motor": 1, "coulomb": 0.0025, "viscous": 3e-6, "refused": None},
+        {"motor": 2, "coulomb": 0.0026, "viscous": 3e-6, "refused": None}],
+        "joint_friction": joint}))
+    assert friction.from_fit_json(f) == link.FrictionRecord(0.0019, 2.1e-6, 0.0021, 0.0,
+                                                            0.005, 0.02)
+    joint["refused"] = "alpha hardly moved"
+    f.write_text(json.dumps({"friction": [
+        {"motor": 1, "coulomb": 0.0025, "viscous": 3e-6, "refused": None},
+        {"motor": 2, "coulomb": 0.0026, "viscous": 3e-6, "refused": None}],
+        "joint_friction": joint}))
+    assert friction.from_fit_json(f) == link.FrictionRecord(0.0025, 3e-6, 0.0026, 3e-6)
+
+
 @pytest.mark.parametrize("rows, why", [
     ([{"motor": 1, "coulomb": 0.002, "viscous": 2e-6, "refused": None}], "no friction fit of motor 2"),
     ([{"motor": 1, "coulomb": None, "viscous": None, "refused": "too few rows"},
@@ -122,6 +168,9 @@ def test_an_unusable_fit_file_is_an_error(tmp_path: Path, rows: List[dict], why:
     (["--set", "0.001", "0", "0"], 2, "expected 4 arguments"),
     (["--set", "0.001", "0", "0", "0", "--clear"], 2, "not allowed with"),
     (["--timeout", "0"], 2, "--timeout"),
+    (["--joint", "0.1", "0"], 2, "0 <= c < 0.1"),
+    (["--joint", "0.01"], 2, "expected 2 arguments"),
+    (["--joint", "0.01", "0", "--clear"], 2, "--joint goes with --set"),
     ([], 1, "no such device"),
 ])
 def test_command_errors(tmp_path: Path, args: List[str], code: int, why: str) -> None:

@@ -10,7 +10,7 @@ from dwt import link
 
 
 def sample(seq: int = 7, **kw: object) -> link.Telemetry:
-    vals = dict(type=1, version=1, seq=seq, step=1000 + seq, period_us=50000, state=1, mode=2,
+    vals = dict(type=1, version=link.SCHEMA_VERSION, seq=seq, step=1000 + seq, period_us=50000, state=1, mode=2,
                 kind=4, rx_rejects=3, faults=0x21, overruns=2, step_cycles=31000, t=1.25,
                 count1=-12345, count2=67890, v5_ref=0.5, w5_ref=1.0, thd1_ref=10.0,
                 thd2_ref=15.0, thd1=9.5, thd2=14.5, x5_ref=-0.1, y5_ref=0.4, x5=-0.11,
@@ -121,7 +121,7 @@ def test_wrong_length_wrong_version_and_wraparound() -> None:
     dec = link.StreamDecoder(synced=True)
     short = sample().pack()[:-1]
     assert dec.feed(link.encode_frame(short)) == []
-    assert dec.feed(link.encode_frame(sample(version=2).pack())) == []
+    assert dec.feed(link.encode_frame(sample(version=link.SCHEMA_VERSION + 1).pack())) == []
     assert dec.counters.corrupt == 2
     # the 16-bit seq wraps while step goes on increasing: no frame lost, no restart
     out = dec.feed(link.encode_frame(sample(seq=65535, step=70000).pack())

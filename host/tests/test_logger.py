@@ -352,15 +352,16 @@ def test_a_silent_port_leaves_an_earlier_log_as_it_was(tmp_path: Path) -> None:
 
 
 def test_frames_of_another_schema_version_are_named(tmp_path: Path) -> None:
-    # Sound frames (COBS and CRC good) of schema version 2: the host says the firmware and
-    # the host do not match, not "is it the robot's port?".
+    # Sound frames (COBS and CRC good) of schema version 1, as the firmware before the
+    # joint's friction record sent: the host says the firmware and the host do not match,
+    # not "is it the robot's port?".
     out = tmp_path / "v.csv"
     with pty_log(out, "--duration", "1.0") as log:
         wait_for(log)
-        os.write(log.master, b"\x00" + b"".join(frame(s, version=2) for s in range(6)))
+        os.write(log.master, b"\x00" + b"".join(frame(s, version=1) for s in range(6)))
         stdout, stderr = log.proc.communicate(timeout=20)
     assert log.proc.returncode == 1, stderr
-    assert "frames of telemetry schema 2, this host reads schema 1" in stderr, stderr
+    assert "frames of telemetry schema 1, this host reads schema 2" in stderr, stderr
     assert not out.exists()
 
 

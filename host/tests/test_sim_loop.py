@@ -53,6 +53,21 @@ def test_compensating_the_rotors_friction_gives_the_frictionless_run_back(kind: 
     assert uncompensated >= 3 * compensated
 
 
+@pytest.mark.parametrize("kind", ["circle", "parking"])
+def test_compensating_the_joints_friction_gives_the_frictionless_run_back(kind: str) -> None:
+    """The joint's friction (a study value, dynamics.h) compensated at the desired rates
+    under computed torque, which keeps the robot's alphadot near the desired one: the run
+    comes within 10 % (+ 2 mm: tanh and the ramp differ where alphadot turns) of the
+    frictionless one, and the friction's own cost shrinks at least five-fold."""
+    lossy = dict(joint_viscous=0.02, joint_coulomb=0.005)
+    def rms(**kw: object) -> float:
+        return run(kind, "computed-torque", **kw).summary.rms_path_error  # type: ignore[arg-type]
+    none, uncompensated = rms(), rms(**lossy)
+    compensated = rms(joint_compensation=(0.005, 0.02), **lossy)
+    assert compensated <= 1.1 * none + 0.002
+    assert abs(compensated - none) <= (uncompensated - none) / 5
+
+
 def test_it_is_deterministic_and_honours_the_period() -> None:
     a, b = run("parking", "computed-torque"), run("parking", "computed-torque")
     assert np.array_equal(a.data, b.data)
@@ -85,6 +100,8 @@ def test_joint_friction_costs_tracking_and_none_changes_nothing(loop: str) -> No
     (["--loop", "firmware", "--compensate-friction", "0.005", "0"], "outside what the loop"),
     (["--loop", "firmware", "--period-ms", "200", "--rho", "2"], "1..100 ms"),
     (["--joint-viscous", "101"], "--joint-viscous: must be in [0, 100]"),
+    (["--compensate-joint", "0.001", "0"], "need the firmware loop"),
+    (["--loop", "firmware", "--compensate-joint", "0.1", "0"], "joint's compensation"),
 ])
 def test_refused_options(tmp_path, args: List[str], why: str) -> None:  # type: ignore
     out = tmp_path / "o.csv"

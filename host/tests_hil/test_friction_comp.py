@@ -1,7 +1,8 @@
-"""Friction compensation on the simulated robot: `dwt friction` sets c and b, the firmware
-keeps them in its EEPROM (the simulator's --eeprom file stands for the chip's over a
-power-off), refuses them while running or out of range, and with the rotors' friction
-compensated a run comes back to the frictionless robot's."""
+"""Friction compensation on the simulated robot: `dwt friction` sets c and b of both
+motors and of the carrier-chassis joint, the firmware keeps them in its EEPROM (the
+simulator's --eeprom file stands for the chip's over a power-off; a record of the firmware
+before the joint still loads), refuses them while running or out of range, and with the
+rotors' or the joint's friction compensated a run comes back to the frictionless robot's."""
 from __future__ import annotations
 
 import itertools
@@ -15,7 +16,8 @@ import simrobot
 from dwt import friction, link, logger
 from test_backlash import hil_run, path_rms_mm
 
-FITTED = link.FrictionRecord(0.002, 2e-6, 0.0021, 1.9e-6)
+FITTED = link.FrictionRecord(0.002, 2e-6, 0.0021, 1.9e-6, 0.005, 0.02)
+JOINT = ["--joint-coulomb", "0.005", "--joint-viscous", "0.02"]  # the simulator's, c then b
 
 
 class Port:
@@ -53,10 +55,10 @@ def test_set_read_back_and_kept_over_a_power_off(elf: Path, eeprom: Path) -> Non
     assert got == friction.as_float32(FITTED)
     raw = eeprom.read_bytes()
     assert len(raw) == 1024
-    assert raw[:2] == b"F\x01"
-    assert struct.unpack("<4f", raw[2:18]) == pytest.approx(
-        (FITTED.coulomb1, FITTED.viscous1, FITTED.coulomb2, FITTED.viscous2), rel=1e-6)
-    assert struct.unpack("<H", raw[18:20])[0] == link.crc16(raw[:18])
+    # settings.h: 'F', version 2, c1 b1 c2 b2 c_J b_J (binary32), CRC-16 of those 26 bytes.
+    assert raw[:2] == b"F\x02"
+    assert struct.unpack("<6f", raw[2:26]) == pytest.approx(FITTED.values(), rel=1e-6)
+    assert struct.unpack("<H", raw[26:28])[0] == link.crc16(raw[:26])
     with robot(elf, eeprom) as sim:  # powered on again
         p = Port(sim)
         try:
@@ -70,18 +72,34 @@ def _stored(eeprom: Path, body: bytes, crc_ok: bool = True) -> None:
     eeprom.write_bytes(body + struct.pack("<H", crc) + b"\xff" * (1024 - len(body) - 2))
 
 
-@pytest.mark.parametrize("case", ["bad-crc", "out-of-range", "other-version"])
+def test_a_record_of_the_firmware_before_the_joint_still_loads(elf: Path, eeprom: Path) -> None:
+    """Version 1 (settings.h): the motors' 16 bytes, no joint. Flashing the new firmware
+    keeps what the robot had; the joint is uncompensated."""
+    _stored(eeprom, b"F\x01" + struct.pack("<4f", 0.002, 2e-6, 0.0021, 1.9e-6))
+    with robot(elf, eeprom) as sim:
+        p = Port(sim)
+        try:
+            got = friction.read(p.reader)
+        finally:
+            p.close()
+    assert got == friction.as_float32(link.FrictionRecord(0.002, 2e-6, 0.0021, 1.9e-6))
+
+
+@pytest.mark.parametrize("case", ["bad-crc", "out-of-range", "joint-out-of-range",
+                                  "other-version"])
 def test_a_damaged_or_foreign_record_boots_uncompensated(elf: Path, eeprom: Path,
                                                          case: str) -> None:
     """A write cut by a power-off (bad CRC), values the firmware would refuse (a record of
     another build), another layout version: no compensation rather than a wrong one."""
-    values = struct.pack("<4f", 0.002, 2e-6, 0.002, 2e-6)
+    values = struct.pack("<6f", 0.002, 2e-6, 0.002, 2e-6, 0.005, 0.02)
     if case == "bad-crc":
-        _stored(eeprom, b"F\x01" + values, crc_ok=False)
+        _stored(eeprom, b"F\x02" + values, crc_ok=False)
     elif case == "out-of-range":
-        _stored(eeprom, b"F\x01" + struct.pack("<4f", 0.002, 2e-6, 0.02, 2e-6))
+        _stored(eeprom, b"F\x02" + struct.pack("<6f", 0.002, 2e-6, 0.02, 2e-6, 0, 0))
+    elif case == "joint-out-of-range":  # c_J = 0.1 N m is the excluded bound
+        _stored(eeprom, b"F\x02" + struct.pack("<6f", 0.002, 2e-6, 0.002, 2e-6, 0.1, 0))
     else:
-        _stored(eeprom, b"F\x02" + values)
+        _stored(eeprom, b"F\x03" + values)
     with robot(elf, eeprom) as sim:
         p = Port(sim)
         try:
@@ -99,15 +117,17 @@ def test_refused_while_running_and_out_of_range_counted_and_nothing_changes(
         elf: Path, eeprom: Path) -> None:
     with robot(elf, eeprom) as sim:
         first = _frames(sim, 1)[0]
-        # Out of range (c = 5 mN m is the excluded bound), a negative b, a wrong length,
-        # a motor 3: refused by the robot's frame checks, counted.
+        # Out of range (c = 5 mN m is the excluded bound; the joint's is 0.1 N m), a
+        # negative b, a wrong length, a "motor" 4: refused by the robot's frame checks,
+        # counted.
         for payload in (link.friction_command(1, 0.005, 0.0),
                         link.friction_command(2, 0.001, -1e-7),
                         link.friction_command(1, 0.001, 0.0)[:-1],
-                        link.friction_command(3, 0.001, 0.0)):
+                        link.friction_command(4, 0.001, 0.0),
+                        link.friction_command(link.JOINT_FRICTION, 0.1, 0.0)):
             sim.send(payload)
-        frames = _frames(sim, 100)
-        assert (frames[-1].rx_rejects - first.rx_rejects) & 0xFF == 4
+        frames = _frames(sim, 200)
+        assert (frames[-1].rx_rejects - first.rx_rejects) & 0xFF == 5
         pages = link.FrictionPages()
         for t in frames:
             pages.feed(t)
@@ -124,7 +144,7 @@ def test_refused_while_running_and_out_of_range_counted_and_nothing_changes(
             p.close()
         # Sent raw while running: refused by the robot's frame checks (not idle), counted.
         sim.send(link.friction_command(1, 0.001, 0.0))
-        after = _frames(sim, 100)
+        after = _frames(sim, 200)
         assert after[-1].rx_rejects != running.rx_rejects
         pages = link.FrictionPages()
         for t in after:
@@ -156,3 +176,31 @@ def test_compensating_the_rotors_friction_gives_the_frictionless_path_back(
     print("circle, paper law, path error RMS [mm]:", rms)
     assert rms["compensated"] <= 1.1 * rms["frictionless"] + 1.0
     assert rms["uncompensated"] >= 3 * rms["compensated"]
+
+
+def test_compensating_the_joints_friction_gives_the_frictionless_path_back(
+        elf: Path, tmp_path: Path, eeprom: Path) -> None:
+    """The simulated robot's alpha joint loses b alphadot + c tanh(alphadot / 0.01 rad/s)
+    (dynamics.h); the firmware, told the same c and b, adds their wheel torques at the
+    desired rates. Parking swings alpha most; under computed torque the robot's alphadot
+    stays near the desired one. The oracle is the robot without that friction: the
+    compensated run comes within 10 % (+ 2 mm: the ramp and tanh differ where alphadot
+    turns) of its path error, and the friction's own cost shrinks at least five-fold."""
+    with robot(elf, eeprom) as sim:
+        p = Port(sim)
+        try:
+            friction.write(p.reader, link.FrictionRecord(0, 0, 0, 0, 0.005, 0.02))
+        finally:
+            p.close()
+        sim.stop()
+    rms = {}
+    for name, extra in (("frictionless", []), ("uncompensated", JOINT),
+                        ("compensated", JOINT + ["--eeprom", str(eeprom)])):
+        (tmp_path / name).mkdir()
+        r, _, run, _ = hil_run(elf, tmp_path / name, "parking", None, extra=extra,
+                               controller="computed-torque")
+        rms[name] = path_rms_mm(r.stdout + r.stderr)
+    print("parking, computed torque, path error RMS [mm]:", rms)
+    assert rms["compensated"] <= 1.1 * rms["frictionless"] + 2.0
+    cost = rms["uncompensated"] - rms["frictionless"]
+    assert abs(rms["compensated"] - rms["frictionless"]) <= cost / 5

@@ -216,21 +216,24 @@ TEST_CASE("message layouts") {
   CHECK(offsetof(FrictionCommand, viscous) == 6);
 }
 
-// 32 consecutive frames give the record back whole, nibble by nibble, with the status in
-// every frame's low nibble; the page follows seq % 32 across seq's wrap.
+// 64 consecutive frames give the 24-byte record back whole, nibble by nibble, with the
+// status in every frame's low nibble and zeros past the record; the page follows seq % 64
+// across seq's wrap.
 TEST_CASE("status_page: the friction record a nibble per frame, the status beside it") {
-  const FrictionRecord r = {0.0021f, 1.9e-6f, 0.0032f, 7.5e-7f};
+  const FrictionRecord r = {0.0021f, 1.9e-6f, 0.0032f, 7.5e-7f, 0.006f, 0.025f};
+  static_assert(sizeof r == 24, "two motors and the joint, c and b each");
   const uint8_t* bytes = reinterpret_cast<const uint8_t*>(&r);
   for (uint16_t start : {uint16_t(0), uint16_t(7), uint16_t(65530)}) {
-    uint8_t rebuilt[16] = {};
-    for (uint16_t i = 0; i < 32; ++i) {
+    uint8_t rebuilt[32] = {};
+    for (uint16_t i = 0; i < 64; ++i) {
       const uint16_t seq = uint16_t(start + i);
       const uint8_t page = status_page(12, bytes, seq);
       CHECK((page & 0x0f) == 12);
-      const uint8_t k = seq % 32;
+      const uint8_t k = seq % 64;
       rebuilt[k / 2] = uint8_t(rebuilt[k / 2] | ((k % 2) ? (page & 0xf0) : (page >> 4)));
     }
-    CHECK(memcmp(rebuilt, bytes, 16) == 0);
+    CHECK(memcmp(rebuilt, bytes, 24) == 0);
+    for (int j = 24; j < 32; ++j) CHECK(rebuilt[j] == 0);
   }
   CHECK((status_page(0x1b, bytes, 0) & 0x0f) == 0x0b);  // only 4 bits of status
 }

@@ -115,15 +115,35 @@ __attribute__((noinline)) real voltage_one(const VoltageCoeffs& m, bool hold, re
 
 // On the sign bit and the magnitude's bits (abs_below): no float compare calls on the AVR,
 // and a NaN fails abs_below.
-bool friction_ok(const Friction& f) {
-  return !__builtin_signbit(f.coulomb) && abs_below(f.coulomb, kCoulombMax) &&
-         !__builtin_signbit(f.viscous) && abs_below(f.viscous, kViscousMax);
+namespace {
+bool within(const Friction& f, real c_max, real b_max) {
+  return !__builtin_signbit(f.coulomb) && abs_below(f.coulomb, c_max) &&
+         !__builtin_signbit(f.viscous) && abs_below(f.viscous, b_max);
+}
+// c sat(rate / ramp) + b rate; 0 without float work when f is zero (the default).
+real drag(const Friction& f, real rate, real per_ramp) {
+  if (!nonzero(f.coulomb) && !nonzero(f.viscous)) return 0;
+  return f.coulomb * clamp_abs(rate * per_ramp, 1) + f.viscous * rate;
+}
+}  // namespace
+
+bool joint_friction_ok(const Friction& f) {
+  return within(f, kJointCoulombMax, kJointViscousMax);
 }
 
+Vec2 joint_compensation(const GeometryRatios& k, const Friction& f, real sin_alpha, Vec2 xd) {
+  if (!nonzero(f.coulomb) && !nonzero(f.viscous)) return {0, 0};
+  // J = (-r/l5 - q, r/l5 - q), q = r sin(alpha) / (2 l0): eq. 103's alphadot per wheel rate.
+  const real q = k.half_r * k.inv_l0 * sin_alpha;
+  const Vec2 jac = {-k.r_over_l5 - q, k.r_over_l5 - q};
+  const real tau_joint = drag(f, dot(jac, xd), 1 / kJointRamp);
+  return tau_joint * jac;
+}
+
+bool friction_ok(const Friction& f) { return within(f, kCoulombMax, kViscousMax); }
+
 real friction_torque(const Friction& f, real phid_desired) {
-  if (!nonzero(f.coulomb) && !nonzero(f.viscous)) return 0;  // the default: no float work
-  const real ramp = clamp_abs(phid_desired * (1 / kFrictionRamp), 1);
-  return f.coulomb * ramp + f.viscous * phid_desired;
+  return drag(f, phid_desired, 1 / kFrictionRamp);
 }
 
 VoltageTerms VoltageLaw::step(const VoltageCoeffs& k, Vec2 tau_rotor, Vec2 tau_f, Vec2 phid_emf,

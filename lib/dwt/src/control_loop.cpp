@@ -47,7 +47,6 @@ Status ControlLoop::set_period(real period_s) {
   if (!period_ok(period_s) || k_.rad_per_count == 0) return Status::BadPeriod;
   period_ = period_s;
   phid_per_count_ = k_.rad_per_count / period_s;
-  half_period_ = real(0.5) * period_s;
   hs_per_sum_ = k_.ratios.half_r * real(0.5) * period_s;
   h_per_diff_ = k_.ratios.r_over_l5 * real(0.5) * period_s;
   k_.volt.dt = period_s;
@@ -128,9 +127,13 @@ Status ControlLoop::manual_chassis(Vec2 chassis, ControllerMode mode, real rho) 
   return Status::Ok;
 }
 
-Status ControlLoop::set_friction(uint8_t motor, const Friction& f) {
-  if ((motor != 1 && motor != 2) || !friction_ok(f)) return Status::BadFriction;
-  friction_[motor - 1] = f;
+bool friction_ok_at(uint8_t at, const Friction& f) {
+  return at == kJointFriction ? joint_friction_ok(f) : (at == 1 || at == 2) && friction_ok(f);
+}
+
+Status ControlLoop::set_friction(uint8_t at, const Friction& f) {
+  if (!friction_ok_at(at, f)) return Status::BadFriction;
+  friction_[at - 1] = f;
   return Status::Ok;
 }
 
@@ -220,7 +223,7 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   // that travel). Nothing to do once both are zero, as in the Hold phase.
   const Vec2 yd_sum = last_yd_ + o.ref.yd;
   if (nonzero(yd_sum.a) || nonzero(yd_sum.b)) {
-    const real quarter_period = real(0.5) * half_period_;  // a multiply, not 4 bytes of RAM
+    const real quarter_period = real(0.25) * period_;  // a multiply, not 4 bytes of RAM
     carrier_step(ref_pose_, ref_heading_, quarter_period * yd_sum.a,
                  quarter_period * yd_sum.b, false);
   }
@@ -231,7 +234,10 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   // Torque law -> motor shaft torques (eqs. 91-92) -> rotor torques (gearhead).
   const bool torque_saturated =
       torque_law(lim, k_.ratios, mode_, gain_, rho_, sin_cos_alpha_, o.thd, o.ref, o.cmd);
-  o.tau_rotor = {k_.rotor_per_wheel_torque.a * o.cmd.tau.a, k_.rotor_per_wheel_torque.b * o.cmd.tau.b};
+  // The joint's friction compensation (control.h; 0 unless set) is a wheel torque on top.
+  const Vec2 tau =
+      o.cmd.tau + joint_compensation(k_.ratios, friction_[2], sin_cos_alpha_.s, o.cmd.xd);
+  o.tau_rotor = {k_.rotor_per_wheel_torque.a * tau.a, k_.rotor_per_wheel_torque.b * tau.b};
 
   // Voltage law (eqs. 133-136) against the rotor speeds the desired wheel rates need; V_f
   // holds while the torque is saturated (no wind-up on the step input).
@@ -252,9 +258,9 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   // inertia). Carrying the new acceleration a whole period instead would overshoot where
   // it starts (from rest: +11 % torque over the first period of the step input).
   const Vec2 phid_next = k_.rotor_map.motor_speeds(
-      sin_cos_alpha_.s, o.thd + half_period_ * (last_thdd_ + o.cmd.thdd));
+      sin_cos_alpha_.s, o.thd + (real(0.5) * period_) * (last_thdd_ + o.cmd.thdd));
   last_thdd_ = o.cmd.thdd;
-  // Friction compensation (control.h) at the desired rotor speeds; 0 unless set_friction().
+  // The motors' friction compensation (control.h) at the desired rotor speeds; 0 unless set.
   const Vec2 tau_f = {friction_torque(friction_[0], phid_desired.a),
                       friction_torque(friction_[1], phid_desired.b)};
   o.volts = volt_.step(k_.volt, o.tau_rotor, tau_f, phid_next, o.phid, phid_desired,

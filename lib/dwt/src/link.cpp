@@ -16,7 +16,8 @@ static_assert(sizeof(StartCommand) == 7 && sizeof(ManualCommand) == 14 &&
                   sizeof(FrictionCommand) == 10,
               "command layouts are part of the protocol");
 static_assert(sizeof(FrictionCommand) <= kMaxCommandPayload, "the robot's decoder takes it");
-static_assert(sizeof(FrictionRecord) * 2 == 32, "32 nibbles: seq % 32 pages survive the wrap");
+static_assert(sizeof(FrictionRecord) * 2 <= kFrictionPages && (kFrictionPages & 63) == 0,
+              "the record's nibbles fit seq % 64 pages, which survive seq's wrap");
 
 static inline uint16_t crc_update(uint16_t crc, uint8_t b) {
 #if defined(__AVR__)

@@ -90,6 +90,23 @@ bool friction_ok(const Friction& f);
 // tau_f of one motor [N m].
 real friction_torque(const Friction& f, real phid_desired);
 
+// Friction at the joint between the planet-carrier and the chassis (report §5 names it
+// first), compensated as wheel torques: the joint torque tau_J = -(b alphadot + c sgn) acts
+// on the wheels as tau_J J(alpha) (dynamics.h, joint_friction_torques), so the law is given
+// (c sat(alphadot_d / kJointRamp) + b alphadot_d) J(alpha) on top, alphadot_d = J(alpha) xd
+// at the desired wheel rates xd (eq. 103). Desired, not measured, as for the motors: alpha's
+// estimate moves only as the wheels do, and its rate from one period's counts steps by
+// ~4e-3 rad/s at 50 ms. The same Friction holds c [N m] and b [N m s/rad] at the joint.
+const real kJointRamp = real(0.05);  // [rad/s] of alphadot: sat() over 5x the rate's step
+// Accepted ranges, upper bounds excluded: |J| <= r/l5 + r/(2 l0) = 0.316, so c_J = 0.1 N m
+// costs at most 0.032 N m of wheel torque, 27 % of the limit; b_J = 0.1 N m s/rad as much
+// at alphadot = 1 rad/s.
+const real kJointCoulombMax = real(0.1);
+const real kJointViscousMax = real(0.1);
+bool joint_friction_ok(const Friction& f);
+// The wheel torques [N m] that compensate f at sin(alpha) for desired wheel rates xd.
+Vec2 joint_compensation(const GeometryRatios& k, const Friction& f, real sin_alpha, Vec2 xd);
+
 // min(limits.voltage, pwm x battery); 0 for a battery <= 0 (or NaN).
 constexpr real by_battery(const Limits& l, real battery) {
   return battery > 0 ? l.pwm * battery : real(0);

@@ -43,6 +43,10 @@ const real kHoldMaxTime = real(2.0);    // [s]
 // alpha's rate under chassis velocity control, as a fraction of rho: five times slower
 // than the wheel-rate loop it commands, so that loop follows its w5.
 const real kChassisGain = real(0.2);
+// set_friction's `at` for the joint between the planet-carrier and the chassis.
+const uint8_t kJointFriction = 3;
+// What set_friction accepts: friction_ok at motor 1 or 2, joint_friction_ok at the joint.
+bool friction_ok_at(uint8_t at, const Friction& f);
 
 // Whole control steps of period_s in time_s, rounded, at least one (0 < time_s <= 2 s,
 // 1 ms <= period_s <= 100 ms: the periods the loop accepts).
@@ -108,12 +112,13 @@ class ControlLoop {
   Status manual_chassis(Vec2 chassis, ControllerMode mode, real rho);
   // The loop is Manual with the chassis' reference (false in every other state).
   bool chassis() const { return chassis_; }
-  // Rotor friction the voltage law compensates on motor 1 or 2 (control.h, Friction);
-  // refuses values outside friction_ok() and a motor other than 1 or 2 (BadFriction),
-  // changing nothing. Kept over stop(), start() and set_period(); zero at construction.
-  Status set_friction(uint8_t motor, const Friction& f);
-  Friction friction(uint8_t motor) const { return motor == 2 ? friction_[1] : friction_[0]; }
-  // Both, motor 1's first, as {c1, b1, c2, b2} (the firmware sends and stores these bytes).
+  // Friction the loop compensates (control.h): at = 1 or 2 the rotor friction of that motor
+  // (friction_ok), kJointFriction the carrier-chassis joint's (joint_friction_ok). Refuses
+  // values out of range and any other `at` (BadFriction), changing nothing. Kept over
+  // stop(), start() and set_period(); zero at construction.
+  Status set_friction(uint8_t at, const Friction& f);
+  Friction friction(uint8_t at) const { return friction_[at >= 1 && at <= 3 ? at - 1 : 0]; }
+  // All three, as {c1, b1, c2, b2, c_J, b_J} (the firmware sends and stores these bytes).
   const Friction* frictions() const { return friction_; }
   void stop();                      // Idle, integrator cleared, duty 0
   void reset_pose(const Pose& p);   // e.g. back to Fig. 22
@@ -151,14 +156,13 @@ class ControlLoop {
   real phid_per_count_ = 0;  // 2 pi / (counts_per_turn * ls7184_mode * period) [rad/s]
   real battery_ = 0, per_battery_ = 0;    // last battery voltage seen by step() and 1/it
   real hs_per_sum_ = 0, h_per_diff_ = 0;  // r dt / 4, r dt / (2 l5): (v5, w5) dt / 2 from thd
-  real half_period_ = 0;
   // The wheel accelerations commanded for the period now ending (0 from rest): with the
   // new ones they give the mean speed of the coming period (V_emf, see step()).
   Vec2 last_thdd_ = {0, 0};
   real half_dalpha_ = 0;     // half of alpha's change over the last interval (the solve)
   InertiaForm gain_;                        // rho I(alpha) (Paper) or I(alpha), per run
   uint16_t hold_steps_ = 0, still_steps_ = 0;  // Hold phase: steps held, steps standing still
-  Friction friction_[2] = {{0, 0}, {0, 0}};
+  Friction friction_[3] = {{0, 0}, {0, 0}, {0, 0}};  // motor 1, motor 2, the joint
 
   Status check_gain(ControllerMode mode, real rho) const;
   void begin_run(ControllerMode mode, real rho, LoopState state);

@@ -10,7 +10,8 @@
 namespace dwt {
 namespace link {
 
-const uint8_t kSchemaVersion = 1;
+// 2: the friction record paged in status_page holds the joint's too (24 bytes, seq % 64).
+const uint8_t kSchemaVersion = 2;
 const size_t kMaxPayload = 128;
 
 enum FrameType : uint8_t {
@@ -21,8 +22,8 @@ enum FrameType : uint8_t {
   kConfig = 0x13,     // host -> robot: control period (only while idle)
   kChassis = 0x14,    // host -> robot: manual chassis (v6, w6), ManualCommand's layout;
                       // the same 200 ms (dwt::ControlLoop::manual_chassis)
-  kFriction = 0x15,   // host -> robot: one motor's friction compensation (only while
-                      // idle); the robot keeps it in EEPROM
+  kFriction = 0x15,   // host -> robot: one motor's or the joint's friction compensation
+                      // (only while idle); the robot keeps it in EEPROM
 };
 
 // Fault bits in Telemetry::faults.
@@ -93,21 +94,24 @@ struct DWT_PACKED Telemetry {
   int8_t joy_x, joy_y;           // normalized stick, -127..127 (y forward positive)
   uint8_t usb_state;             // USB host state (0 = nothing attached)
   uint8_t status_page;           // bits 0-3: the last refused dwt::Status (0 = none);
-                                 // bits 4-7: nibble seq % 32 of the FrictionRecord
+                                 // bits 4-7: nibble seq % 64 of the FrictionRecord
 };
 
-// The friction compensation in force (dwt::ControlLoop::friction of motors 1 and 2), sent a
-// nibble per telemetry frame in status_page's high bits: nibble k = seq % 32 is byte k / 2's
-// low (k even) or high (k odd) nibble. 32 frames carry it all (1.6 s at 50 ms, 0.16 s at
-// 5 ms) at no cost in frame length or RAM.
+// The friction compensation in force (dwt::ControlLoop::frictions: motors 1 and 2, the
+// joint), sent a nibble per telemetry frame in status_page's high bits: nibble k = seq % 64
+// is byte k / 2's low (k even) or high (k odd) nibble, and 0 for k >= 48 (past the record).
+// 64 frames carry it all (3.2 s at 50 ms, 0.32 s at 5 ms) at no cost in frame length or
+// RAM; a power of two, so that seq % 64 runs on across seq's wrap.
 struct DWT_PACKED FrictionRecord {
   float coulomb1, viscous1, coulomb2, viscous2;  // [N m], [N m s/rad] at the rotors
+  float coulomb_joint, viscous_joint;            // [N m], [N m s/rad] at the alpha joint
 };
-const uint8_t kFrictionPages = 2 * sizeof(FrictionRecord);  // 32: seq % 32 survives seq's wrap
+const uint8_t kFrictionPages = 64;
 // The status_page byte of the frame with sequence number seq; record: a FrictionRecord's
-// 16 bytes.
+// 24 bytes.
 inline uint8_t status_page(uint8_t status, const uint8_t* record, uint16_t seq) {
   const uint8_t k = uint8_t(seq) & (kFrictionPages - 1);
+  if (k >= 2 * sizeof(FrictionRecord)) return status & 0x0f;
   const uint8_t b = record[k >> 1];
   return uint8_t((status & 0x0f) | ((k & 1) ? (b & 0xf0) : uint8_t(b << 4)));
 }
@@ -133,9 +137,11 @@ struct DWT_PACKED ConfigCommand {
 };
 struct DWT_PACKED FrictionCommand {
   uint8_t type;   // kFriction
-  uint8_t motor;  // 1 or 2
-  float coulomb;  // c [N m] at the rotor, in [0, dwt::kCoulombMax)
-  float viscous;  // b [N m s/rad] at the rotor, in [0, dwt::kViscousMax)
+  uint8_t motor;  // 1 or 2, or dwt::kJointFriction (3): the carrier-chassis joint
+  float coulomb;  // c [N m] at the rotor, in [0, dwt::kCoulombMax) (the joint: its c, in
+                  // [0, dwt::kJointCoulombMax))
+  float viscous;  // b [N m s/rad] at the rotor, in [0, dwt::kViscousMax) (the joint's
+                  // b, in [0, dwt::kJointViscousMax))
 };
 
 uint16_t crc16_xmodem(const uint8_t* data, size_t n);

@@ -21,8 +21,9 @@ enum class Status : uint8_t {
   BadReference,  // manual reference beyond the wheel-rate limit (|v5| > r wr, |w5| > 2 r wr / l5)
   NotArmed,      // firmware: motion refused until a Stop, after a command time-out or a
                  // watchdog reset (the host must say it is in charge again)
-  BadFriction    // friction compensation out of range (control.h, friction_ok), a motor
-                 // other than 1 or 2, or (firmware) sent while not Idle
+  BadFriction    // friction compensation out of range (control.h, friction_ok and
+                 // joint_friction_ok), neither motor 1, 2 nor the joint, or (firmware) sent
+                 // while not Idle
 };
 
 struct Geometry {
