@@ -367,7 +367,15 @@ def build_parser() -> argparse.ArgumentParser:
                     "(= K_tau), samples used, RMS residual and the dwt::Params defaults; "
                     "then each motor's rotor friction c sign(phid) + b phid from K_tau i = "
                     "the rotor torque the logged motion needs (the model) + friction, or why "
-                    "it was refused. "
+                    "it was refused; then the friction at the carrier-chassis joint, "
+                    "c_J sign(alphadot) + b_J alphadot, fitted together with both motors' "
+                    "(their joint-aware c and b), from the rows where alpha moves "
+                    "(|alphadot| > 0.05 rad/s): it assumes the model's I(alpha), C and "
+                    "kinematics, takes any other torque that follows alphadot (the chassis' "
+                    "wheels, a caster) as the joint's, and is refused, saying which run to "
+                    "log, when alpha hardly moves or moves in step with the rotors (a "
+                    "rotation in place, a circle alone); log a parking run, where alpha "
+                    "moves while the carrier drives. "
                     "Exit 1 when a log is unusable or has too few usable samples.")
     p.add_argument("csv", type=Path, nargs="+", help="firmware log CSV(s) (dwt log / dwt hil)")
     p.add_argument("--battery", type=_within(1, 60), default=None,
@@ -389,6 +397,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "both motors or twice (motor 1, motor 2); write a negative OFFSET with "
                         "'=', e.g. --timing=-0.2,before; default: offset 0, side fitted per "
                         "motor")
+
+    p.add_argument("--no-joint", action="store_true",
+                   help="leave out the joint's friction fit (the motors' own fits only)")
 
     from .friction import add_parser as add_friction_parser
     add_friction_parser(sub, _finite, _positive(float))

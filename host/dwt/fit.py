@@ -104,12 +104,15 @@ import math
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
 
 from . import csvlog, model
+
+if TYPE_CHECKING:  # fit_joint imports this module's helpers; fit_runs imports it when run
+    from .fit_joint import JointFrictionFit
 
 Array = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.intp]
@@ -158,14 +161,28 @@ class MotorRows:
     rows: int = 0                                   # log rows (without the separators)
     tau_need: Array = field(default_factory=_empty)  # rotor torque the motion needs at the
     #                                                  row's instant [N m]; NaN: unknown
+    alpha_rate: Array = field(default_factory=_empty)  # alphadot at the row's instant
+    #                                                    [rad/s] (joint_rates); NaN: unknown
+    joint_gain: Array = field(default_factory=_empty)  # this motor's rotor torque per unit
+    #                                                    joint torque at the row's alpha [1]
 
     def extend(self, other: "MotorRows") -> "MotorRows":
         gap = np.full(SEPARATOR_ROWS, np.nan)
-        cat = np.concatenate
-        return MotorRows(cat([self.volts, gap, other.volts]),
-                         cat([self.w_mean, gap, other.w_mean]),
-                         cat([self.amps, gap, other.amps]), self.rows + other.rows,
-                         cat([self.tau_need, gap, other.tau_need]))
+
+        def cat(a: Array, b: Array) -> Array:
+            return np.concatenate([a, gap, b])
+
+        return MotorRows(cat(self.volts, other.volts), cat(self.w_mean, other.w_mean),
+                         cat(self.amps, other.amps), self.rows + other.rows,
+                         cat(self.tau_need, other.tau_need),
+                         cat(self.column("alpha_rate"), other.column("alpha_rate")),
+                         cat(self.column("joint_gain"), other.column("joint_gain")))
+
+    def column(self, name: str) -> Array:
+        """An optional column (alpha_rate, joint_gain), NaN where rows were made without
+        it (rows built by hand in tests carry only the motor's own columns)."""
+        x: Array = getattr(self, name)
+        return x if x.size == self.volts.size else np.full(self.volts.size, np.nan)
 
 
 @dataclass(frozen=True)
@@ -229,11 +246,13 @@ class FitResult:
     battery: float
     defaults: Dict[str, float]   # resistance, k_tau, k_emf, battery, viscous, coulomb
     friction: List["FrictionFit"] = field(default_factory=list)   # per motor; [] not asked
+    joint: Optional["JointFrictionFit"] = None   # the joint's and the motors'; None not asked
 
     def as_json(self) -> Dict[str, object]:
         return {"files": self.files, "battery_V": self.battery, "defaults": self.defaults,
                 "motors": [asdict(m) for m in self.motors],
-                "friction": [asdict(f) for f in self.friction]}
+                "friction": [asdict(f) for f in self.friction],
+                "joint_friction": self.joint.as_json() if self.joint else None}
 
 
 # ---- defaults ------------------------------------------------------------------------------
@@ -276,6 +295,24 @@ def rotor_torques_needed(t: Array, alpha: Array, thd: Array, w_ok: BoolArray) ->
     return out
 
 
+def joint_rates(t: Array, alpha: Array, thd: Array, w_ok: BoolArray) -> Tuple[Array, Array]:
+    """alphadot [rad/s] at the row instants t_j, shape (N,), and each motor's rotor torque
+    per unit torque at the alpha joint, shape (N, 2); NaN where a neighbouring period is
+    unusable (as rotor_torques_needed). alphadot = J(alpha_j) . (thd_j + thd_{j+1}) / 2
+    (eq. 103, the central mean rate of tau_need), J = the alpha rates of unit wheel rates.
+    The joint torque tau_J acts on the wheels as tau_J J (dynamics.cpp,
+    joint_friction_torques), so the rotors carry motor_torques(J) / gearhead x tau_J."""
+    g = model.params().gearhead
+    rate = np.full(t.size, np.nan)
+    gain = np.full((t.size, 2), np.nan)
+    for j in np.flatnonzero(w_ok[:-1] & w_ok[1:] & np.isfinite(alpha[:-1])):
+        a = float(alpha[j])
+        jac = np.array([model.alpha_rate(a, (1.0, 0.0)), model.alpha_rate(a, (0.0, 1.0))])
+        rate[j] = float(jac @ (0.5 * (thd[j] + thd[j + 1])))
+        gain[j] = model.motor_torques(jac) / g
+    return rate, gain
+
+
 def rows_from_run(run: csvlog.Run, battery: float,
                   current_offset: float = DEFAULT_CURRENT_OFFSET,
                   current_max: float = DEFAULT_CURRENT_MAX) -> List[MotorRows]:
@@ -297,6 +334,7 @@ def rows_from_run(run: csvlog.Run, battery: float,
                 np.isfinite(run["thd1_radps"][1:]) & np.isfinite(run["thd2_radps"][1:]))
     thd = np.column_stack([run["thd1_radps"], run["thd2_radps"]])
     tau = rotor_torques_needed(run["t_s"], run["alpha_rad"], thd, w_ok)
+    alpha_rate, joint_gain = joint_rates(run["t_s"], run["alpha_rad"], thd, w_ok)
     out = []
     for m in (1, 2):
         pwm = run[f"pwm{m}"]
@@ -306,7 +344,8 @@ def rows_from_run(run: csvlog.Run, battery: float,
         out.append(MotorRows(volts=np.where(v_ok, pwm / PWM_TOP * battery, np.nan),
                              w_mean=np.where(w_ok, w[:, m - 1], np.nan),
                              amps=np.where(i_ok, amps + current_offset, np.nan), rows=n,
-                             tau_need=tau[:, m - 1]))
+                             tau_need=tau[:, m - 1], alpha_rate=alpha_rate,
+                             joint_gain=joint_gain[:, m - 1]))
     return out
 
 
@@ -461,8 +500,8 @@ def _covariance(a: Array, res: Array, j: IndexArray, lag_weight: float = 1.0) ->
     """Covariance of the two unknowns of the equations `a` (K and R, or c and b): sandwich
     with the lag-1 terms of neighbouring equations j (the electrical pairs j and j+1 share
     sample j+1, the friction rows j and j+1 the period mean between them: their errors
-    correlate), scaled n/(n-2). lag_weight < 1 (Newey-West's 1/2) keeps it positive
-    definite where the lag-1 terms are large and negative (differenced speeds)."""
+    correlate), scaled n/(n-p) for p unknowns. lag_weight < 1 (Newey-West's 1/2) keeps it
+    positive definite where the lag-1 terms are large and negative (differenced speeds)."""
     n = res.size
     meat = (a * (res ** 2)[:, None]).T @ a
     adj = np.flatnonzero(np.diff(j) == 1)
@@ -470,7 +509,7 @@ def _covariance(a: Array, res: Array, j: IndexArray, lag_weight: float = 1.0) ->
         c = (a[adj] * (res[adj] * res[adj + 1])[:, None]).T @ a[adj + 1]
         meat += lag_weight * (c + c.T)
     bread = np.linalg.inv(a.T @ a)
-    return bread @ meat @ bread * (n / max(n - 2, 1))
+    return bread @ meat @ bread * (n / max(n - a.shape[1], 1))
 
 
 def fit_motor(rows: MotorRows, motor: int = 1, timing: Optional[Timing] = None,
@@ -605,12 +644,20 @@ def _refused(motor: int, k: float, constants: str, why: str, rows: int = 0) -> F
     return FrictionFit(motor, None, None, None, None, rows, None, k, constants, why)
 
 
-def fit_friction(rows: MotorRows, motor: int = 1, electrical: Optional[MotorFit] = None,
-                 battery: Optional[float] = None) -> FrictionFit:
-    """c and b of one motor by least squares on K_tau i - tau_need = c sign(phid) + b phid
-    (module docstring), with K_tau, R, the timing and the sense of `electrical`, the fit of
-    the same rows, or params.h's (offset 0, before, instant) when it is None. Outliers
-    beyond TRIM_SIGMAS x 1.4826 MAD are left out, as in the electrical fit."""
+@dataclass(frozen=True)
+class FrictionSystem:
+    """One motor's friction equations y = K_tau i - tau_need at rows j, rotor speeds w."""
+    j: IndexArray
+    w: Array
+    y: Array
+    k_tau: float
+    constants: str     # where K_tau and R came from: "fit" or "params.h"
+
+
+def friction_system(rows: MotorRows, electrical: Optional[MotorFit] = None,
+                    battery: Optional[float] = None) -> FrictionSystem:
+    """The friction equations of one motor (fit_friction; the joint fit stacks both
+    motors'), with K_tau, R, the timing and the sense of `electrical`, or params.h's."""
     d = motor_defaults()
     constants = "fit" if electrical else "params.h"
     r = electrical.resistance if electrical else d["resistance"]
@@ -622,6 +669,17 @@ def fit_friction(rows: MotorRows, motor: int = 1, electrical: Optional[MotorFit]
     s = samples(rows, timing, battery if filtered else None)
     sigma = electrical.rms_residual if electrical else 0.0
     j, w, y = _friction_equations(rows, s, r, k, sigma)
+    return FrictionSystem(j, w, y, k, constants)
+
+
+def fit_friction(rows: MotorRows, motor: int = 1, electrical: Optional[MotorFit] = None,
+                 battery: Optional[float] = None) -> FrictionFit:
+    """c and b of one motor by least squares on K_tau i - tau_need = c sign(phid) + b phid
+    (module docstring), with K_tau, R, the timing and the sense of `electrical`, the fit of
+    the same rows, or params.h's (offset 0, before, instant) when it is None. Outliers
+    beyond TRIM_SIGMAS x 1.4826 MAD are left out, as in the electrical fit."""
+    eqs = friction_system(rows, electrical, battery)
+    j, w, y, k, constants = eqs.j, eqs.w, eqs.y, eqs.k_tau, eqs.constants
     if j.size < MIN_FRICTION_ROWS:
         return _refused(motor, k, constants, f"{j.size} rows with |phid| > {MIN_ROTOR_SPEED:g} "
                         f"rad/s and a clear current sign, need {MIN_FRICTION_ROWS}", j.size)
@@ -646,10 +704,12 @@ def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
              current_max: float = DEFAULT_CURRENT_MAX,
              timing: Union[None, Timing, Sequence[Optional[Timing]]] = None,
              min_samples: int = MIN_SAMPLES, sense: str = "instant",
-             friction: bool = True) -> FitResult:
+             friction: bool = True, joint: bool = True) -> FitResult:
     """Both motors' constants from one or more firmware logs; timing: one for both motors
     or one per motor (None: offset 0, side fitted); sense: one of SENSE_MODELS; friction:
-    also each motor's rotor friction, with the fitted constants (fit_friction)."""
+    also each motor's rotor friction, with the fitted constants (fit_friction); joint
+    (with friction): also the joint's friction with both motors' (fit_joint_friction)."""
+    from .fit_joint import fit_joint_friction
     defaults = motor_defaults()
     volts = defaults["battery"] if battery is None else battery
     timings: List[Optional[Timing]] = (
@@ -661,7 +721,8 @@ def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
               for m, r in enumerate(rows)]
     fr = [fit_friction(r, m + 1, motors[m], volts) for m, r in enumerate(rows)] if friction \
         else []
-    return FitResult(motors, [str(p) for p in paths], volts, defaults, fr)
+    jf = fit_joint_friction(rows, motors, volts) if friction and joint else None
+    return FitResult(motors, [str(p) for p in paths], volts, defaults, fr, jf)
 
 
 # ---- output --------------------------------------------------------------------------------
@@ -684,13 +745,16 @@ def format_table(res: FitResult) -> str:
                  f"{_num(d['k_tau'], 'g')}); battery {res.battery:g} V used")
     if res.friction:
         lines += _friction_lines(res)
+    if res.joint is not None:
+        from .fit_joint import summary
+        lines += summary(res.joint)
     # One Motor in params.h serves both motors: their mean is what to put there.
     r = sum(m.resistance for m in res.motors) / len(res.motors)
     k = sum(m.k_emf for m in res.motors) / len(res.motors)
     lines.append(f"to use them: lib/dwt/src/dwt/params.h, struct Motor: resistance = "
                  f"real({r:.4g}), k_tau = k_emf = real({k:.4g}) (the motors' mean), then "
                  "flash again")
-    friction = _friction_params(res.friction)
+    friction = _friction_params(res.friction, res.joint)
     if friction:
         lines.append(friction)
     return "\n".join(lines)
@@ -714,8 +778,12 @@ def _friction_lines(res: FitResult) -> List[str]:
     return lines
 
 
-def _friction_params(friction: Sequence[FrictionFit]) -> str:
-    """What to do with the friction fit, when both motors were fitted ('' otherwise)."""
+def _friction_params(friction: Sequence[FrictionFit],
+                     joint: Optional["JointFrictionFit"] = None) -> str:
+    """What to do with the friction fit: the joint fit's when it was made, else the motors'
+    own when both were fitted ('' otherwise)."""
+    if joint is not None and joint.refused is None:
+        return _joint_params(joint)
     if not friction or any(f.refused is not None for f in friction):
         return ""
     # validate() refuses friction < 0: a fit below zero (within its errors) is none
@@ -724,6 +792,19 @@ def _friction_params(friction: Sequence[FrictionFit]) -> str:
     return ("friction: the robot compensates each motor's own with `dwt friction --port PORT "
             "--from-fit FIT.json` (this fit with --json FIT.json), no flashing; the motors' mean "
             f"for the simulated robot: --motor-viscous {b:.3g} --motor-coulomb {c:.3g}")
+
+
+def _joint_params(joint: "JointFrictionFit") -> str:
+    """The advice of a joint fit: its motor values and the joint's, both >= 0."""
+    c = max(0.0, sum(f.coulomb or 0.0 for f in joint.motors) / len(joint.motors))
+    b = max(0.0, sum(f.viscous or 0.0 for f in joint.motors) / len(joint.motors))
+    return ("friction: the robot compensates each motor's own and the joint's with `dwt "
+            "friction --port PORT --from-fit FIT.json` (this fit with --json FIT.json; it "
+            "applies \"joint_friction\": the motor values fitted with the joint's, and the "
+            "joint's), no flashing; for the simulated robot: the motors' mean "
+            f"--motor-viscous {b:.3g} --motor-coulomb {c:.3g}, the joint "
+            f"--joint-viscous {max(0.0, joint.viscous or 0.0):.3g} "
+            f"--joint-coulomb {max(0.0, joint.coulomb or 0.0):.3g}")
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -747,7 +828,7 @@ def run_cli(args: argparse.Namespace) -> int:
         return 2
     try:
         res = fit_runs(args.csv, battery=args.battery, current_offset=offset, timing=timing,
-                       sense=args.sense)
+                       sense=args.sense, joint=not getattr(args, "no_joint", False))
     except FitError as e:
         print(f"dwt: error: {e}", file=sys.stderr)
         return 1
