@@ -95,6 +95,59 @@ What it assumes, and where it is biased:
 On the simulator's logs (10 ms, step, circle and parking, c = 0.002 N m, b = 2e-6 N m
 s/rad) c came within 0.8 % and b within 1.1 standard errors; at 50 ms c within 0.7 %, b within 4 %
 (2.2 standard errors: the central difference's curvature error grows as T^2).
+
+Friction at the joint (fit_joint.py, fit_joint_friction). The carrier-chassis joint may
+lose torque too: tau_J = -(b_J alphadot + c_J sign(alphadot)) (the simulator's, dynamics.cpp
+joint_friction_torques, with tanh(alphadot / 0.01 rad/s) for sign), on the wheels as
+tau_J J(alpha), J = the alpha rates of unit wheel rates (eq. 103), so that I thdd + C thd =
+the motors' wheel torques + tau_J J. Mapped to the rotors like tau_need, each motor's
+balance gains a term, g(alpha) = model.motor_torques(J) / gearhead (both > 0: a joint
+torque against alphadot loads both rotors):
+
+    K_tau i_m - tau_need_m = c_m sign(phid_m) + b_m phid_m
+                             + g_m (b_J alphadot + c_J sign(alphadot)),
+
+alphadot = J(alpha_j) . (thd_j + thd_{j+1}) / 2 (the central mean rate of tau_need). One
+least squares gives (c1, b1, c2, b2, c_J, b_J) from both motors' equations, each motor's
+rows selected as fit_friction selects them, and of those the rows where |alphadot| >
+ALPHA_RATE_MIN (0.05 rad/s: beyond the encoders' error of alphadot, ~0.02 rad/s at 10 ms,
+and the simulator's smoothing). Below it sign(alphadot), and so the joint's Coulomb torque
+on each rotor (g c_J, ~5e-5 N m at the simulator's 0.005 N m), is unknown; those rows are
+left out, not kept with a zero Coulomb column: kept, that torque lands unmodelled in the
+rows where alpha starts or stops moving, and on the simulator's logs (10 ms, circle and
+parking) it took c_J to 2.3e-3 of 5e-3 N m (5 standard errors); left out, 4.9e-3. The
+motor values then come from fewer rows (about 60 % of fit_friction's there). Outliers
+are trimmed per motor as in fit_friction; the standard errors are the sandwich with the
+lag-1 terms at Newey-West's 1/2, on the scores summed per log row: both motors' equations
+of a row share the wheel rates, and their errors largely cancel in the joint's columns at
+10 ms (left out, the joint's standard errors came 2.5x larger). Refused
+(JointFrictionFit.refused, saying which run to log) with fewer than MIN_JOINT_ROWS rows
+where alpha moves (a straight run: alphadot = -v5 sin(alpha) / l0 ~ 0), speeds too alike,
+or when the joint's columns cannot be told from the motors' (fit_joint.separation below
+MIN_SEPARATION = 0.15): in a rotation in place alphadot = w5 moves in step with both rotor
+speeds, g(alpha) hardly changes, and b_J alphadot and c_J sign(alphadot) are the motors'
+columns over again; a circle alone is near it (0.08 on the simulator's logs, where c_J
+came 2-3x off). A parking run moves alpha while the carrier drives: 0.27-0.30 alone,
+0.32-0.36 with a circle.
+
+What the joint fit assumes, and where it is biased (besides fit_friction's):
+- the joint's friction is c_J sign(alphadot) + b_J alphadot; anything else that follows
+  alphadot (the chassis' own wheels or caster scrubbing, a cable) is taken as the joint's,
+  and a real joint's stiction below ALPHA_RATE_MIN is not seen;
+- alpha is the logged one (the firmware's estimate from the encoders, exact in the
+  simulator) and J, g the model's; an error of x % in g scales c_J and b_J by x %;
+- the motors' model errors that lie along their own columns (a K_tau off by x % puts x %
+  of the motion torque there) reach c_J and b_J amplified by up to 1 / separation;
+- the motor-only fit (fit_friction, "friction") takes the joint's friction for the
+  motors': on the simulator's logs with joint friction alone (b_J = 0.02 N m s/rad, c_J =
+  0.005 N m) it found b of -2e-7 and +1.4e-7 N m s/rad, 4 standard errors from 0.
+On the simulator's logs (circle and parking, b_J = 0.02, c_J = 0.005, motors c = 0.002,
+b = 2e-6) c_J came 4.90e-3 +- 5.1e-4 at 10 ms, 5.47e-3 +- 4.7e-4 at 50 ms; b_J 2.32e-2 +-
+1.6e-3 and 2.12e-2 +- 1.5e-3: high by 6-17 % (1-2.2 standard errors) over all the runs
+measured, with or without the motors' friction, for a reason not found (the logged
+alphadot is the simulator's to a slope of 1.000; the synthetic logs of test_fit_joint give
+b_J to 0.1 %). The motors' c came within 1 %, b within 1.3 (10 ms) and 2.4 (50 ms)
+standard errors; without the joint's friction c_J and b_J within 2 standard errors of 0.
 """
 from __future__ import annotations
 
