@@ -144,9 +144,13 @@ What the joint fit assumes, and where it is biased (besides fit_friction's):
 On the simulator's logs (circle and parking, b_J = 0.02, c_J = 0.005, motors c = 0.002,
 b = 2e-6) c_J came 4.90e-3 +- 5.1e-4 at 10 ms, 5.47e-3 +- 4.7e-4 at 50 ms; b_J 2.32e-2 +-
 1.6e-3 and 2.12e-2 +- 1.5e-3: high by 6-17 % (1-2.2 standard errors) over all the runs
-measured, with or without the motors' friction, for a reason not found (the logged
-alphadot is the simulator's to a slope of 1.000; the synthetic logs of test_fit_joint give
-b_J to 0.1 %). The motors' c came within 1 %, b within 1.3 (10 ms) and 2.4 (50 ms)
+measured, with or without the motors' friction. The bias is in the logged balance K_tau i
+- tau_need, not in the regressors or the model: on a parking log (10 ms, joint friction
+only) with the simulator's trace, the logged alphadot is the trace's to a slope of 1.000,
+and the trace's K_tau i - tau_need at t_j with the log's regressors gives b_J = 1.98e-2
+where the log's gives 2.14e-2 (test_fit_joint's synthetic logs give b_J to 0.1 %); which
+of the current (the ADC's steps, the half voltage step) or the differenced rates puts it
+there was not found. The motors' c came within 1.1 %, b within 1.3 (10 ms) and 2.4 (50 ms)
 standard errors; without the joint's friction c_J and b_J within 2 standard errors of 0.
 """
 from __future__ import annotations

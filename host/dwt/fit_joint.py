@@ -17,19 +17,21 @@ from .fit import (FRICTION_ITERATIONS, MIN_FRICTION_ROWS, MIN_ROTOR_SPEED, MIN_S
 # rotor turn, the gearhead and J M^-1 ~ (1/3, 1/3) it errs by up to ~0.021 rad/s at 10 ms
 # (std ~0.006), ~0.004 at 50 ms. Above 0.05 the true rate is then > 0.029 rad/s, of known
 # sign, and the simulator's tanh(alphadot / 0.01) is > 0.994 there: sign() is the joint's
-# Coulomb column to < 0.6 % at the edge, far less on average.
+# Coulomb column to < 0.6 % at the edge, far less on average. (0.02 to 0.2 gave the same
+# c_J, b_J within their standard errors on the simulator's circle and parking logs.)
 ALPHA_RATE_MIN = 0.05
 # Stacked equations (both motors) where alpha moves, at least: about MIN_FRICTION_ROWS per
 # motor, as each motor's own fit needs.
 MIN_JOINT_ROWS = 2 * MIN_FRICTION_ROWS
 # The joint's columns are told from the motors' by what is left of them after projecting
-# onto the four motor columns: SEPARATION is the smallest singular value of that rest
+# onto the four motor columns: separation() is the smallest singular value of that rest
 # (columns scaled to unit norm first; 1: orthogonal to the motors', 0: within their span).
 # Its inverse is how much the joint's standard errors grow over orthogonal columns, and
 # how much a model error that lies along the motor columns (K_tau off by x % puts x % of
-# the motion torque there) leaks into c_J and b_J. Below 0.05 that is more than 20x: a
-# 0.1 % K_tau error (the electrical fit's) of a 0.05 N m motion torque (5e-5 N m), times
-# 20, is of the size of the joint's whole rotor torque (~1e-2 x c_J ~ 5e-5 N m at 5e-3 N m).
+# the motion torque there) may leak into c_J and b_J. Below 0.15 that is > 6.7x, on a
+# joint torque that is only ~1/6 of a row's residual on the rotors (g ~ 0.01): the
+# simulator's circle alone (0.08) gave c_J 2-3x off, beyond its standard errors; parking
+# (0.27-0.30) and a rotation in place (~0.02-0.07) are clear of it by about 2x.
 MIN_SEPARATION = 0.15
 RUN_ADVICE = ("log a run in which alpha moves while the carrier drives (`dwt hil "
               "--trajectory parking`, or a parking manoeuvre logged with `dwt log`) and fit "
@@ -120,7 +122,7 @@ def _why_not(blocks: Sequence[_Block], a: Array) -> Optional[str]:
     if sep < MIN_SEPARATION:
         return (f"the joint's columns cannot be told from the motors' (separation {sep:.3f} "
                 f"< {MIN_SEPARATION:g}: alphadot moved in step with the rotor speeds, as in "
-                f"a rotation in place, alphadot = w5): {RUN_ADVICE}")
+                f"a rotation in place, alphadot = w5, or a circle alone): {RUN_ADVICE}")
     return None
 
 
