@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Dict, List, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import pytest
 
@@ -39,9 +39,12 @@ def _fit(logs: List[Path], out: Path) -> List[Dict[str, float]]:
     return json.loads(out.read_text())["friction"]
 
 
-def _hil(elf: Path, kind: str, out: Path, extra: List[str]) -> float:
-    """`dwt hil` at 10 ms; returns its path error RMS [mm]."""
-    r = _dwt(["hil", "--trajectory", kind, "--period-ms", "10", "--out", str(out),
+def _hil(elf: Path, kind: str, out: Path, extra: List[str],
+         controller: Optional[str] = None) -> float:
+    """`dwt hil` at 10 ms (under `controller`, default the paper law); returns its path
+    error RMS [mm]."""
+    law = ["--controller", controller] if controller else []
+    r = _dwt(["hil", "--trajectory", kind, *law, "--period-ms", "10", "--out", str(out),
               "--elf", str(elf), "--simulator", str(simrobot.SIM),
               *[f"--sim-arg={a}" for a in extra]])
     assert r.returncode == 0, r.stderr[-2000:]
