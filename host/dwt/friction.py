@@ -174,12 +174,13 @@ def format_record(r: link.FrictionRecord) -> str:
                      for _, name, c, b in _pairs(r))
 
 
-def _target(args: argparse.Namespace, held: Callable[[], link.FrictionRecord]
-            ) -> Optional[link.FrictionRecord]:
-    """The record the options ask for (None: only show). --set or --joint alone keeps the
-    other part as the robot holds it (held() reads it)."""
-    if args.from_fit is not None:
-        return from_fit_json(args.from_fit)
+def _target(args: argparse.Namespace, fitted: Optional[link.FrictionRecord],
+            held: Callable[[], link.FrictionRecord]) -> Optional[link.FrictionRecord]:
+    """The record the options ask for (None: only show): `fitted` (--from-fit's), or
+    --set and --joint, either alone keeping the other part as the robot holds it (held()
+    reads it)."""
+    if fitted is not None:
+        return fitted
     if args.clear:
         return link.FrictionRecord(0.0, 0.0, 0.0, 0.0)
     if args.set is None and args.joint is None:
@@ -195,13 +196,14 @@ def run_cli(args: argparse.Namespace) -> int:
         print("dwt friction: error: --joint goes with --set or alone (--from-fit and "
               "--clear set the joint too)", file=sys.stderr)
         return 2
+    fitted: Optional[link.FrictionRecord] = None
     try:
         # What can be checked before the port is opened.
         if args.from_fit is not None:
-            check(from_fit_json(args.from_fit))
-        partial = link.FrictionRecord(*(tuple(args.set or (0.0,) * 4) +
-                                        tuple(args.joint or (0.0, 0.0))))
-        check(partial)
+            fitted = from_fit_json(args.from_fit)
+            check(fitted)
+        check(link.FrictionRecord(*(tuple(args.set or (0.0,) * 4) +
+                                    tuple(args.joint or (0.0, 0.0)))))
     except FitFileError as e:
         print(f"dwt friction: error: {e}", file=sys.stderr)
         return 1
@@ -211,7 +213,7 @@ def run_cli(args: argparse.Namespace) -> int:
     port = logger.open_port(args.port, args.baud)
     reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
     try:
-        target = _target(args, lambda: read(reader, args.timeout))
+        target = _target(args, fitted, lambda: read(reader, args.timeout))
         got = read(reader, args.timeout) if target is None else write(reader, target, args.timeout)
     except FrictionError as e:
         print(f"dwt: error: {e}", file=sys.stderr)

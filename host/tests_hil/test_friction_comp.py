@@ -15,6 +15,7 @@ import pytest
 import simrobot
 from dwt import friction, link, logger
 from test_backlash import hil_run, path_rms_mm
+from test_reference_inputs import _dwt
 
 FITTED = link.FrictionRecord(0.002, 2e-6, 0.0021, 1.9e-6, 0.005, 0.02)
 JOINT = ["--joint-coulomb", "0.005", "--joint-viscous", "0.02"]  # the simulator's, c then b
@@ -65,6 +66,35 @@ def test_set_read_back_and_kept_over_a_power_off(elf: Path, eeprom: Path) -> Non
             assert friction.read(p.reader) == friction.as_float32(FITTED)
         finally:
             p.close()
+
+
+def test_set_or_joint_alone_keeps_the_other_part(elf: Path, eeprom: Path) -> None:
+    """`dwt friction --joint C B` changes the joint's and keeps the motors' as the robot
+    holds them, `--set` the other way round (the CLI reads the record first). At 5 ms a
+    record's two cycles take 0.64 s."""
+    with robot(elf, eeprom) as sim:
+        sim.send(link.config_command(5))
+        p = Port(sim)
+        try:
+            friction.write(p.reader, FITTED)
+        finally:
+            p.close()
+        sim.release()
+        r = _dwt(["friction", "--port", sim.pty, "--joint", "0.001", "0.002"])
+        assert r.returncode == 0, r.stderr
+        # What it prints is what telemetry showed in force (friction.write).
+        assert "motor 2 c = 0.0021 N m, b = 1.9e-06 N m s/rad" in r.stdout, r.stdout
+        assert "the joint c = 0.001 N m, b = 0.002 N m s/rad" in r.stdout, r.stdout
+        r = _dwt(["friction", "--port", sim.pty, "--set", "0.003", "3e-6", "0.0031", "3.1e-6"])
+        assert r.returncode == 0, r.stderr
+        sim.reopen()
+        p = Port(sim)
+        try:
+            got = friction.read(p.reader)
+        finally:
+            p.close()
+    assert got == friction.as_float32(link.FrictionRecord(0.003, 3e-6, 0.0031, 3.1e-6,
+                                                          0.001, 0.002))
 
 
 def _stored(eeprom: Path, body: bytes, crc_ok: bool = True) -> None:
