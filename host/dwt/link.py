@@ -1,7 +1,7 @@
 """The serial link of lib/dwt/src/dwt/link.h (docs/protocol.md), in pure Python.
 
 A frame on the wire is COBS(payload || crc16_xmodem(payload) little-endian) 0x00. The robot
-sends one Telemetry frame (114-byte payload, schema version 1) per control step; the host
+sends one Telemetry frame (114-byte payload, schema version 2) per control step; the host
 sends Start, Manual, Stop, Config, Chassis and Friction commands. The friction
 compensation in force comes back a nibble per frame (FrictionPages).
 
