@@ -3,6 +3,7 @@ ranges the robot takes, the values from a `dwt fit --json` file, the command's e
 The nibble order here is written from docs/protocol.md, independently of link.py."""
 from __future__ import annotations
 
+import argparse
 import json
 import struct
 from pathlib import Path
@@ -176,3 +177,23 @@ def test_an_unusable_fit_file_is_an_error(tmp_path: Path, rows: List[dict], why:
 def test_command_errors(tmp_path: Path, args: List[str], code: int, why: str) -> None:
     r = run_dwt(["friction", "--port", str(tmp_path / "ttyNONE"), *args])
     assert r.returncode == code and why in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("given, want", [
+    ({"set": [1e-3, 1e-6, 2e-3, 2e-6]}, (1e-3, 1e-6, 2e-3, 2e-6, 0.006, 0.025)),
+    ({"joint": [0.01, 0.03]}, (0.0021, 1.9e-6, 0.0032, 7.5e-7, 0.01, 0.03)),
+])
+def test_one_part_alone_keeps_the_other_as_held(given: dict, want: tuple) -> None:
+    args = argparse.Namespace(**{"set": None, "joint": None, "clear": False, **given})
+    assert friction._target(args, None, lambda: RECORD) == link.FrictionRecord(*want)
+
+
+def test_both_parts_or_none_read_nothing() -> None:
+    def held() -> link.FrictionRecord:
+        raise AssertionError("read the robot")
+    both = argparse.Namespace(set=[1e-3, 0, 1e-3, 0], joint=[0.01, 0], clear=False)
+    assert friction._target(both, None, held) == link.FrictionRecord(1e-3, 0, 1e-3, 0, 0.01, 0)
+    show = argparse.Namespace(set=None, joint=None, clear=False)
+    assert friction._target(show, None, held) is None
+    clear = argparse.Namespace(set=None, joint=None, clear=True)
+    assert friction._target(clear, None, held) == link.FrictionRecord(0, 0, 0, 0)

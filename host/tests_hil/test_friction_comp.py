@@ -68,12 +68,11 @@ def test_set_read_back_and_kept_over_a_power_off(elf: Path, eeprom: Path) -> Non
             p.close()
 
 
-def test_set_or_joint_alone_keeps_the_other_part(elf: Path, eeprom: Path) -> None:
+def test_joint_alone_keeps_the_motors(elf: Path, eeprom: Path) -> None:
     """`dwt friction --joint C B` changes the joint's and keeps the motors' as the robot
-    holds them, `--set` the other way round (the CLI reads the record first). At 5 ms a
-    record's two cycles take 0.64 s."""
-    with robot(elf, eeprom) as sim:
-        sim.send(link.config_command(5))
+    holds them: the program reads the record first (friction._target; the other way
+    round, --set alone, in host/tests/test_friction.py)."""
+    with robot(elf, eeprom, duration=60.0) as sim:
         p = Port(sim)
         try:
             friction.write(p.reader, FITTED)
@@ -81,20 +80,12 @@ def test_set_or_joint_alone_keeps_the_other_part(elf: Path, eeprom: Path) -> Non
             p.close()
         sim.release()
         r = _dwt(["friction", "--port", sim.pty, "--joint", "0.001", "0.002"])
-        assert r.returncode == 0, r.stderr
-        # What it prints is what telemetry showed in force (friction.write).
-        assert "motor 2 c = 0.0021 N m, b = 1.9e-06 N m s/rad" in r.stdout, r.stdout
-        assert "the joint c = 0.001 N m, b = 0.002 N m s/rad" in r.stdout, r.stdout
-        r = _dwt(["friction", "--port", sim.pty, "--set", "0.003", "3e-6", "0.0031", "3.1e-6"])
-        assert r.returncode == 0, r.stderr
         sim.reopen()
-        p = Port(sim)
-        try:
-            got = friction.read(p.reader)
-        finally:
-            p.close()
-    assert got == friction.as_float32(link.FrictionRecord(0.003, 3e-6, 0.0031, 3.1e-6,
-                                                          0.001, 0.002))
+    assert r.returncode == 0, r.stderr
+    # What it prints is what telemetry showed in force (friction.write).
+    assert ("set: motor 1 c = 0.002 N m, b = 2e-06 N m s/rad; motor 2 c = 0.0021 N m, "
+            "b = 1.9e-06 N m s/rad; the joint c = 0.001 N m, b = 0.002 N m s/rad") in r.stdout, \
+        r.stdout
 
 
 def _stored(eeprom: Path, body: bytes, crc_ok: bool = True) -> None:
