@@ -102,21 +102,21 @@ void refuse(dwt::Status s) {
   reject();
 }
 
-void stop(dwt::ControlLoop& loop) {
+void stop(dwt::FixedControlLoop& loop) {
   loop.stop();
   g_source = Source::None;
 }
 
 // The host or a fault takes control: the joystick must not drive on by itself after it,
 // even with button 1 still held (it needs a fresh press).
-void take_from_joystick(dwt::ControlLoop& loop) {
+void take_from_joystick(dwt::FixedControlLoop& loop) {
   stop(loop);
   joystick::disarm();
 }
 
 // One call site each for the two ControlLoop requests (host and joystick share them):
 // Vec2/float arguments cost many moves per call on the AVR.
-__attribute__((noinline)) dwt::Status run_manual(dwt::ControlLoop& loop, float v5, float w5,
+__attribute__((noinline)) dwt::Status run_manual(dwt::FixedControlLoop& loop, float v5, float w5,
                                                  uint8_t mode, float rho, bool chassis) {
   const dwt::ControllerMode m = dwt::ControllerMode(mode);
   return chassis ? loop.manual_chassis({v5, w5}, m, rho) : loop.manual({v5, w5}, m, rho);
@@ -133,7 +133,7 @@ const Trajectory kTrajectories[5] PROGMEM = {
     Trajectory(dwt::default_spec(TrajectoryKind::Parking)),
 };
 
-__attribute__((noinline)) dwt::Status run_start(dwt::ControlLoop& loop, uint8_t kind,
+__attribute__((noinline)) dwt::Status run_start(dwt::FixedControlLoop& loop, uint8_t kind,
                                                 uint8_t mode, float rho) {
   Trajectory t;  // kind None unless kind is one of the five
   if (kind >= 1 && kind <= 5) memcpy_P(&t, &kTrajectories[kind - 1], sizeof t);
@@ -141,7 +141,7 @@ __attribute__((noinline)) dwt::Status run_start(dwt::ControlLoop& loop, uint8_t 
 }
 
 // The staged host command, in the step.
-void apply_host(dwt::ControlLoop& loop, Applied& r, uint16_t period_us) {
+void apply_host(dwt::FixedControlLoop& loop, Applied& r, uint16_t period_us) {
   switch (g_cmd[0]) {
     case kStart: {
       if (g_need_stop) return refuse(dwt::Status::NotArmed);
@@ -190,7 +190,7 @@ void apply_host(dwt::ControlLoop& loop, Applied& r, uint16_t period_us) {
 
 // The joystick's rules are all in dwt::JoystickDriver; here only who may drive: the
 // joystick acts while the host is not driving, and its Stop stops only its own motion.
-void apply_joystick(dwt::ControlLoop& loop, Applied& r) {
+void apply_joystick(dwt::FixedControlLoop& loop, Applied& r) {
   dwt::JoystickAction a;
   const uint8_t t = joystick::take(a);
   if ((t & joystick::kTakeStop) && g_source == Source::Joystick) stop(loop);
@@ -237,7 +237,7 @@ void on_frame(const uint8_t* p, size_t n) {
   g_has_cmd = true;
 }
 
-Applied apply(dwt::ControlLoop& loop, uint16_t period_us) {
+Applied apply(dwt::FixedControlLoop& loop, uint16_t period_us) {
   Applied r = {0, false, 0};
   if (g_stop) {
     g_stop = false;

@@ -29,7 +29,7 @@ struct Applied {
 };
 // At the start of every control step, before ControlLoop::step. The joystick's actions
 // come from joystick::take.
-Applied apply(dwt::ControlLoop& loop, uint16_t period_us);
+Applied apply(dwt::FixedControlLoop& loop, uint16_t period_us);
 
 // After a fault stopped the robot: forget the motion source (nothing resumes by itself,
 // the joystick not either: it needs a fresh press of button 1).

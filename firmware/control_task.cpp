@@ -39,9 +39,10 @@ static_assert(offsetof(dwt::Pose, y5) == 4 && offsetof(dwt::Pose, th5) == 8 &&
 // The report's defaults (params.h), checked by the compiler; the loop is constant-
 // initialized from them, so the firmware carries no code that validates or derives them.
 // Battery: there is no sense pin, so the nominal 22.2 V is used.
+// params.h's Params, as the loop's constants are (dwt::FixedConstants: folded into the code).
 constexpr dwt::Params kParams{};
 static_assert(dwt::validate(kParams) == dwt::Status::Ok, "the default Params are valid");
-dwt::ControlLoop g_loop(kParams);
+dwt::FixedControlLoop g_loop;
 dwt::FeedbackMonitor g_monitor(kParams);
 static_assert(dwt::kTripSilent1 == kFaultSilent1 >> 11 && dwt::kTripSilent2 == kFaultSilent2 >> 11 &&
                   dwt::kTripReversed1 == kFaultReversed1 >> 11 &&

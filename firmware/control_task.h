@@ -5,7 +5,7 @@
 
 namespace control_task {
 
-// Gives the ControlLoop (constant-initialized from the default Params, which a
+// Gives the FixedControlLoop (constant-initialized, params.h's Params, which a
 // static_assert validates) its period. False: refused, the robot stays in the safe state
 // for good (telemetry still runs and reports the Status).
 bool init(uint16_t period_us, uint16_t boot_faults);

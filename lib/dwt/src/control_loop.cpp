@@ -34,27 +34,26 @@ DWT_OUTLINE uint16_t steps_of(real time_s, real period_s) {
   return n >= 1 ? uint16_t(n) : uint16_t(1);
 }
 
-Status ControlLoop::configure(const Params& p, real period_s) {
-  const Status s = validate(p);
-  if (s != Status::Ok) return s;
-  if (!period_ok(period_s)) return Status::BadPeriod;
-  k_ = LoopConstants(p);
-  k_.volt.v_limit = v_limit_of(p.limits, battery_);  // step() sets it when the battery changes
-  return set_period(period_s);
-}
 
-Status ControlLoop::set_period(real period_s) {
-  if (!period_ok(period_s) || k_.rad_per_count == 0) return Status::BadPeriod;
+template <class C>
+Status BasicControlLoop<C>::set_period(real period_s) {
+  const LoopConstants& k = this->k();
+  if (!period_ok(period_s) || k.rad_per_count == 0) return Status::BadPeriod;
   period_ = period_s;
-  phid_per_count_ = k_.rad_per_count / period_s;
-  hs_per_sum_ = k_.ratios.half_r * real(0.5) * period_s;
-  h_per_diff_ = k_.ratios.r_over_l5 * real(0.5) * period_s;
-  k_.volt.dt = period_s;
-  stop();
+  phid_per_count_ = k.rad_per_count / period_s;
+  // Field by field, so that FixedConstants' fold (a struct copy would read its object,
+  // which would then take RAM); v_limit stays (the battery's, set by step()).
+  const VoltageCoeffs& c = k.volt;
+  volt_k_ = {c.resistance, c.k_emf, c.k_i, c.per_k_tau, c.per_k_i, volt_k_.v_limit, c.i_limit,
+             period_s};
+  hs_per_sum_ = k.ratios.half_r * real(0.5) * period_s;
+  h_per_diff_ = k.ratios.r_over_l5 * real(0.5) * period_s;
+    stop();
   return Status::Ok;
 }
 
-Status ControlLoop::check_gain(ControllerMode mode, real rho) const {
+template <class C>
+Status BasicControlLoop<C>::check_gain(ControllerMode mode, real rho) const {
   if (phid_per_count_ == 0) return Status::BadPeriod;  // never configured
   if (static_cast<uint8_t>(mode) >= kControllerModeCount) return Status::BadMode;
   if (!(rho >= kRhoMin) || !(rho * period_ < 1)) return Status::BadGain;
@@ -62,13 +61,15 @@ Status ControlLoop::check_gain(ControllerMode mode, real rho) const {
 }
 
 // A run starts from the current pose: the reference pose, its time and the integrator too.
-void ControlLoop::set_law(ControllerMode mode, real rho) {
+template <class C>
+void BasicControlLoop<C>::set_law(ControllerMode mode, real rho) {
   mode_ = mode;
   rho_ = rho;
   gain_.configure(gain_scale(mode, rho));  // K = rho I(alpha) for Paper (eq. 126)
 }
 
-void ControlLoop::begin_run(ControllerMode mode, real rho, LoopState state) {
+template <class C>
+void BasicControlLoop<C>::begin_run(ControllerMode mode, real rho, LoopState state) {
   set_law(mode, rho);
   state_ = state;
   chassis_ = false;  // manual_chassis sets it again after this
@@ -82,7 +83,8 @@ void ControlLoop::begin_run(ControllerMode mode, real rho, LoopState state) {
   volt_.reset();
 }
 
-Status ControlLoop::start(const Trajectory& t, ControllerMode mode, real rho) {
+template <class C>
+Status BasicControlLoop<C>::start(const Trajectory& t, ControllerMode mode, real rho) {
   const Status s = check_gain(mode, rho);
   if (s != Status::Ok) return s;
   if (t.kind() == TrajectoryKind::None) return Status::BadTrajectory;
@@ -92,18 +94,22 @@ Status ControlLoop::start(const Trajectory& t, ControllerMode mode, real rho) {
 }
 
 // A spec that Trajectory refuses gives kind None, which start() refuses (after the gain).
-Status ControlLoop::start(const TrajectorySpec& spec, ControllerMode mode, real rho) {
+template <class C>
+Status BasicControlLoop<C>::start(const TrajectorySpec& spec, ControllerMode mode, real rho) {
   return start(Trajectory(spec), mode, rho);
 }
 
-Status ControlLoop::start(TrajectoryKind kind, ControllerMode mode, real rho) {
+template <class C>
+Status BasicControlLoop<C>::start(TrajectoryKind kind, ControllerMode mode, real rho) {
   return start(default_spec(kind), mode, rho);  // an unknown kind gives kind None
 }
 
-Status ControlLoop::manual(Vec2 yd, ControllerMode mode, real rho) {
+template <class C>
+Status BasicControlLoop<C>::manual(Vec2 yd, ControllerMode mode, real rho) {
   const Status s = check_gain(mode, rho);
   if (s != Status::Ok) return s;
-  if (!(abs_of(yd.a) <= k_.v_max()) || !(abs_of(yd.b) <= k_.w_max())) return Status::BadReference;
+  if (!(abs_of(yd.a) <= this->k().v_max()) || !(abs_of(yd.b) <= this->k().w_max()))
+    return Status::BadReference;
   if (state_ != LoopState::Manual) begin_run(mode, rho, LoopState::Manual);
   else if (mode != mode_ || rho != rho_) set_law(mode, rho);
   manual_yd_ = yd;
@@ -111,18 +117,20 @@ Status ControlLoop::manual(Vec2 yd, ControllerMode mode, real rho) {
   return Status::Ok;
 }
 
-Status ControlLoop::manual_chassis(Vec2 chassis, ControllerMode mode, real rho) {
+template <class C>
+Status BasicControlLoop<C>::manual_chassis(Vec2 chassis, ControllerMode mode, real rho) {
   const Status s = check_gain(mode, rho);
   if (s != Status::Ok) return s;
   // Forward only (v6 >= 0): alpha is dead-reckoned from the counts, and reversing makes
   // its estimate's error grow at |v5| / l0 (eq. 103), as alpha itself would jackknife.
   // Reversing the chassis first needs an encoder on alpha (report §5).
-  const real v_max = k_.v_max();
-  if (!(chassis.a >= 0 && chassis.a <= v_max) || !(abs_of(chassis.b) <= v_max * k_.ratios.inv_l0))
+  const real v_max = this->k().v_max();
+  const real inv_l0 = this->k().ratios.inv_l0;
+  if (!(chassis.a >= 0 && chassis.a <= v_max) || !(abs_of(chassis.b) <= v_max * inv_l0))
     return Status::BadReference;
   if (state_ != LoopState::Manual) begin_run(mode, rho, LoopState::Manual);
   else if (mode != mode_ || rho != rho_) set_law(mode, rho);
-  chassis_sp_ = chassis_setpoint(1 / k_.ratios.inv_l0, chassis, v_max);
+  chassis_sp_ = chassis_setpoint(1 / inv_l0, chassis, v_max);
   chassis_ = true;
   return Status::Ok;
 }
@@ -131,13 +139,15 @@ bool friction_ok_at(uint8_t at, const Friction& f) {
   return at == kJointFriction ? joint_friction_ok(f) : (at == 1 || at == 2) && friction_ok(f);
 }
 
-Status ControlLoop::set_friction(uint8_t at, const Friction& f) {
+template <class C>
+Status BasicControlLoop<C>::set_friction(uint8_t at, const Friction& f) {
   if (!friction_ok_at(at, f)) return Status::BadFriction;
   friction_[at - 1] = f;
   return Status::Ok;
 }
 
-void ControlLoop::stop() {
+template <class C>
+void BasicControlLoop<C>::stop() {
   state_ = LoopState::Idle;
   hold_steps_ = 0;
   manual_yd_ = {0, 0};
@@ -147,7 +157,8 @@ void ControlLoop::stop() {
   volt_.reset();
 }
 
-void ControlLoop::reset_pose(const Pose& p) {
+template <class C>
+void BasicControlLoop<C>::reset_pose(const Pose& p) {
   pose_ = ref_pose_ = p;
   turns_ = 0;
   // Bounded: an infinite th5 stays as it is (and a NaN one fails abs_below at once).
@@ -160,8 +171,10 @@ void ControlLoop::reset_pose(const Pose& p) {
   heading_ = ref_heading_ = sincos_fast(p.th5);
 }
 
-LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
-  const Limits& lim = k_.limits;
+template <class C>
+LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real battery) {
+  const LoopConstants& k = this->k();
+  const Limits& lim = k.limits;
   LoopOutput o = {};
 
   // Measurement: counts -> rotor speeds -> wheel rates (eqs. 41, 72 solved together,
@@ -171,7 +184,7 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   // predicted by the previous interval's. With the sin(alpha) of the interval's start, a
   // robot whose alpha settles fast (0.1 rad a period) drifts ~0.03 rad of heading a second.
   o.phid = {phid_per_count_ * dcount1, phid_per_count_ * dcount2};
-  o.thd = k_.rotor_map.wheel_rates(sin_cos_alpha_.s + sin_cos_alpha_.c * half_dalpha_, o.phid);
+  o.thd = k.rotor_map.wheel_rates(sin_cos_alpha_.s + sin_cos_alpha_.c * half_dalpha_, o.phid);
 
   // Dead reckoning (eqs. 9, 103) over the interval just measured, with dt / 2 folded into
   // the output map: hs = v5 dt / 2, h = w5 dt / 2. advance_alpha's second-order step
@@ -180,7 +193,7 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   {
     const real hs = hs_per_sum_ * (o.thd.a + o.thd.b);
     const real h = h_per_diff_ * (o.thd.b - o.thd.a);
-    const real hq = k_.ratios.inv_l0 * hs;
+    const real hq = k.ratios.inv_l0 * hs;
     const real g = h - hq * sin_cos_alpha_.s;
     half_dalpha_ = g * (1 - hq * sin_cos_alpha_.c);
     pose_.alpha += half_dalpha_ + half_dalpha_;
@@ -213,7 +226,7 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
       o.ref = traj_.at(t_, mode_ != ControllerMode::Paper);
     }
   } else if (chassis_) {
-    o.ref.yd = carrier_reference(chassis_sp_, k_.ratios.inv_l0, sin_cos_alpha_,
+    o.ref.yd = carrier_reference(chassis_sp_, k.ratios.inv_l0, sin_cos_alpha_,
                                  kChassisGain * rho_);
   } else {
     o.ref.yd = manual_yd_;
@@ -233,11 +246,11 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
 
   // Torque law -> motor shaft torques (eqs. 91-92) -> rotor torques (gearhead).
   const bool torque_saturated =
-      torque_law(lim, k_.ratios, mode_, gain_, rho_, sin_cos_alpha_, o.thd, o.ref, o.cmd);
+      torque_law(lim, k.ratios, mode_, gain_, rho_, sin_cos_alpha_, o.thd, o.ref, o.cmd);
   // The joint's friction compensation (control.h; 0 unless set) is a wheel torque on top.
   const Vec2 tau =
-      o.cmd.tau + joint_compensation(k_.ratios, friction_[2], sin_cos_alpha_.s, o.cmd.xd);
-  o.tau_rotor = {k_.rotor_per_wheel_torque.a * tau.a, k_.rotor_per_wheel_torque.b * tau.b};
+      o.cmd.tau + joint_compensation(k.ratios, friction_[2], sin_cos_alpha_.s, o.cmd.xd);
+  o.tau_rotor = {k.rotor_per_wheel_torque.a * tau.a, k.rotor_per_wheel_torque.b * tau.b};
 
   // Voltage law (eqs. 133-136) against the rotor speeds the desired wheel rates need; V_f
   // holds while the torque is saturated (no wind-up on the step input).
@@ -246,9 +259,9 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   if (battery != battery_) {
     battery_ = battery;
     per_battery_ = battery > 0 ? 1 / battery : 0;
-    k_.volt.v_limit = v_limit_of(lim, battery);
+    volt_k_.v_limit = v_limit_of(lim, battery);
   }
-  const Vec2 phid_desired = k_.rotor_map.motor_speeds(sin_cos_alpha_.s, o.cmd.xd);
+  const Vec2 phid_desired = k.rotor_map.motor_speeds(sin_cos_alpha_.s, o.cmd.xd);
   // V_emf for the coming period (eq. 134 with the speed it will have): the measured speeds
   // are the mean of the period just past; with the acceleration of each period held, the
   // speed now is that mean + T/2 the last period's acceleration, and the coming period's
@@ -257,18 +270,31 @@ LoopOutput ControlLoop::step(int16_t dcount1, int16_t dcount2, real battery) {
   // per wheel (about 4e-4 kg m^2 at 50 ms, more than the planet-carrier's own turning
   // inertia). Carrying the new acceleration a whole period instead would overshoot where
   // it starts (from rest: +11 % torque over the first period of the step input).
-  const Vec2 phid_next = k_.rotor_map.motor_speeds(
+  const Vec2 phid_next = k.rotor_map.motor_speeds(
       sin_cos_alpha_.s, o.thd + (real(0.5) * period_) * (last_thdd_ + o.cmd.thdd));
   last_thdd_ = o.cmd.thdd;
   // The motors' friction compensation (control.h) at the desired rotor speeds; 0 unless set.
   const Vec2 tau_f = {friction_torque(friction_[0], phid_desired.a),
                       friction_torque(friction_[1], phid_desired.b)};
-  o.volts = volt_.step(k_.volt, o.tau_rotor, tau_f, phid_next, o.phid, phid_desired,
+  o.volts = volt_.step(volt_k_, o.tau_rotor, tau_f, phid_next, o.phid, phid_desired,
                        torque_saturated);
   o.duty = {clamp_abs(per_battery_ * o.volts.v.a, lim.pwm),
             clamp_abs(per_battery_ * o.volts.v.b, lim.pwm)};
   t_ += period_;
   return o;
 }
+
+Status ControlLoop::configure(const Params& p, real period_s) {
+  const Status s = validate(p);
+  if (s != Status::Ok) return s;
+  if (!period_ok(period_s)) return Status::BadPeriod;
+  k_ = LoopConstants(p);
+  volt_k_.v_limit = v_limit_of(p.limits, battery_);  // step() sets it when the battery changes
+  return set_period(period_s);
+}
+
+
+template class BasicControlLoop<StoredConstants>;
+template class BasicControlLoop<FixedConstants>;
 
 }  // namespace dwt

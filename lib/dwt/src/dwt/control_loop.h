@@ -55,12 +55,12 @@ uint16_t steps_of(real time_s, real period_s);
 // What the loop derives from the Params alone (neither the period nor the battery voltage):
 // constexpr, so that the firmware, whose Params are fixed, has the compiler fold it all.
 struct LoopConstants {
-  Limits limits;           // of the Params, the part the step needs (RAM on the AVR)
+  Limits limits;           // of the Params, the part the step needs
   real rad_per_count = 0;  // 2 pi / (counts_per_turn * ls7184_mode)
   GeometryRatios ratios;
   MotorMap rotor_map;      // wheel rates <-> rotor speeds (gearhead folded in)
   Vec2 rotor_per_wheel_torque = {0, 0};  // eqs. 91-92 and the gearhead: -1/(N1 G), 1/(N2 G)
-  VoltageCoeffs volt = {0, 0, 0, 0, 0, 0, 0, 0};  // its dt and v_limit are set at run time
+  VoltageCoeffs volt = {0, 0, 0, 0, 0, 0, 0, 0};  // its dt and v_limit: the loop's, per step
   LoopConstants() = default;
   constexpr explicit LoopConstants(const Params& p)
       : limits(p.limits),
@@ -77,18 +77,43 @@ struct LoopConstants {
   real w_max() const { return ratios.r_over_l5 * limits.wheel_rate * real(2.000002); }
 };
 
-// Call configure() (or, constructed from valid Params, set_period()) first: until then
-// start() and manual() refuse (BadPeriod) and step() measures nothing. Constructed from
-// constant Params, a global ControlLoop is constant-initialized: no code sets it up.
-class ControlLoop {
+// Where a loop keeps its LoopConstants. StoredConstants: in the object, from the Params it
+// was built or configured with (ControlLoop: the host, the tests, any Params). FixedConstants:
+// params.h's own, a compile-time object (FixedControlLoop: the firmware, whose Params are
+// params.h's), so that the compiler folds them into the code of the step instead of
+// loading them from RAM: on the Uno 136 B of static RAM and 0.8 KB of flash (lds of a
+// constant's four bytes is 16 B of code, ldi 8 B), and ratios of 1 multiply no more.
+class StoredConstants {
  public:
-  ControlLoop() = default;
-  // The caller guarantees validate(p) == Status::Ok (the firmware: a static_assert).
-  constexpr explicit ControlLoop(const Params& p) : k_(p) {}
-  // Refuses bad parameters (see validate) and periods outside [1, 100] ms. On success the
-  // loop is Idle (pose kept); on failure nothing changes.
-  Status configure(const Params& p, real period_s);
-  // The same for a new period with the Params kept.
+  StoredConstants() = default;
+  constexpr explicit StoredConstants(const Params& p) : k_(p) {}
+  const LoopConstants& k() const { return k_; }
+
+ protected:
+  LoopConstants k_;
+};
+struct FixedConstants {
+  // No definition outside the class, on purpose: the AVR builds C++11, where a read of the
+  // whole object (a struct copy) would need one, and would put the object in RAM. The
+  // link fails instead (docs/design.md, "Conventions"). C++17 (the hosts) needs none.
+  static constexpr LoopConstants kValue = LoopConstants(Params());
+  static const LoopConstants& k() { return kValue; }
+};
+
+// The firmware's control step for either kind of constants (ControlLoop, FixedControlLoop
+// below: one source, both built for every target and tested natively). Call set_period()
+// (or configure()) first: until then start() and manual() refuse (BadPeriod) and step()
+// measures nothing. A global loop is constant-initialized: no code sets it up.
+template <class Constants>
+class BasicControlLoop : protected Constants {
+ public:
+  BasicControlLoop() = default;
+  // From the Params of StoredConstants; the caller guarantees validate(p) == Status::Ok.
+  template <class P>
+  constexpr explicit BasicControlLoop(const P& p) : Constants(p) {}
+  // A new period with the constants kept; refuses periods outside [1, 100] ms and a loop
+  // without constants (a default ControlLoop before configure()). On success the loop is
+  // Idle (pose kept); on failure nothing changes.
   Status set_period(real period_s);
   // Starts a reference input from the current pose; refuses rho with rho*period >= 1
   // (BadGain), kind None or unknown (BadTrajectory), an unknown mode (BadMode).
@@ -133,10 +158,14 @@ class ControlLoop {
   TrajectoryKind kind() const { return traj_.kind(); }
   real rho() const { return rho_; }
   real period() const { return period_; }
-  const Limits& limits() const { return k_.limits; }
+  const Limits& limits() const { return this->k().limits; }
+
+ protected:
+  real battery_ = 0, per_battery_ = 0;  // last battery voltage seen by step() and 1/it
+  // The voltage law's constants: the Params', the period (dt) and the battery (v_limit).
+  VoltageCoeffs volt_k_ = {0, 0, 0, 0, 0, 0, 0, 0};
 
  private:
-  LoopConstants k_;
   real period_ = real(0.05);
   LoopState state_ = LoopState::Idle;
   ControllerMode mode_ = ControllerMode::Paper;
@@ -154,7 +183,6 @@ class ControlLoop {
   Vec2 last_yd_ = {0, 0};    // y_d of the previous step (trapezoid for the reference pose)
   // Constants of the step, computed in configure() so that step() does not divide.
   real phid_per_count_ = 0;  // 2 pi / (counts_per_turn * ls7184_mode * period) [rad/s]
-  real battery_ = 0, per_battery_ = 0;    // last battery voltage seen by step() and 1/it
   real hs_per_sum_ = 0, h_per_diff_ = 0;  // r dt / 4, r dt / (2 l5): (v5, w5) dt / 2 from thd
   // The wheel accelerations commanded for the period now ending (0 from rest): with the
   // new ones they give the mean speed of the coming period (V_emf, see step()).
@@ -168,5 +196,19 @@ class ControlLoop {
   void begin_run(ControllerMode mode, real rho, LoopState state);
   void set_law(ControllerMode mode, real rho);
 };
+
+// Any valid Params, given at construction or by configure() (the host and the tests).
+class ControlLoop : public BasicControlLoop<StoredConstants> {
+ public:
+  ControlLoop() = default;
+  // The caller guarantees validate(p) == Status::Ok.
+  constexpr explicit ControlLoop(const Params& p) : BasicControlLoop<StoredConstants>(p) {}
+  // Refuses bad parameters (see validate) and periods outside [1, 100] ms. On success the
+  // loop is Idle (pose kept); on failure nothing changes.
+  Status configure(const Params& p, real period_s);
+};
+
+// params.h's Params, folded in at compile time (the firmware).
+using FixedControlLoop = BasicControlLoop<FixedConstants>;
 
 }  // namespace dwt
