@@ -34,21 +34,20 @@ DWT_OUTLINE uint16_t steps_of(real time_s, real period_s) {
   return n >= 1 ? uint16_t(n) : uint16_t(1);
 }
 
-
 template <class C>
 Status BasicControlLoop<C>::set_period(real period_s) {
   const LoopConstants& k = this->k();
   if (!period_ok(period_s) || k.rad_per_count == 0) return Status::BadPeriod;
   period_ = period_s;
   phid_per_count_ = k.rad_per_count / period_s;
-  // Field by field, so that FixedConstants' fold (a struct copy would read its object,
-  // which would then take RAM); v_limit stays (the battery's, set by step()).
+  // Field by field, so that FixedConstants' values fold (a struct copy would read its
+  // object, which would then take RAM); v_limit stays (the battery's, set by step()).
   const VoltageCoeffs& c = k.volt;
   volt_k_ = {c.resistance, c.k_emf, c.k_i, c.per_k_tau, c.per_k_i, volt_k_.v_limit, c.i_limit,
              period_s};
   hs_per_sum_ = k.ratios.half_r * real(0.5) * period_s;
   h_per_diff_ = k.ratios.r_over_l5 * real(0.5) * period_s;
-    stop();
+  stop();
   return Status::Ok;
 }
 

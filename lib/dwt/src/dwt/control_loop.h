@@ -181,7 +181,7 @@ class BasicControlLoop : protected Constants {
   // Kept so that a step needs no sin()/cos() for the pose (see advance_carrier).
   SinCos sin_cos_alpha_ = {0, 1}, heading_ = {1, 0}, ref_heading_ = {1, 0};
   Vec2 last_yd_ = {0, 0};    // y_d of the previous step (trapezoid for the reference pose)
-  // Constants of the step, computed in configure() so that step() does not divide.
+  // Constants of the step, computed in set_period() so that step() does not divide.
   real phid_per_count_ = 0;  // 2 pi / (counts_per_turn * ls7184_mode * period) [rad/s]
   real hs_per_sum_ = 0, h_per_diff_ = 0;  // r dt / 4, r dt / (2 l5): (v5, w5) dt / 2 from thd
   // The wheel accelerations commanded for the period now ending (0 from rest): with the
