@@ -513,26 +513,20 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
 
 // ---- friction compensation (control.h) ----
 
-// {kCoulombMax [N m], kViscousMax [N m s/rad], kFrictionRamp [rad/s]}
-DWT_CAPI void dwt_friction_limits(double* out) {
-  out[0] = dwt::kCoulombMax;
-  out[1] = dwt::kViscousMax;
-  out[2] = dwt::kFrictionRamp;
+// at = 1 or 2 (a motor): {kCoulombMax [N m], kViscousMax [N m s/rad], kFrictionRamp
+// [rad/s]}; at = kJointFriction: the joint's {kJointCoulombMax, kJointViscousMax, kJointRamp}.
+DWT_CAPI void dwt_friction_limits(int at, double* out) {
+  const bool joint = at == dwt::kJointFriction;
+  out[0] = joint ? dwt::kJointCoulombMax : dwt::kCoulombMax;
+  out[1] = joint ? dwt::kJointViscousMax : dwt::kViscousMax;
+  out[2] = joint ? dwt::kJointRamp : dwt::kFrictionRamp;
 }
-DWT_CAPI int dwt_friction_ok(double coulomb, double viscous) {
-  return dwt::friction_ok({coulomb, viscous}) ? 1 : 0;
+// What ControlLoop::set_friction (and the firmware's command check) accepts at `at`.
+DWT_CAPI int dwt_friction_ok(int at, double coulomb, double viscous) {
+  return at >= 0 && at <= 255 && dwt::friction_ok_at(uint8_t(at), {coulomb, viscous}) ? 1 : 0;
 }
 DWT_CAPI double dwt_friction_torque(double coulomb, double viscous, double phid_desired) {
   return dwt::friction_torque({coulomb, viscous}, phid_desired);
-}
-// {kJointCoulombMax [N m], kJointViscousMax [N m s/rad], kJointRamp [rad/s]}
-DWT_CAPI void dwt_joint_friction_limits(double* out) {
-  out[0] = dwt::kJointCoulombMax;
-  out[1] = dwt::kJointViscousMax;
-  out[2] = dwt::kJointRamp;
-}
-DWT_CAPI int dwt_joint_friction_ok(double coulomb, double viscous) {
-  return dwt::joint_friction_ok({coulomb, viscous}) ? 1 : 0;
 }
 DWT_CAPI size_t dwt_link_sizeof_friction(void) { return sizeof(dwt::link::FrictionCommand); }
 DWT_CAPI int dwt_link_friction_pages(void) { return dwt::link::kFrictionPages; }

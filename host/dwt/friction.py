@@ -60,14 +60,12 @@ def _pairs(r: link.FrictionRecord) -> List[Tuple[int, str, float, float]]:
 
 
 def check(r: link.FrictionRecord) -> None:
-    """Raises ValueError for values the firmware would refuse (dwt::friction_ok), after
+    """Raises ValueError for values the firmware would refuse (dwt::friction_ok_at), after
     rounding to binary32 as they are sent. The robot compares in binary32, where the
     bound 0.005 is 0.004999999888: a value that rounds to it is refused there, and here."""
     for at, name, c, b in _pairs(as_float32(r)):
-        joint = at == link.JOINT_FRICTION
-        c_max, b_max, _ = model.joint_friction_limits() if joint else model.friction_limits()
-        ok = model.joint_friction_ok(c, b) if joint else model.friction_ok(c, b)
-        if not (ok and c < _f32(c_max) and b < _f32(b_max)):
+        c_max, b_max, _ = model.friction_limits(at)
+        if not (model.friction_ok(c, b, at) and c < _f32(c_max) and b < _f32(b_max)):
             raise ValueError(f"{name}: c = {c:g} N m, b = {b:g} N m s/rad: the robot "
                              f"takes 0 <= c < {c_max:g} N m and 0 <= b < {b_max:g} N m s/rad")
 

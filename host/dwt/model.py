@@ -87,36 +87,28 @@ def status_name(status: int) -> str:
 
 # ---- friction compensation (control.h, Friction) ------------------------------------------
 
-def friction_limits() -> Tuple[float, float, float]:
-    """(kCoulombMax [N m], kViscousMax [N m s/rad], kFrictionRamp [rad/s]): c and b are
-    accepted in [0, max), the Coulomb term ramps in over +-kFrictionRamp of rotor speed."""
+JOINT_FRICTION = 3   # dwt::kJointFriction: friction_limits' and friction_ok's `at` for the joint
+
+
+def friction_limits(at: int = 1) -> Tuple[float, float, float]:
+    """(c max [N m], b max [N m s/rad], ramp) that the loop takes for motor `at` (1, 2):
+    kCoulombMax, kViscousMax, kFrictionRamp [rad/s] of rotor speed; or the joint's
+    (JOINT_FRICTION): kJointCoulombMax, kJointViscousMax, kJointRamp [rad/s] of alphadot.
+    c and b are accepted in [0, max), the Coulomb term ramps in over +-ramp."""
     out = np.empty(3)
-    _native.lib().dwt_friction_limits(_ptr(out))
+    _native.lib().dwt_friction_limits(int(at), _ptr(out))
     return float(out[0]), float(out[1]), float(out[2])
 
 
-def friction_ok(coulomb: float, viscous: float) -> bool:
-    """What the firmware accepts (dwt::friction_ok)."""
-    return bool(_native.lib().dwt_friction_ok(float(coulomb), float(viscous)))
+def friction_ok(coulomb: float, viscous: float, at: int = 1) -> bool:
+    """What the firmware accepts at motor `at` or the joint (dwt::friction_ok_at)."""
+    return bool(_native.lib().dwt_friction_ok(int(at), float(coulomb), float(viscous)))
 
 
 def friction_torque(coulomb: float, viscous: float, phid_desired: float) -> float:
     """The rotor torque [N m] the voltage law adds at a desired rotor speed [rad/s]."""
     return float(_native.lib().dwt_friction_torque(float(coulomb), float(viscous),
                                                    float(phid_desired)))
-
-
-def joint_friction_limits() -> Tuple[float, float, float]:
-    """(kJointCoulombMax [N m], kJointViscousMax [N m s/rad], kJointRamp [rad/s]): the
-    compensation of the carrier-chassis joint's friction, as friction_limits for a motor."""
-    out = np.empty(3)
-    _native.lib().dwt_joint_friction_limits(_ptr(out))
-    return float(out[0]), float(out[1]), float(out[2])
-
-
-def joint_friction_ok(coulomb: float, viscous: float) -> bool:
-    """What the firmware accepts for the joint (dwt::joint_friction_ok)."""
-    return bool(_native.lib().dwt_joint_friction_ok(float(coulomb), float(viscous)))
 
 
 # ---- dynamics (eqs. 105, 108, 109, 116) --------------------------------------------------

@@ -148,8 +148,8 @@ def _check_loop(opts: SimOptions) -> None:
         raise SimError(f"the compensation c = {c:g} N m, b = {b:g} N m s/rad is outside what "
                        f"the loop takes (0 <= c < {c_max:g}, 0 <= b < {b_max:g})")
     c, b = opts.joint_compensation
-    if not model.joint_friction_ok(c, b):
-        c_max, b_max, _ = model.joint_friction_limits()
+    if not model.friction_ok(c, b, model.JOINT_FRICTION):
+        c_max, b_max, _ = model.friction_limits(model.JOINT_FRICTION)
         raise SimError(f"the joint's compensation c = {c:g} N m, b = {b:g} N m s/rad is "
                        f"outside what the loop takes (0 <= c < {c_max:g}, 0 <= b < {b_max:g})")
 

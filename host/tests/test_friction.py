@@ -101,7 +101,10 @@ def test_the_ranges_are_the_libraries() -> None:
 
 def test_the_joint_ranges_are_the_libraries() -> None:
     # control.h: c_J < 0.1 N m, b_J < 0.1 N m s/rad, ramped over 0.05 rad/s of alphadot.
-    assert model.joint_friction_limits() == pytest.approx((0.1, 0.1, 0.05), rel=1e-7)
+    assert model.friction_limits(model.JOINT_FRICTION) == pytest.approx((0.1, 0.1, 0.05),
+                                                                        rel=1e-7)
+    assert link.JOINT_FRICTION == model.JOINT_FRICTION
+    assert not model.friction_ok(0, 0, 4) and not model.friction_ok(0, 0, 0)
     friction.check(link.FrictionRecord(0, 0, 0, 0, 0.0999, 0.0999))
     for bad in (link.FrictionRecord(0, 0, 0, 0, 0.1, 0), link.FrictionRecord(0, 0, 0, 0, 0, -0.0),
                 link.FrictionRecord(0, 0, 0, 0, float("inf"), 0)):
