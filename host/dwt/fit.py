@@ -683,15 +683,22 @@ def _friction_equations(rows: MotorRows, s: MotorSamples, r: float, k: float,
     return j, s.w_point[j], k * current - rows.tau_need[j]
 
 
-def _trimmed(a: Array, y: Array) -> BoolArray:
+def trimmed(a: Array, y: Array, groups: Optional[IndexArray] = None) -> BoolArray:
     """The equations within TRIM_SIGMAS x 1.4826 MAD of the least-squares residual, refitted
-    until the set stops changing (never fewer than MIN_FRICTION_ROWS)."""
+    until the set stops changing (never fewer than MIN_FRICTION_ROWS). groups: each
+    equation's group (the joint fit's motor), each trimmed against its own MAD (their noise
+    may differ) and none left with fewer; None: one group."""
+    g = np.zeros(y.size, dtype=np.intp) if groups is None else groups
     keep = np.ones(y.size, dtype=bool)
     for _ in range(FRICTION_ITERATIONS):
         x, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
         res = y - a @ x
-        new = np.abs(res) <= TRIM_SIGMAS * _mad_sigma(res[keep])
-        if np.array_equal(new, keep) or new.sum() < MIN_FRICTION_ROWS:
+        new = np.zeros(y.size, dtype=bool)
+        for k in np.unique(g):
+            mine = g == k
+            new[mine] = np.abs(res[mine]) <= TRIM_SIGMAS * _mad_sigma(res[mine & keep])
+        if np.array_equal(new, keep) or min(np.sum(new & (g == k)) for k in np.unique(g)) \
+                < MIN_FRICTION_ROWS:
             break
         keep = new
     return keep
@@ -747,7 +754,7 @@ def fit_friction(rows: MotorRows, motor: int = 1, electrical: Optional[MotorFit]
                         f"from b (|phid| {speed.min():.0f}..{speed.max():.0f} rad/s, "
                         f"std/mean {spread:.3f} < {MIN_SPEED_SPREAD:g})", j.size)
     a = np.column_stack([np.sign(w), w])
-    keep = _trimmed(a, y)
+    keep = trimmed(a, y)
     x, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
     res = y[keep] - a[keep] @ x
     cov = _covariance(a[keep], res, j[keep], lag_weight=0.5)
@@ -817,6 +824,13 @@ def format_table(res: FitResult) -> str:
     return "\n".join(lines)
 
 
+def friction_row(label: str, c: Optional[float], se_c: Optional[float], b: Optional[float],
+                 se_b: Optional[float], rows: int, rms: Optional[float], note: str) -> str:
+    """One line of the friction table: c and b +- standard error, rows, RMS residual."""
+    return (f"{label:<6}{c:>11.3e} +- {se_c:<8.2e}{b:>13.3e} +- {se_b:<10.2e}{rows:>6}"
+            f"{rms:>15.2e}  {note}")
+
+
 def _friction_lines(res: FitResult) -> List[str]:
     """The friction table: c and b +- standard error per motor, then the defaults."""
     lines = [f"{'motor':<6}{'Coulomb c [N m]':>22}{'viscous b [N m s/rad]':>27}{'rows':>8}"
@@ -825,9 +839,8 @@ def _friction_lines(res: FitResult) -> List[str]:
         if f.refused is not None:
             lines.append(f"{f.motor:<6}friction refused: {f.refused}")
             continue
-        lines.append(f"{f.motor:<6}{f.coulomb:>11.3e} +- {f.se_coulomb:<8.2e}"
-                     f"{f.viscous:>13.3e} +- {f.se_viscous:<10.2e}{f.rows:>6}"
-                     f"{f.rms_residual:>15.2e}  {f.constants}")
+        lines.append(friction_row(str(f.motor), f.coulomb, f.se_coulomb, f.viscous,
+                                  f.se_viscous, f.rows, f.rms_residual, f.constants))
     d = res.defaults
     lines.append(f"{'params':<6}{_num(d['coulomb'], '11.3e'):>11}{'':12}"
                  f"{_num(d['viscous'], '13.3e'):>13}{'':14}  defaults (dwt::Params, rotor "

@@ -8,9 +8,9 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .fit import (FRICTION_ITERATIONS, MIN_FRICTION_ROWS, MIN_ROTOR_SPEED, MIN_SPEED_SPREAD,
-                  TRIM_SIGMAS, Array, BoolArray, FrictionFit, FrictionSystem, IndexArray,
-                  MotorFit, MotorRows, _mad_sigma, friction_system)
+from .fit import (MIN_FRICTION_ROWS, MIN_ROTOR_SPEED, MIN_SPEED_SPREAD, Array, FrictionFit,
+                  FrictionSystem, IndexArray, MotorFit, MotorRows, friction_row,
+                  friction_system, trimmed)
 
 # [rad/s] Rows with |alphadot| below are left out of the joint fit. The measured alphadot
 # is J . (thd_j + thd_{j+1}) / 2 from two periods' encoder counts: with 512 counts per
@@ -126,24 +126,6 @@ def _why_not(blocks: Sequence[_Block], a: Array) -> Optional[str]:
     return None
 
 
-def _trimmed(a: Array, y: Array, motor: Array) -> BoolArray:
-    """fit.py's trimming, each motor's equations against their own 1.4826 MAD (the motors'
-    noise may differ), refitted until the set stops changing."""
-    keep = np.ones(y.size, dtype=bool)
-    for _ in range(FRICTION_ITERATIONS):
-        x, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
-        res = y - a @ x
-        new = np.zeros(y.size, dtype=bool)
-        for m in (0, 1):
-            mine = motor == m
-            new[mine] = np.abs(res[mine]) <= TRIM_SIGMAS * _mad_sigma(res[mine & keep])
-        if np.array_equal(new, keep) or min(np.sum(new & (motor == m)) for m in (0, 1)) \
-                < MIN_FRICTION_ROWS:
-            break
-        keep = new
-    return keep
-
-
 def covariance(a: Array, res: Array, j: IndexArray, n_rows: int) -> Array:
     """Sandwich covariance of the unknowns with Newey-West's lag-1 terms at weight 1/2 on
     the scores summed per log row j (0..n_rows-1): within a motor, as fit.py's _covariance
@@ -182,7 +164,7 @@ def fit_joint_friction(rows: Sequence[MotorRows],
     why = _why_not(blocks, a)
     if why is not None:
         return _refusal(why, systems, y.size)
-    keep = _trimmed(a, y, motor)
+    keep = trimmed(a, y, motor)  # each motor against its own residual spread
     a, y, j, motor = a[keep], y[keep], j[keep], motor[keep]
     x, *_ = np.linalg.lstsq(a, y, rcond=None)
     res = y - a @ x
@@ -203,11 +185,9 @@ def summary(f: JointFrictionFit) -> Tuple[str, ...]:
     """The table's lines for the joint fit (fit.format_table)."""
     if f.refused is not None:
         return (f"{'joint':<6}joint friction refused: {f.refused}",)
-    lines = [f"{'joint':<6}{f.coulomb:>11.3e} +- {f.se_coulomb:<8.2e}"
-             f"{f.viscous:>13.3e} +- {f.se_viscous:<10.2e}{f.rows:>6}"
-             f"{f.rms_residual:>15.2e}  c_J, b_J at alpha (separation {f.separation:.2f})"]
+    lines = [friction_row("joint", f.coulomb, f.se_coulomb, f.viscous, f.se_viscous, f.rows,
+                          f.rms_residual, f"c_J, b_J at alpha (separation {f.separation:.2f})")]
     for m in f.motors:
-        lines.append(f"{m.motor:<6}{m.coulomb:>11.3e} +- {m.se_coulomb:<8.2e}"
-                     f"{m.viscous:>13.3e} +- {m.se_viscous:<10.2e}{m.rows:>6}"
-                     f"{m.rms_residual:>15.2e}  with the joint")
+        lines.append(friction_row(str(m.motor), m.coulomb, m.se_coulomb, m.viscous,
+                                  m.se_viscous, m.rows, m.rms_residual, "with the joint"))
     return tuple(lines)
