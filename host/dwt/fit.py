@@ -143,7 +143,7 @@ What the joint fit assumes, and where it is biased (besides fit_friction's):
   0.005 N m) it found b of -2e-7 and +1.4e-7 N m s/rad, 4 standard errors from 0.
 On the simulator's logs (circle and parking, b_J = 0.02, c_J = 0.005, motors c = 0.002,
 b = 2e-6) c_J came 4.90e-3 +- 5.1e-4 at 10 ms, 5.47e-3 +- 4.7e-4 at 50 ms; b_J 2.32e-2 +-
-1.6e-3 and 2.12e-2 +- 1.5e-3: high by 6-21 % (1-2.5 standard errors) over all the runs
+1.6e-3 and 2.12e-2 +- 1.5e-3: high by 6-25 % (1-2.8 standard errors) over all the runs
 measured, with or without the motors' friction. The bias is in the logged balance K_tau i
 - tau_need, not in the regressors or the model: on a parking log (10 ms, joint friction
 only) with the simulator's trace, the logged alphadot is the trace's to a slope of 1.000,

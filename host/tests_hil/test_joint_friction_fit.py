@@ -33,13 +33,13 @@ JOINT = ["--joint-viscous", f"{BJ_SIM:g}", "--joint-coulomb", f"{CJ_SIM:g}"]
 # a quarter of the values (a fit that found none would then be 4 of them off: the test
 # means something). The motors' joint-aware values as test_friction_fit demands of the
 # motors' own. Without the joint's friction both within SE_BAND standard errors of 0, the
-# errors again below a quarter of the simulator's values. Known: b_J comes high by 6-21 %
-# (1-2.5 standard errors; fit.py's docstring), with a run-to-run spread of ~0.2 standard
-# errors (the circle's timing varies a little): BJ_BIAS below.
+# errors again below a quarter of the simulator's values. Known: b_J comes high by 6-25 %
+# (1-2.8 standard errors; fit.py's docstring), with a run-to-run spread of up to ~0.8
+# standard errors (the circle's timing varies a little): BJ_BIAS below.
 SE_MAX = 0.25
 # b_J's known bias, allowed on top of the band: the logged balance K_tau i - tau_need puts
 # b_J 8 % high on a run where the simulator's trace of it gives 1 % (2.14e-2 against
-# 1.98e-2, fit.py's docstring); runs measured came 1-2.5 standard errors high, too near the
+# 1.98e-2, fit.py's docstring); runs measured came 1-2.8 standard errors high, too near the
 # band's 3 to pass every time on the band alone.
 BJ_BIAS = 0.1
 
