@@ -416,6 +416,19 @@ def _sigterm_as_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _port_lost(args: argparse.Namespace, e: OSError) -> Optional[str]:
+    """The message for pyserial's error on a port that was open: unplugged, or the
+    simulated robot ended (its pty closed). Opening errors are PortError already."""
+    port = getattr(args, "port", None)
+    if port is None or type(e).__module__.split(".")[0] != "serial":
+        return None
+    after = {"friction": f"; `dwt friction --port {port}` shows what the robot holds",
+             "drive": "; the robot stops by itself 200 ms after the last reference",
+             "run": "; the reference input still ends by itself (Hold, then Idle)",
+             }.get(args.command, "")
+    return f"lost the serial port {port} (pyserial: {e}){after}"
+
+
 def _err(msg: str) -> None:
     print(f"dwt: error: {msg}", file=sys.stderr)
 
@@ -704,7 +717,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         _err(str(e))
         return EXIT_ERROR
     except OSError as e:
-        _err(f"{e.filename or ''}: {e.strerror or e}" if e.filename else str(e))
+        lost = _port_lost(args, e)
+        _err(lost or (f"{e.filename or ''}: {e.strerror or e}" if e.filename else str(e)))
         return EXIT_ERROR
     except KeyboardInterrupt:
         _err("interrupted")

@@ -200,3 +200,50 @@ def test_both_parts_or_none_read_nothing() -> None:
     assert friction._target(show, None, held) is None
     clear = argparse.Namespace(set=None, joint=None, clear=True)
     assert friction._target(clear, None, held) == link.FrictionRecord(0, 0, 0, 0)
+
+
+class _VanishingPort:
+    """A port that opened, then went away (unplugged; the simulated robot ended)."""
+
+    def __init__(self, error: OSError) -> None:
+        self.error = error
+        self.closed = False
+
+    @property
+    def in_waiting(self) -> int:
+        raise self.error
+
+    def read(self, size: int = 1) -> bytes:
+        raise self.error
+
+    def write(self, data: bytes) -> int:
+        raise self.error
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_a_port_lost_mid_command_is_named(monkeypatch: pytest.MonkeyPatch,
+                                          capsys: pytest.CaptureFixture) -> None:
+    import serial
+
+    from dwt import cli, logger
+    port = _VanishingPort(serial.SerialException("device reports readiness to read but "
+                                                 "returned no data"))
+    monkeypatch.setattr(logger, "open_port", lambda path, baud=500000: port)
+    assert cli.main(["friction", "--port", "/dev/ttyFAKE", "--clear"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("dwt: error: lost the serial port /dev/ttyFAKE (pyserial: device "
+                          "reports readiness"), err
+    assert "`dwt friction --port /dev/ttyFAKE` shows what the robot holds" in err, err
+    assert "Traceback" not in err and port.closed
+
+
+def test_other_os_errors_keep_their_own_message(monkeypatch: pytest.MonkeyPatch,
+                                                capsys: pytest.CaptureFixture) -> None:
+    from dwt import cli, logger
+    port = _VanishingPort(PermissionError(13, "Permission denied", "/some/file"))
+    monkeypatch.setattr(logger, "open_port", lambda path, baud=500000: port)
+    assert cli.main(["friction", "--port", "/dev/ttyFAKE"]) == 1
+    err = capsys.readouterr().err
+    assert err == "dwt: error: /some/file: Permission denied\n", err
