@@ -147,7 +147,8 @@ void fill(Telemetry& f, const dwt::LoopOutput& o, const joystick::State& js,
   // The last refused dwt::Status (configure or a command), 0 = none: lets the host say why
   // a command or the boot was refused. With a page of the friction record (link.h).
   f.status_page =
-      dwt::link::status_page(g_ok ? commands::last_status() : g_status, friction(), g_seq);
+      dwt::link::status_page(g_ok ? commands::last_status() : g_status, friction(),
+                             alpha_record(), g_seq);
 }
 
 // joystick::state() is written by loop() (USB task), which this ISR preempts: copy it
@@ -187,6 +188,11 @@ static_assert(sizeof(dwt::Friction) * 3 == sizeof(FrictionRecord) &&
               "ControlLoop::frictions() is laid out as a FrictionRecord");
 
 const uint8_t* friction() { return reinterpret_cast<const uint8_t*>(g_loop.frictions()); }
+
+namespace {
+AlphaSensorRecord g_alpha = {0, 0, 0};  // the alpha sensor's configuration (off until set)
+}  // namespace
+const uint8_t* alpha_record() { return reinterpret_cast<const uint8_t*>(&g_alpha); }
 
 void use_friction(const uint8_t* record) {
   dwt::Friction f[3];

@@ -21,5 +21,8 @@ const uint8_t* friction();
 // At boot, before the time base starts: the stored compensation (24 bytes as above). A
 // value out of range (dwt::friction_ok_at) leaves all three uncompensated.
 void use_friction(const uint8_t* record);
+// The alpha sensor's configuration in force, as a link::AlphaSensorRecord's 4 bytes (read
+// by loop() like friction()).
+const uint8_t* alpha_record();
 
 }  // namespace control_task

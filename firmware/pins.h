@@ -45,7 +45,13 @@ constexpr float kSenseVoltsPerAmp = 1.0f;
 constexpr PortPin kUsbSs = {10, 'B', 2};
 constexpr PortPin kUsbInt = {9, 'B', 1};
 constexpr PortPin kUsbReset = {7, 'D', 7};
-constexpr PortPin kUsbGpx = {8, 'B', 0};
+constexpr PortPin kUsbGpx = {8, 'B', 0};  // an input the firmware never reads
+// The alpha sensor (AS5047P magnetic angle sensor on the carrier-chassis joint, beyond the
+// report: its §5) shares the SPI bus with the MAX3421E; its CSn is D8, the only pin left,
+// once the shield's GPX trace to D8 is cut (GPX is an output of the MAX3421E: with the
+// trace in place both would drive D8). D8 is an output only while the sensor is enabled
+// (the host's AlphaSensor command, kept in EEPROM), so an unmodified shield is safe.
+constexpr PortPin kAlphaCs = {8, 'B', 0};
 constexpr PortPin kSpiMosi = {11, 'B', 3};
 constexpr PortPin kSpiMiso = {12, 'B', 4};
 constexpr PortPin kSpiSck = {13, 'B', 5};

@@ -202,7 +202,7 @@ TEST_CASE("decoder: back-to-back frames") {
 }
 
 TEST_CASE("message layouts") {
-  CHECK(sizeof(Telemetry) == 114);
+  CHECK(sizeof(Telemetry) == 116);
   CHECK(sizeof(StartCommand) == 7);
   CHECK(sizeof(ManualCommand) == 14);
   CHECK(sizeof(StopCommand) == 1);
@@ -210,30 +210,41 @@ TEST_CASE("message layouts") {
   CHECK(offsetof(Telemetry, t) == 20);
   CHECK(offsetof(Telemetry, i1_mA) == 88);
   CHECK(offsetof(Telemetry, status_page) == 113);
+  CHECK(offsetof(Telemetry, alpha_sensor) == 114);
   CHECK(sizeof(Telemetry) + 2 <= kMaxPayload + 2);
   CHECK(sizeof(FrictionCommand) == 10);
   CHECK(offsetof(FrictionCommand, coulomb) == 2);
   CHECK(offsetof(FrictionCommand, viscous) == 6);
+  CHECK(sizeof(AlphaSensorRecord) == 4);
+  CHECK(sizeof(AlphaSensorCommand) == 4);
+  CHECK(offsetof(AlphaSensorCommand, zero) == 2);
+  CHECK(sizeof(AlphaSensorCommand) <= kMaxCommandPayload);
 }
 
-// 64 consecutive frames give the 24-byte record back whole, nibble by nibble, with the
-// status in every frame's low nibble and zeros past the record; the page follows seq % 64
-// across seq's wrap.
-TEST_CASE("status_page: the friction record a nibble per frame, the status beside it") {
+// 64 consecutive frames give the 24-byte friction record and the 4-byte alpha sensor record
+// back whole, nibble by nibble, with the status in every frame's low nibble and zeros past
+// the records; the page follows seq % 64 across seq's wrap.
+TEST_CASE("status_page: the friction and alpha sensor records a nibble per frame, the status beside it") {
   const FrictionRecord r = {0.0021f, 1.9e-6f, 0.0032f, 7.5e-7f, 0.006f, 0.025f};
   static_assert(sizeof r == 24, "two motors and the joint, c and b each");
+  const AlphaSensorRecord a = {0x2a5c, kAlphaEnabled | kAlphaReversed, 0};
   const uint8_t* bytes = reinterpret_cast<const uint8_t*>(&r);
+  const uint8_t* alpha = reinterpret_cast<const uint8_t*>(&a);
   for (uint16_t start : {uint16_t(0), uint16_t(7), uint16_t(65530)}) {
     uint8_t rebuilt[32] = {};
     for (uint16_t i = 0; i < 64; ++i) {
       const uint16_t seq = uint16_t(start + i);
-      const uint8_t page = status_page(12, bytes, seq);
+      const uint8_t page = status_page(12, bytes, alpha, seq);
       CHECK((page & 0x0f) == 12);
       const uint8_t k = seq % 64;
       rebuilt[k / 2] = uint8_t(rebuilt[k / 2] | ((k % 2) ? (page & 0xf0) : (page >> 4)));
     }
     CHECK(memcmp(rebuilt, bytes, 24) == 0);
-    for (int j = 24; j < 32; ++j) CHECK(rebuilt[j] == 0);
+    // docs/protocol.md: the alpha record's u16 zero (little-endian), then its flags.
+    CHECK(rebuilt[24] == 0x5c);
+    CHECK(rebuilt[25] == 0x2a);
+    CHECK(rebuilt[26] == 3);
+    for (int j = 27; j < 32; ++j) CHECK(rebuilt[j] == 0);
   }
-  CHECK((status_page(0x1b, bytes, 0) & 0x0f) == 0x0b);  // only 4 bits of status
+  CHECK((status_page(0x1b, bytes, alpha, 0) & 0x0f) == 0x0b);  // only 4 bits of status
 }

@@ -45,6 +45,7 @@ Status BasicControlLoop<C>::set_period(real period_s) {
   const VoltageCoeffs& c = k.volt;
   volt_k_ = {c.resistance, c.k_emf, c.k_i, c.per_k_tau, c.per_k_i, volt_k_.v_limit, c.i_limit,
              period_s};
+  alpha_fresh_steps_ = uint8_t(steps_of(kAlphaFreshTime, period_s));  // <= 250 at 1 ms
   hs_per_sum_ = k.ratios.half_r * real(0.5) * period_s;
   h_per_diff_ = k.ratios.r_over_l5 * real(0.5) * period_s;
   stop();
@@ -120,12 +121,14 @@ template <class C>
 Status BasicControlLoop<C>::manual_chassis(Vec2 chassis, ControllerMode mode, real rho) {
   const Status s = check_gain(mode, rho);
   if (s != Status::Ok) return s;
-  // Forward only (v6 >= 0): alpha is dead-reckoned from the counts, and reversing makes
-  // its estimate's error grow at |v5| / l0 (eq. 103), as alpha itself would jackknife.
-  // Reversing the chassis first needs an encoder on alpha (report §5).
+  // Reversing (v6 < 0) only with alpha measured: dead-reckoned from the counts, its
+  // estimate's error would grow at |v5| / l0 (eq. 103), as alpha itself would jackknife.
+  // carrier_reference's law cancels the v5 term with the alpha it is given, so with the
+  // true alpha, alpha settles on alpha_d either way (report §5: the encoder on alpha).
   const real v_max = this->k().v_max();
   const real inv_l0 = this->k().ratios.inv_l0;
-  if (!(chassis.a >= 0 && chassis.a <= v_max) || !(abs_of(chassis.b) <= v_max * inv_l0))
+  if (!(abs_of(chassis.a) <= v_max) || !(abs_of(chassis.b) <= v_max * inv_l0) ||
+      (__builtin_signbit(chassis.a) && nonzero(chassis.a) && !alpha_sensed()))
     return Status::BadReference;
   if (state_ != LoopState::Manual) begin_run(mode, rho, LoopState::Manual);
   else if (mode != mode_ || rho != rho_) set_law(mode, rho);
@@ -182,6 +185,21 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
   // sin(alpha) over the interval: sin(alpha + dalpha / 2) ~ s + c dalpha / 2, with dalpha
   // predicted by the previous interval's. With the sin(alpha) of the interval's start, a
   // robot whose alpha settles fast (0.1 rad a period) drifts ~0.03 rad of heading a second.
+  // A measured alpha gives the interval's change itself (on the branch nearest the last
+  // alpha: the sensor reads alpha mod 2 pi, and a step turns it by far less than pi).
+  const bool measured = alpha_given_;
+  alpha_given_ = false;
+  if (measured) {
+    real d = alpha_in_ - pose_.alpha;
+    if (!abs_below(d, real(1000))) d = 0;  // a NaN or runaway estimate: not cast below
+    const real turns = d * real(1 / 6.283185307179586);
+    const int16_t n = int16_t(turns + (__builtin_signbit(turns) ? real(-0.5) : real(0.5)));
+    if (n) d -= kTwoPi * real(n);
+    half_dalpha_ = real(0.5) * d;
+    alpha_age_ = 0;
+  } else if (alpha_age_ != 0xFF) {
+    ++alpha_age_;
+  }
   o.phid = {phid_per_count_ * dcount1, phid_per_count_ * dcount2};
   o.thd = k.rotor_map.wheel_rates(sin_cos_alpha_.s + sin_cos_alpha_.c * half_dalpha_, o.phid);
 
@@ -192,9 +210,11 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
   {
     const real hs = hs_per_sum_ * (o.thd.a + o.thd.b);
     const real h = h_per_diff_ * (o.thd.b - o.thd.a);
-    const real hq = k.ratios.inv_l0 * hs;
-    const real g = h - hq * sin_cos_alpha_.s;
-    half_dalpha_ = g * (1 - hq * sin_cos_alpha_.c);
+    if (!measured) {  // eq. 103; a measured alpha gave half_dalpha_ above
+      const real hq = k.ratios.inv_l0 * hs;
+      const real g = h - hq * sin_cos_alpha_.s;
+      half_dalpha_ = g * (1 - hq * sin_cos_alpha_.c);
+    }
     pose_.alpha += half_dalpha_ + half_dalpha_;
     sin_cos_alpha_ = sincos_fast(pose_.alpha);
     carrier_step(pose_, heading_, hs, h, true);
@@ -225,6 +245,11 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
       o.ref = traj_.at(t_, mode_ != ControllerMode::Paper);
     }
   } else if (chassis_) {
+    if (__builtin_signbit(chassis_sp_.v5) && nonzero(chassis_sp_.v5) && !alpha_sensed()) {
+      stop();  // reversing on a dead-reckoned alpha would jackknife (manual_chassis)
+      o.alpha_lost = true;
+      return o;
+    }
     o.ref.yd = carrier_reference(chassis_sp_, k.ratios.inv_l0, sin_cos_alpha_,
                                  kChassisGain * rho_);
   } else {

@@ -10,7 +10,7 @@
 namespace dwt {
 namespace link {
 
-static_assert(sizeof(Telemetry) == 114, "Telemetry of schema versions 1 and 2: 114 bytes");
+static_assert(sizeof(Telemetry) == 116, "Telemetry of schema version 3: 116 bytes");
 static_assert(sizeof(StartCommand) == 7 && sizeof(ManualCommand) == 14 &&
                   sizeof(StopCommand) == 1 && sizeof(ConfigCommand) == 3 &&
                   sizeof(FrictionCommand) == 10,

@@ -19,6 +19,7 @@ const char* status_name(Status s) {
     case Status::BadReference: return "bad reference";
     case Status::NotArmed: return "not armed (send Stop first)";
     case Status::BadFriction: return "bad friction compensation";
+    case Status::BadSensor: return "bad alpha sensor configuration";
   }
   return "unknown";
 }

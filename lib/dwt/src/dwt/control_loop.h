@@ -27,6 +27,8 @@ struct LoopOutput {
   VoltageTerms volts;        // V_tau, V_emf, V_f, V
   Vec2 duty;                 // signed duty fraction; 0 when Idle
   bool finished;             // a trajectory run ended this step (state is then Idle)
+  bool alpha_lost;           // the chassis was reversing and no measured alpha had come
+                             // for kAlphaFreshTime: stopped (state is then Idle)
 };
 
 // After the reference input's duration the loop keeps regulating y_d = 0 under the same law
@@ -43,6 +45,8 @@ const real kHoldMaxTime = real(2.0);    // [s]
 // alpha's rate under chassis velocity control, as a fraction of rho: five times slower
 // than the wheel-rate loop it commands, so that loop follows its w5.
 const real kChassisGain = real(0.2);
+// A measured alpha (measure_alpha) older than this no longer lets the chassis reverse [s].
+const real kAlphaFreshTime = real(0.25);
 // set_friction's `at` for the joint between the planet-carrier and the chassis.
 const uint8_t kJointFriction = 3;
 // What set_friction accepts: friction_ok at motor 1 or 2, joint_friction_ok at the joint.
@@ -131,10 +135,20 @@ class BasicControlLoop : protected Constants {
   // control (kinematics.h, chassis_setpoint): 0 <= v6 <= r wheel_rate, |w6| <= that / l0,
   // else BadReference. Each step turns it into the planet-carrier's y_d at the estimated
   // alpha, which settles at the rate kChassisGain x rho (v6 = 0: the chassis spins on its
-  // axle, the carrier running round it at alpha = +-pi/2). Not reversing: the dead-reckoned
-  // alpha would diverge (control_loop.cpp). Like manual(): calls while Manual (of either
-  // kind) only update the reference.
+  // axle, the carrier running round it at alpha = +-pi/2). Reversing (v6 < 0) only while
+  // alpha is measured (alpha_sensed()): a dead-reckoned alpha would diverge (control_loop.cpp),
+  // and step() stops a reversing chassis once the measurements stop (alpha_lost). Like
+  // manual(): calls while Manual (of either kind) only update the reference.
   Status manual_chassis(Vec2 chassis, ControllerMode mode, real rho);
+  // alpha as a sensor read it at the instant of the coming step's counts, any branch (e.g.
+  // alpha_of_reading's [-pi, pi): the loop keeps its alpha continuous), for that step()
+  // only. A step without one dead-reckons alpha (eqs. 9, 103) from the last.
+  void measure_alpha(real alpha) {
+    alpha_in_ = alpha;
+    alpha_given_ = true;
+  }
+  // A step within the last kAlphaFreshTime had a measured alpha.
+  bool alpha_sensed() const { return alpha_age_ < alpha_fresh_steps_; }
   // The loop is Manual with the chassis' reference (false in every other state).
   bool chassis() const { return chassis_; }
   // Friction the loop compensates (control.h): at = 1 or 2 the rotor friction of that motor
@@ -188,6 +202,10 @@ class BasicControlLoop : protected Constants {
   // new ones they give the mean speed of the coming period (V_emf, see step()).
   Vec2 last_thdd_ = {0, 0};
   real half_dalpha_ = 0;     // half of alpha's change over the last interval (the solve)
+  real alpha_in_ = 0;        // measure_alpha's, for the coming step
+  bool alpha_given_ = false;
+  uint8_t alpha_age_ = 0xFF;        // steps since the last measured alpha (saturates)
+  uint8_t alpha_fresh_steps_ = 0;   // kAlphaFreshTime in steps of the period
   InertiaForm gain_;                        // rho I(alpha) (Paper) or I(alpha), per run
   uint16_t hold_steps_ = 0, still_steps_ = 0;  // Hold phase: steps held, steps standing still
   Friction friction_[3] = {{0, 0}, {0, 0}, {0, 0}};  // motor 1, motor 2, the joint

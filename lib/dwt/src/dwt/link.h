@@ -11,7 +11,8 @@ namespace dwt {
 namespace link {
 
 // 2: the friction record paged in status_page holds the joint's too (24 bytes, seq % 64).
-const uint8_t kSchemaVersion = 2;
+// 3: alpha_sensor added at the end; status_page pages the AlphaSensorRecord after it.
+const uint8_t kSchemaVersion = 3;
 const size_t kMaxPayload = 128;
 
 enum FrameType : uint8_t {
@@ -24,6 +25,8 @@ enum FrameType : uint8_t {
                       // the same 200 ms (dwt::ControlLoop::manual_chassis)
   kFriction = 0x15,   // host -> robot: one motor's or the joint's friction compensation
                       // (only while idle); the robot keeps it in EEPROM
+  kAlphaSensor = 0x16,  // host -> robot: the alpha sensor's configuration (only while
+                        // idle); the robot keeps it in EEPROM
 };
 
 // Fault bits in Telemetry::faults.
@@ -32,7 +35,9 @@ enum Fault : uint16_t {
   kFaultBadFrame = 1u << 1,        // a command frame was refused since the last telemetry
   kFaultWatchdogReset = 1u << 2,   // this boot followed a watchdog reset (until next start)
   kFaultOverrun = 1u << 3,         // this step started late
-  kFaultEncoder = 1u << 4,         // implausible count jump this step (motors stopped)
+  kFaultEncoder = 1u << 4,         // implausible count jump this step, or the alpha sensor
+                                   // silent for kAlphaFreshTime while the chassis reverses
+                                   // (motors stopped; alpha_sensor's status says which)
   kFaultSaturated = 1u << 5,       // torque, voltage or duty saturated this step
   kFaultJoystickLost = 1u << 6,    // no report for 200 ms, detach, or receiver asleep
   kFaultUsb = 1u << 7,             // USB host error (enumeration or transfer)
@@ -94,25 +99,52 @@ struct DWT_PACKED Telemetry {
   int8_t joy_x, joy_y;           // normalized stick, -127..127 (y forward positive)
   uint8_t usb_state;             // USB host state (0 = nothing attached)
   uint8_t status_page;           // bits 0-3: the last refused dwt::Status (0 = none);
-                                 // bits 4-7: nibble seq % 64 of the FrictionRecord
+                                 // bits 4-7: nibble seq % 64 of the FrictionRecord, then
+                                 // of the AlphaSensorRecord
+  uint16_t alpha_sensor;         // bits 0-13: the angle read this step (AS5047P ANGLECOM,
+                                 // 16384 a turn; 0 unless bits 14-15 say kAlphaOk);
+                                 // bits 14-15: AlphaStatus
+};
+
+// The alpha sensor (an AS5047P magnetic angle sensor on the carrier-chassis joint, beyond
+// the report: its §5 names the encoder on alpha that it lacked): status in telemetry.
+enum AlphaStatus : uint8_t {
+  kAlphaOff = 0,    // not configured: alpha is dead-reckoned (eq. 103)
+  kAlphaOk = 1,     // read this step: alpha is the sensor's
+  kAlphaError = 2,  // configured, but this step's reading failed (a frame's parity or error
+                    // flag, or DIAAGC: magnet too weak or strong, CORDIC overflow, offset
+                    // loop not finished): alpha dead-reckoned this step
+};
+const uint16_t kAlphaCountsPerTurn = 16384;
+// AlphaSensorRecord::flags
+const uint8_t kAlphaEnabled = 1u << 0;   // read the sensor (D8 becomes its chip select)
+const uint8_t kAlphaReversed = 1u << 1;  // its angle grows as alpha decreases
+// The sensor's configuration, as the robot stores it and pages it after the FrictionRecord.
+struct DWT_PACKED AlphaSensorRecord {
+  uint16_t zero;     // the angle it reads at alpha = 0, 0..16383
+  uint8_t flags;     // kAlphaEnabled, kAlphaReversed; no other bit
+  uint8_t reserved;  // 0
 };
 
 // The friction compensation in force (dwt::ControlLoop::frictions: motors 1 and 2, the
-// joint), sent a nibble per telemetry frame in status_page's high bits: nibble k = seq % 64
-// is byte k / 2's low (k even) or high (k odd) nibble, and 0 for k >= 48 (past the record).
-// 64 frames carry it all (3.2 s at 50 ms, 0.32 s at 5 ms) at no cost in frame length or
-// RAM; a power of two, so that seq % 64 runs on across seq's wrap.
+// joint) and the alpha sensor's configuration, sent a nibble per telemetry frame in
+// status_page's high bits: nibble k = seq % 64 is byte k / 2's low (k even) or high (k odd)
+// nibble of the 28 bytes FrictionRecord then AlphaSensorRecord, and 0 for k >= 56 (past
+// them). 64 frames carry it all (3.2 s at 50 ms, 0.32 s at 5 ms) at no cost in frame
+// length or RAM; a power of two, so that seq % 64 runs on across seq's wrap.
 struct DWT_PACKED FrictionRecord {
   float coulomb1, viscous1, coulomb2, viscous2;  // [N m], [N m s/rad] at the rotors
   float coulomb_joint, viscous_joint;            // [N m], [N m s/rad] at the alpha joint
 };
 const uint8_t kFrictionPages = 64;
-// The status_page byte of the frame with sequence number seq; record: a FrictionRecord's
-// 24 bytes.
-inline uint8_t status_page(uint8_t status, const uint8_t* record, uint16_t seq) {
+// The status_page byte of the frame with sequence number seq; friction: a FrictionRecord's
+// 24 bytes, alpha: an AlphaSensorRecord's 4.
+inline uint8_t status_page(uint8_t status, const uint8_t* friction, const uint8_t* alpha,
+                           uint16_t seq) {
   const uint8_t k = uint8_t(seq) & (kFrictionPages - 1);
-  if (k >= 2 * sizeof(FrictionRecord)) return status & 0x0f;
-  const uint8_t b = record[k >> 1];
+  const uint8_t n = 2 * sizeof(FrictionRecord);
+  if (k >= n + 2 * sizeof(AlphaSensorRecord)) return status & 0x0f;
+  const uint8_t b = k < n ? friction[k >> 1] : alpha[(k - n) >> 1];
   return uint8_t((status & 0x0f) | ((k & 1) ? (b & 0xf0) : uint8_t(b << 4)));
 }
 
@@ -142,6 +174,12 @@ struct DWT_PACKED FrictionCommand {
                   // [0, dwt::kJointCoulombMax))
   float viscous;  // b [N m s/rad] at the rotor, in [0, dwt::kViscousMax) (the joint's
                   // b, in [0, dwt::kJointViscousMax))
+};
+
+struct DWT_PACKED AlphaSensorCommand {
+  uint8_t type;   // kAlphaSensor
+  uint8_t flags;  // AlphaSensorRecord's
+  uint16_t zero;  // AlphaSensorRecord's, 0..16383
 };
 
 uint16_t crc16_xmodem(const uint8_t* data, size_t n);

@@ -21,9 +21,11 @@ enum class Status : uint8_t {
   BadReference,  // manual reference beyond the wheel-rate limit (|v5| > r wr, |w5| > 2 r wr / l5)
   NotArmed,      // firmware: motion refused until a Stop, after a command time-out or a
                  // watchdog reset (the host must say it is in charge again)
-  BadFriction    // friction compensation out of range (control.h, friction_ok and
+  BadFriction,   // friction compensation out of range (control.h, friction_ok and
                  // joint_friction_ok), neither motor 1, 2 nor the joint, or (firmware) sent
                  // while not Idle
+  BadSensor      // firmware: alpha sensor configuration with zero >= 16384 or an unknown
+                 // flag, or sent while not Idle
 };
 
 struct Geometry {
