@@ -59,6 +59,13 @@ bool rho_ok(float rho, uint16_t period_us) {
 }
 bool within(float x, float limit) { return x >= -limit && x <= limit; }
 
+// The record an AlphaSensor command asks for.
+AlphaSensorRecord alpha_record_of(const uint8_t* p) {
+  AlphaSensorCommand c;
+  memcpy(&c, p, sizeof c);
+  return {c.zero, c.flags, 0};
+}
+
 bool valid(const uint8_t* p, size_t n) {
   const uint16_t period = time_base::period_us();
   switch (p[0]) {
@@ -69,13 +76,14 @@ bool valid(const uint8_t* p, size_t n) {
       return c.kind >= 1 && c.kind <= 5 && mode_ok(c.mode) && rho_ok(c.rho, period);
     }
     case kManual:
-    case kChassis: {  // the chassis only forward (dwt::ControlLoop::manual_chassis)
+    case kChassis: {
       ManualCommand c;
       if (n != sizeof c) return false;
       memcpy(&c, p, sizeof c);
       const bool chassis = p[0] == kChassis;
+      // The chassis reverses only while alpha is measured: the loop refuses it otherwise.
       return mode_ok(c.mode) && rho_ok(c.rho, period) && within(c.v5, kMaxV5) &&
-             !(chassis && c.v5 < 0.0f) && within(c.w5, chassis ? kMaxW6 : kMaxW5);
+             within(c.w5, chassis ? kMaxW6 : kMaxW5);
     }
     case kStop:
       return n == sizeof(StopCommand);
@@ -92,6 +100,9 @@ bool valid(const uint8_t* p, size_t n) {
       memcpy(&c, p, sizeof c);
       return dwt::friction_ok_at(c.motor, {c.coulomb, c.viscous}) && control_task::idle();
     }
+    case kAlphaSensor:  // while idle: alpha jumps to the sensor's
+      return n == sizeof(AlphaSensorCommand) && alpha_record_ok(alpha_record_of(p)) &&
+             control_task::idle();
     default:
       return false;  // unknown type (including a Telemetry frame echoed back)
   }
@@ -182,6 +193,14 @@ void apply_host(dwt::FixedControlLoop& loop, Applied& r, uint16_t period_us) {
       if (loop.state() != dwt::LoopState::Idle) return refuse(dwt::Status::BadFriction);
       const dwt::Status s = loop.set_friction(c.motor, {c.coulomb, c.viscous});
       if (s != dwt::Status::Ok) return refuse(s);
+      settings::mark_dirty();
+      break;
+    }
+    case kAlphaSensor: {
+      const AlphaSensorRecord rec = alpha_record_of(g_cmd);
+      if (loop.state() != dwt::LoopState::Idle ||
+          !control_task::use_alpha(reinterpret_cast<const uint8_t*>(&rec)))
+        return refuse(dwt::Status::BadSensor);
       settings::mark_dirty();
       break;
     }

@@ -9,6 +9,9 @@
 #include <stddef.h>
 #include <string.h>
 
+#include <dwt/alpha_sensor.h>
+
+#include "as5047.h"
 #include "atomic.h"
 #include "commands.h"
 #include "encoders.h"
@@ -194,6 +197,15 @@ AlphaSensorRecord g_alpha = {0, 0, 0};  // the alpha sensor's configuration (off
 }  // namespace
 const uint8_t* alpha_record() { return reinterpret_cast<const uint8_t*>(&g_alpha); }
 
+bool use_alpha(const uint8_t* record) {
+  AlphaSensorRecord r;
+  memcpy(&r, record, sizeof r);
+  if (!alpha_record_ok(r)) return false;
+  g_alpha = r;
+  as5047::init(r.flags & kAlphaEnabled);
+  return true;
+}
+
 void use_friction(const uint8_t* record) {
   dwt::Friction f[3];
   memcpy(f, record, sizeof f);
@@ -217,6 +229,18 @@ void step() {
   int16_t d1 = int16_t(c1 - g_last1), d2 = int16_t(c2 - g_last2);
   g_last1 = c1;
   g_last2 = c2;
+  // alpha at the same instant as the counts (docs/protocol.md, alpha_sensor).
+  uint16_t alpha_sensor = uint16_t(kAlphaOff) << 14;
+  if (g_alpha.flags & kAlphaEnabled) {
+    uint16_t angle;
+    if (as5047::read(&angle)) {
+      g_loop.measure_alpha(
+          dwt::alpha_of_reading(angle, g_alpha.zero, g_alpha.flags & kAlphaReversed));
+      alpha_sensor = uint16_t(angle | (uint16_t(kAlphaOk) << 14));
+    } else {
+      alpha_sensor = uint16_t(kAlphaError) << 14;
+    }
+  }
   g_total1 += d1;
   g_total2 += d2;
   uint16_t faults = 0;
@@ -262,6 +286,14 @@ void step() {
 
   const dwt::LoopOutput out = g_loop.step(d1, d2, kParams.motor.battery);
   bool run = g_ok && g_loop.state() != dwt::LoopState::Idle;
+  if (out.alpha_lost) {
+    // The chassis was reversing and the alpha sensor stopped reading: stopped by the loop;
+    // latched, and a Stop (or a fresh press of button 1) before moving again, as below.
+    faults |= kFaultEncoder;
+    g_latched |= kFaultEncoder;
+    commands::forget_source();
+    commands::require_stop();
+  }
   if (!run) {
     g_monitor.reset();
   } else if (const uint8_t trip =
@@ -292,6 +324,7 @@ void step() {
   motor::sense_poll();
   if (Telemetry* f = telemetry::acquire()) {
     fill(*f, out, js, uint16_t(faults | g_pending | g_latched | js.faults));
+    f->alpha_sensor = alpha_sensor;
     telemetry::commit();
     g_pending = 0;
   } else {

@@ -24,5 +24,8 @@ void use_friction(const uint8_t* record);
 // The alpha sensor's configuration in force, as a link::AlphaSensorRecord's 4 bytes (read
 // by loop() like friction()).
 const uint8_t* alpha_record();
+// The alpha sensor's configuration, a link::AlphaSensorRecord's 4 bytes (boot: stored;
+// the AlphaSensor command, while idle): false, nothing changed, unless alpha_record_ok.
+bool use_alpha(const uint8_t* record);
 
 }  // namespace control_task

@@ -41,9 +41,13 @@ void setup() {
   // The ControlLoop refuses a bad period; then the motors stay off for good and every
   // telemetry frame carries the Status (Telemetry::status_page). Bad Params do not compile.
   control_task::init(time_base::kDefaultPeriodUs, boot_faults);
-  // The friction compensation the host set last (settings.h), if the EEPROM holds it.
-  uint8_t stored[sizeof(dwt::link::FrictionRecord)];
-  if (settings::load(stored)) control_task::use_friction(stored);
+  // The friction compensation and the alpha sensor the host set last (settings.h), if the
+  // EEPROM holds them.
+  uint8_t stored[sizeof(dwt::link::FrictionRecord) + sizeof(dwt::link::AlphaSensorRecord)];
+  if (settings::load(stored)) {
+    control_task::use_friction(stored);
+    control_task::use_alpha(stored + sizeof(dwt::link::FrictionRecord));
+  }
   usb::init();
   // The time base last (interrupts are off until the end anyway): the first tick, 50 ms
   // after this, finds every part it uses configured.

@@ -6,14 +6,16 @@
 #include <avr/io.h>
 
 #include "port.h"
+#include "time_base.h"
 
 namespace max3421e {
 
-// SS, SPI, INT and GPX are on port B (the hardware SPI's pins): init_pins() sets their
-// directions with one DDRB write each way.
+// SS, SPI and INT are on port B (the hardware SPI's pins): init_pins() sets their
+// directions with one DDRB write each way. GPX (D8) is never read, and D8 is left to
+// as5047::init (the alpha sensor's CSn once the GPX trace is cut).
 static_assert(pins::kUsbSs.port == 'B' && pins::kSpiMosi.port == 'B' &&
                   pins::kSpiSck.port == 'B' && pins::kSpiMiso.port == 'B' &&
-                  pins::kUsbInt.port == 'B' && pins::kUsbGpx.port == 'B',
+                  pins::kUsbInt.port == 'B',
               "USB shield pins expected on port B");
 
 uint8_t hirq;
@@ -25,14 +27,24 @@ static inline uint8_t xfer(uint8_t b) {
   return SPDR;
 }
 
-__attribute__((always_inline)) static inline void select() { port::write(pins::kUsbSs, false); }
-__attribute__((always_inline)) static inline void deselect() { port::write(pins::kUsbSs, true); }
+// The tick is held back while SS is low (time_base::hold_tick): the step's alpha sensor
+// read must not clock bytes into a MAX3421E access. Each access is short, so that a tick
+// waits at most one: FIFO bursts go kBurst bytes at a time (the FIFO pointer is the
+// chip's, so the next access reads or writes on from where one stopped).
+__attribute__((always_inline)) static inline void select() {
+  time_base::hold_tick();
+  port::write(pins::kUsbSs, false);
+}
+__attribute__((always_inline)) static inline void deselect() {
+  port::write(pins::kUsbSs, true);
+  time_base::release_tick();
+}
+const uint8_t kBurst = 8;  // 9 bytes with the command: ~13 us a tick may wait
 
 void init_pins() {
-  deselect();  // SS high before it becomes an output: no spurious command
+  port::write(pins::kUsbSs, true);  // SS high before it becomes an output: no spurious command
   DDRB |= port::mask(pins::kUsbSs) | port::mask(pins::kSpiMosi) | port::mask(pins::kSpiSck);
-  DDRB &= uint8_t(~(port::mask(pins::kSpiMiso) | port::mask(pins::kUsbInt) |
-                    port::mask(pins::kUsbGpx)));
+  DDRB &= uint8_t(~(port::mask(pins::kSpiMiso) | port::mask(pins::kUsbInt)));
   port::output_low(pins::kUsbReset);  // RES# asserted until the first usb::task()
   SPCR = _BV(SPE) | _BV(MSTR);  // mode 0, fosc/4 ...
   SPSR = _BV(SPI2X);            // ... doubled: fosc/2
@@ -57,17 +69,25 @@ void write(Reg r, uint8_t v) {
 
 // FIFO registers keep their address for the whole burst (usb-facts.md §1.2).
 void read_fifo(Reg r, uint8_t* dst, uint8_t n) {
-  select();
-  hirq = xfer(uint8_t(r << 3));
-  while (n--) *dst++ = xfer(0);
-  deselect();
+  do {
+    uint8_t k = n < kBurst ? n : kBurst;
+    n = uint8_t(n - k);
+    select();
+    hirq = xfer(uint8_t(r << 3));
+    while (k--) *dst++ = xfer(0);
+    deselect();
+  } while (n);
 }
 
 void write_fifo(Reg r, const uint8_t* src, uint8_t n) {
-  select();
-  hirq = xfer(uint8_t((r << 3) | 0x02));
-  while (n--) xfer(*src++);
-  deselect();
+  do {
+    uint8_t k = n < kBurst ? n : kBurst;
+    n = uint8_t(n - k);
+    select();
+    hirq = xfer(uint8_t((r << 3) | 0x02));
+    while (k--) xfer(*src++);
+    deselect();
+  } while (n);
 }
 
 }  // namespace max3421e

@@ -34,7 +34,7 @@ const uint8_t kHrSuccess = 0x0, kHrBusy = 0x1, kHrNak = 0x4, kHrStall = 0x5,
 
 extern uint8_t hirq;  // status byte clocked out during the last command byte
 
-void init_pins();  // SS high, SPI master fosc/2, MAX_RESET driven low (asserted), INT/GPX inputs
+void init_pins();  // SS high, SPI master fosc/2, MAX_RESET driven low (asserted), INT input
 void reset_pin(bool asserted);
 uint8_t read(Reg r);
 void write(Reg r, uint8_t v);

@@ -9,13 +9,16 @@
 
 namespace settings {
 namespace {
+using dwt::link::AlphaSensorRecord;
 using dwt::link::FrictionRecord;
 
 constexpr uint8_t kMagic = 'F';
-constexpr uint8_t kVersion = 2;
-constexpr uint8_t kBody = 2 + sizeof(FrictionRecord);  // magic, version, record
-constexpr uint8_t kSize = kBody + 2;                   // and the CRC
-// Version 1 (before the joint): the two motors' 16 bytes only.
+constexpr uint8_t kVersion = 3;
+constexpr uint8_t kRecord = sizeof(FrictionRecord) + sizeof(AlphaSensorRecord);
+constexpr uint8_t kBody = 2 + kRecord;  // magic, version, records
+constexpr uint8_t kSize = kBody + 2;    // and the CRC
+// Version 1 (before the joint): the two motors' 16 bytes only; 2 (before the alpha
+// sensor): the FrictionRecord's 24.
 constexpr uint8_t kMotorsBytes = 4 * sizeof(float);
 static_assert(offsetof(FrictionRecord, coulomb_joint) == kMotorsBytes,
               "a version-1 record is the start of a version-2 one");
@@ -23,11 +26,13 @@ static_assert(offsetof(FrictionRecord, coulomb_joint) == kMotorsBytes,
 // Set by the step (ISR context), taken by loop(): a byte, written whole.
 volatile bool g_dirty = false;
 
-// The 28 bytes as they should be stored.
-void image(const uint8_t* record, uint8_t* out) {
+// The 32 bytes as they should be stored.
+void image(uint8_t* out) {
   out[0] = kMagic;
   out[1] = kVersion;
-  memcpy(out + 2, record, sizeof(FrictionRecord));
+  memcpy(out + 2, control_task::friction(), sizeof(FrictionRecord));
+  memcpy(out + 2 + sizeof(FrictionRecord), control_task::alpha_record(),
+         sizeof(AlphaSensorRecord));
   const uint16_t crc = dwt::link::crc16_xmodem(out, kBody);
   out[kBody] = uint8_t(crc);
   out[kBody + 1] = uint8_t(crc >> 8);
@@ -37,13 +42,15 @@ void image(const uint8_t* record, uint8_t* out) {
 bool load(uint8_t* record) {
   uint8_t stored[kSize];
   eeprom_read_block(stored, nullptr, kSize);
-  if (stored[0] != kMagic || (stored[1] != kVersion && stored[1] != 1)) return false;
-  // A version-1 record, as the firmware before the joint stored it, is kept: its motors,
-  // and no joint compensation.
-  const uint8_t bytes = stored[1] == 1 ? kMotorsBytes : uint8_t(sizeof(FrictionRecord));
+  if (stored[0] != kMagic || stored[1] == 0 || stored[1] > kVersion) return false;
+  // A record of the firmware before the joint (1) or before the alpha sensor (2) is kept:
+  // what it holds, and no joint compensation (1), no alpha sensor (1, 2).
+  const uint8_t bytes = stored[1] == 1   ? kMotorsBytes
+                        : stored[1] == 2 ? uint8_t(sizeof(FrictionRecord))
+                                         : kRecord;
   const uint16_t crc = uint16_t(stored[2 + bytes] | (stored[3 + bytes] << 8));
   if (dwt::link::crc16_xmodem(stored, uint8_t(2 + bytes)) != crc) return false;
-  memset(record, 0, sizeof(FrictionRecord));
+  memset(record, 0, kRecord);
   memcpy(record, stored + 2, bytes);
   return true;
 }
@@ -56,7 +63,7 @@ void task() {
   // may then be half old, half new) raises it again and is looked at once more.
   g_dirty = false;
   uint8_t want[kSize];
-  image(control_task::friction(), want);
+  image(want);
   for (uint8_t i = 0; i < kSize; ++i) {
     uint8_t* const at = reinterpret_cast<uint8_t*>(static_cast<uintptr_t>(i));
     if (eeprom_read_byte(at) == want[i]) continue;

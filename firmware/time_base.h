@@ -3,6 +3,8 @@
 #pragma once
 #include <stdint.h>
 
+#include <avr/io.h>
+
 namespace time_base {
 
 const uint16_t kDefaultPeriodUs = 50000;  // report §4
@@ -25,6 +27,13 @@ uint16_t overruns();  // periods whose step could not start (the previous one st
 uint8_t take_skipped();
 // An overrun was counted since the last call (also once overruns() has saturated).
 bool take_overrun();
+
+// The control step reads the alpha sensor on the SPI bus that the USB task shares: the
+// task holds the tick back (masks the compare interrupt; a tick that comes meanwhile runs
+// at release) while it has the MAX3421E selected, so the step never finds the bus taken.
+// Only the USB task's bus accesses call these, and only after init().
+__attribute__((always_inline)) inline void hold_tick() { TIMSK1 = 0; }
+__attribute__((always_inline)) inline void release_tick() { TIMSK1 = _BV(OCIE1A); }
 
 }  // namespace time_base
 

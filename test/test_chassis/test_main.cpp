@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "dwt/alpha_sensor.h"
 #include "dwt/motor_rig.h"
 #include "dwt/control_loop.h"
 
@@ -23,10 +24,17 @@ struct Outcome {
   double worst_alpha;  // largest |alpha| on the way [rad]
 };
 
+// The plant's alpha as the AS5047P reads it (14 bits a turn, zero at alpha = 0).
+real sensor_alpha(double alpha) {
+  const double turn = alpha / (2 * M_PI) - std::floor(alpha / (2 * M_PI));
+  return alpha_of_reading(uint16_t(int(turn * 16384) & 0x3FFF), 0, false);
+}
+
 // Chassis velocity control of the MotorRig for `seconds`, from the plant's Fig. 22 pose
-// (alpha = alpha0), refreshing the reference each step as the host would.
+// (alpha = alpha0), refreshing the reference each step as the host would; `sensed`: the
+// loop is given the plant's alpha as the alpha sensor reads it, every step.
 Outcome drive(Vec2 chassis, double seconds, double T = 0.05, double alpha0 = 0,
-              ControllerMode mode = ControllerMode::Paper) {
+              ControllerMode mode = ControllerMode::Paper, bool sensed = false) {
   MotorRig rig;
   rig.plant.alpha = alpha0;
   ControlLoop loop;
@@ -35,9 +43,15 @@ Outcome drive(Vec2 chassis, double seconds, double T = 0.05, double alpha0 = 0,
   loop.reset_pose(start);
   std::pair<int16_t, int16_t> c = {0, 0};
   Outcome out = {{0, 0}, 0, 0};
+  if (sensed) {  // one Idle step with a reading: the loop has alpha measured from the start
+    loop.measure_alpha(sensor_alpha(rig.plant.alpha));
+    loop.step(0, 0, rig.p.motor.battery);
+  }
   for (int i = 0; i < int(seconds / T); ++i) {
     REQUIRE(loop.manual_chassis(chassis, mode, 10) == Status::Ok);
+    if (sensed) loop.measure_alpha(sensor_alpha(rig.plant.alpha));
     const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
+    REQUIRE(!o.alpha_lost);
     rig.duty = o.duty;
     c = rig.advance(T);
     out.worst_alpha = std::fmax(out.worst_alpha, std::fabs(rig.plant.alpha));
@@ -99,6 +113,71 @@ TEST_CASE("chassis velocity control drives the chassis: curves, straight, spinni
     }
 }
 
+// The report's §5 encoder on alpha: with the plant's alpha measured (as the AS5047P reads
+// it), carrier_reference cancels the true v5 sin(alpha) / l0 term, so alpha settles on
+// alpha_d reversing too: the chassis backs along its curve (the same 3 % as forward).
+TEST_CASE("with alpha measured the chassis reverses: curves, straight") {
+  struct Case {
+    Vec2 chassis;
+    double alpha0;
+  };
+  const Case cases[] = {{{-0.3, 0.8}, 0}, {{-0.5, -1.0}, 0.3}, {{-0.4, 0}, -0.4},
+                        {{-0.2, 1.5}, 0}};
+  for (const double T : {0.05, 0.005})
+    for (const ControllerMode mode : {ControllerMode::Paper, ControllerMode::ComputedTorque})
+      for (const Case& k : cases) {
+        CAPTURE(T);
+        CAPTURE(int(mode));
+        CAPTURE(k.chassis.a);
+        CAPTURE(k.chassis.b);
+        CAPTURE(k.alpha0);
+        const Outcome o = drive(k.chassis, 4.0, T, k.alpha0, mode, true);
+        MESSAGE("v6 " << o.chassis.a << " w6 " << o.chassis.b << " alpha " << o.alpha
+                      << " worst |alpha| " << o.worst_alpha);
+        CHECK(o.chassis.a == doctest::Approx(k.chassis.a).epsilon(0.03));
+        CHECK(std::fabs(o.chassis.b - k.chassis.b) <= 0.03 * std::fabs(k.chassis.b) + 0.03);
+        CHECK(o.worst_alpha < M_PI / 2 + 0.01);  // no jackknife
+      }
+}
+
+// Reversing needs the readings to go on: kAlphaFreshTime (0.25 s) after the last one the
+// loop stops the chassis (alpha_lost) rather than reverse on a dead-reckoned alpha.
+TEST_CASE("a reversing chassis stops kAlphaFreshTime after the alpha readings stop") {
+  for (const double T : {0.05, 0.005}) {
+    CAPTURE(T);
+    MotorRig rig;
+    ControlLoop loop;
+    REQUIRE(loop.configure(rig.p, T) == Status::Ok);
+    loop.reset_pose({0, 0, kHalfPi, 0});
+    loop.measure_alpha(0);
+    loop.step(0, 0, rig.p.motor.battery);
+    std::pair<int16_t, int16_t> c = {0, 0};
+    const int fresh = int(std::lround(0.25 / T));
+    int lost_at = -1;
+    for (int i = 0; i < int(3.0 / T) && lost_at < 0; ++i) {
+      if (loop.state() != LoopState::Idle || i == 0)
+        REQUIRE(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::Ok);
+      const bool reading = i * T < 1.0;  // the sensor fails at 1 s
+      if (reading) loop.measure_alpha(sensor_alpha(rig.plant.alpha));
+      const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
+      if (o.alpha_lost) {
+        lost_at = i;
+        CHECK(loop.state() == LoopState::Idle);
+        CHECK(o.duty.a == 0);
+        CHECK(o.duty.b == 0);
+      }
+      rig.duty = o.duty;
+      c = rig.advance(T);
+    }
+    // The last reading came at step 1.0 / T - 1; the step `fresh` after it is no longer
+    // sensed.
+    CHECK(lost_at == int(std::lround(1.0 / T)) - 1 + fresh);
+    // Refused again while nothing reads; forward still drives on the dead-reckoned alpha.
+    CHECK(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::BadReference);
+    CHECK(loop.manual_chassis({0.3, 0.5}, ControllerMode::Paper, 10) == Status::Ok);
+  }
+}
+
 TEST_CASE("manual_chassis refuses what the chassis cannot do and what manual refuses") {
   ControlLoop loop;
   REQUIRE(loop.configure(Params(), 0.05) == Status::Ok);
@@ -108,8 +187,17 @@ TEST_CASE("manual_chassis refuses what the chassis cannot do and what manual ref
   CHECK(loop.manual_chassis({0, 1.01 * w_max}, ControllerMode::Paper, 10) ==
         Status::BadReference);
   CHECK(loop.manual_chassis({NAN, 0}, ControllerMode::Paper, 10) == Status::BadReference);
-  // Reversing: alpha is dead-reckoned, and backwards its estimate diverges (below).
+  // Reversing: alpha is dead-reckoned, and backwards its estimate diverges (below); with a
+  // reading of alpha it is taken, and 0 (the sign bit alone) is not reversing.
   CHECK(loop.manual_chassis({-0.1, 0}, ControllerMode::Paper, 10) == Status::BadReference);
+  CHECK(loop.manual_chassis({-0.0, 0}, ControllerMode::Paper, 10) == Status::Ok);
+  loop.stop();
+  loop.measure_alpha(0);
+  loop.step(0, 0, Params().motor.battery);
+  CHECK(loop.manual_chassis({-0.1, 0}, ControllerMode::Paper, 10) == Status::Ok);
+  CHECK(loop.manual_chassis({-1.01 * v_max, 0}, ControllerMode::Paper, 10) ==
+        Status::BadReference);
+  loop.stop();
   CHECK(loop.manual_chassis({0.1, 0}, ControllerMode::Paper, 0.05) == Status::BadGain);
   CHECK(loop.state() == LoopState::Idle);
   CHECK(loop.manual_chassis({0.99 * v_max, 0.99 * w_max}, ControllerMode::Paper, 10) ==

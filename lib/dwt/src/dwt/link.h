@@ -35,9 +35,9 @@ enum Fault : uint16_t {
   kFaultBadFrame = 1u << 1,        // a command frame was refused since the last telemetry
   kFaultWatchdogReset = 1u << 2,   // this boot followed a watchdog reset (until next start)
   kFaultOverrun = 1u << 3,         // this step started late
-  kFaultEncoder = 1u << 4,         // implausible count jump this step, or the alpha sensor
-                                   // silent for kAlphaFreshTime while the chassis reverses
-                                   // (motors stopped; alpha_sensor's status says which)
+  kFaultEncoder = 1u << 4,         // implausible count jump this step; or the alpha sensor
+                                   // had not read for kAlphaFreshTime while the chassis
+                                   // reversed (latched until a start); motors stopped
   kFaultSaturated = 1u << 5,       // torque, voltage or duty saturated this step
   kFaultJoystickLost = 1u << 6,    // no report for 200 ms, detach, or receiver asleep
   kFaultUsb = 1u << 7,             // USB host error (enumeration or transfer)
@@ -125,6 +125,12 @@ struct DWT_PACKED AlphaSensorRecord {
   uint8_t flags;     // kAlphaEnabled, kAlphaReversed; no other bit
   uint8_t reserved;  // 0
 };
+// A record the robot takes (from the host or its EEPROM): zero within a turn, no flag
+// beyond the two, reserved 0.
+inline bool alpha_record_ok(const AlphaSensorRecord& r) {
+  return r.zero < kAlphaCountsPerTurn && (r.flags & ~(kAlphaEnabled | kAlphaReversed)) == 0 &&
+         r.reserved == 0;
+}
 
 // The friction compensation in force (dwt::ControlLoop::frictions: motors 1 and 2, the
 // joint) and the alpha sensor's configuration, sent a nibble per telemetry frame in

@@ -1,0 +1,55 @@
+// AS5047P over the shared hardware SPI: mode 1 (CPOL 0, CPHA 1) for its frames, mode 0
+// again for the MAX3421E after them; fosc/2 = 8 MHz, within its 10 MHz.
+#include "as5047.h"
+
+#include <avr/io.h>
+#include <dwt/alpha_sensor.h>
+
+#include "port.h"
+
+namespace as5047 {
+namespace {
+using namespace dwt::as5047;
+
+uint8_t xfer(uint8_t b) {
+  SPDR = b;
+  while (!(SPSR & _BV(SPIF))) {
+  }
+  return SPDR;
+}
+
+// One 16-bit frame: the command out, the answer to the previous frame's command in. CSn
+// goes high between frames for well over the chip's 350 ns (the call and return alone).
+uint16_t frame(uint16_t command) {
+  port::write(pins::kAlphaCs, false);
+  const uint8_t hi = xfer(uint8_t(command >> 8));
+  const uint8_t lo = xfer(uint8_t(command));
+  port::write(pins::kAlphaCs, true);
+  return uint16_t((hi << 8) | lo);
+}
+}  // namespace
+
+void init(bool enabled) {
+  if (enabled) {
+    port::write(pins::kAlphaCs, true);  // high before it becomes an output
+    port::ddr_reg(pins::kAlphaCs) |= port::mask(pins::kAlphaCs);
+  } else {
+    port::input(pins::kAlphaCs);
+  }
+}
+
+bool read(uint16_t* angle) {
+  SPCR |= _BV(CPHA);
+  // Reading ERRFL clears an error an earlier frame left (a glitch would otherwise keep EF
+  // set in every answer); its own answer, one frame later, is not looked at.
+  frame(read_command(kErrfl));
+  frame(read_command(kDiaagc));
+  const int16_t diag = data_of(frame(read_command(kAngleCom)));
+  const int16_t a = data_of(frame(read_command(kNop)));
+  SPCR &= uint8_t(~_BV(CPHA));
+  if (diag < 0 || a < 0 || !diag_ok(uint16_t(diag))) return false;
+  *angle = uint16_t(a);
+  return true;
+}
+
+}  // namespace as5047
