@@ -10,6 +10,12 @@
 namespace as5047 {
 namespace {
 using namespace dwt::as5047;
+// The four commands of a reading, folded by the compiler.
+constexpr uint16_t kReadErrfl = read_command(kErrfl);
+constexpr uint16_t kReadDiaagc = read_command(kDiaagc);
+constexpr uint16_t kReadAngle = read_command(kAngleCom);
+constexpr uint16_t kReadNop = read_command(kNop);
+static_assert(kReadAngle == 0xFFFF && kReadDiaagc == 0xFFFC, "the datasheet's commands");
 
 uint8_t xfer(uint8_t b) {
   SPDR = b;
@@ -42,10 +48,10 @@ bool read(uint16_t* angle) {
   SPCR |= _BV(CPHA);
   // Reading ERRFL clears an error an earlier frame left (a glitch would otherwise keep EF
   // set in every answer); its own answer, one frame later, is not looked at.
-  frame(read_command(kErrfl));
-  frame(read_command(kDiaagc));
-  const int16_t diag = data_of(frame(read_command(kAngleCom)));
-  const int16_t a = data_of(frame(read_command(kNop)));
+  frame(kReadErrfl);
+  frame(kReadDiaagc);
+  const int16_t diag = data_of(frame(kReadAngle));
+  const int16_t a = data_of(frame(kReadNop));
   SPCR &= uint8_t(~_BV(CPHA));
   if (diag < 0 || a < 0 || !diag_ok(uint16_t(diag))) return false;
   *angle = uint16_t(a);

@@ -194,6 +194,7 @@ const uint8_t* friction() { return reinterpret_cast<const uint8_t*>(g_loop.frict
 
 namespace {
 AlphaSensorRecord g_alpha = {0, 0, 0};  // the alpha sensor's configuration (off until set)
+dwt::AlphaCounter g_alpha_counts;
 }  // namespace
 const uint8_t* alpha_record() { return reinterpret_cast<const uint8_t*>(&g_alpha); }
 
@@ -202,6 +203,7 @@ bool use_alpha(const uint8_t* record) {
   memcpy(&r, record, sizeof r);
   if (!alpha_record_ok(r)) return false;
   g_alpha = r;
+  g_alpha_counts.restart();
   as5047::init(r.flags & kAlphaEnabled);
   return true;
 }
@@ -235,7 +237,7 @@ void step() {
     uint16_t angle;
     if (as5047::read(&angle)) {
       g_loop.measure_alpha(
-          dwt::alpha_of_reading(angle, g_alpha.zero, g_alpha.flags & kAlphaReversed));
+          g_alpha_counts.update(angle, g_alpha.zero, g_alpha.flags & kAlphaReversed));
       alpha_sensor = uint16_t(angle | (uint16_t(kAlphaOk) << 14));
     } else {
       alpha_sensor = uint16_t(kAlphaError) << 14;

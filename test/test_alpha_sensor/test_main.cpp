@@ -65,34 +65,63 @@ TEST_CASE("alpha from the angle: zero, a quarter turn either sense, the wrap") {
   }
 }
 
-TEST_CASE("the loop takes the measured alpha, continuous across +-pi, and dead-reckons between") {
+TEST_CASE("AlphaCounter: alpha continuous over turns, either sense, from any zero") {
+  for (const bool reversed : {false, true})
+    for (const uint16_t zero : {uint16_t(0), uint16_t(5000), uint16_t(16383)}) {
+      CAPTURE(reversed);
+      CAPTURE(zero);
+      AlphaCounter c;
+      // alpha from -0.5 rad up through three turns and back down past its start, in steps
+      // of 0.3 rad (about 782 counts: far less than half a turn).
+      double truth = -0.5;
+      for (int i = 0; i < 140; ++i) {
+        truth += (i < 70 ? 0.3 : -0.3);
+        const double turn = truth / (2 * M_PI) - std::floor(truth / (2 * M_PI));
+        const long counts = long(std::floor(turn * 16384));  // what the sensor reads
+        const uint16_t angle =
+            uint16_t(((reversed ? -counts : counts) + zero + 4 * 16384) % 16384);
+        const real got = c.update(angle, zero, reversed);
+        if (i == 0)  // the first on alpha_of_reading's branch, here truth's own
+          CHECK(got == doctest::Approx(alpha_of_reading(angle, zero, reversed)));
+        // Within the one count that floor() drops (more for the reversed sense's rounding).
+        CHECK(std::fabs(got - truth) <= 1.01 * kCount);
+      }
+      c.restart();  // a new zero or sense: starts over on the first reading's branch
+      CHECK(c.update(zero, zero, reversed) == 0);
+    }
+}
+
+TEST_CASE("the loop takes the measured alpha, and dead-reckons between readings") {
   ControlLoop loop;
   REQUIRE(loop.configure(Params(), 0.05) == Status::Ok);
   loop.reset_pose({0, 0, 0, 2.9});
   CHECK(!loop.alpha_sensed());
   const double battery = Params().motor.battery;
-  // The sensor reads alpha in [-pi, pi): 3.0 and 3.1, then 3.2 and 3.3 read as 3.2 - 2 pi.
-  const double truth[] = {3.0, 3.1, 3.2, 3.3, 3.4};
-  for (const double a : truth) {
-    const double read = a >= M_PI ? a - 2 * M_PI : a;
-    loop.measure_alpha(real(read));
+  for (const double a : {3.0, 3.1, 3.2, 3.3, 3.4}) {
+    loop.measure_alpha(real(a));
     const LoopOutput o = loop.step(0, 0, battery);
-    CHECK(o.pose.alpha == doctest::Approx(a).epsilon(1e-12));
+    CHECK(o.pose.alpha == a);
     CHECK(loop.alpha_sensed());
   }
   // No reading: eq. 103 with the robot standing still keeps alpha where it was.
-  const LoopOutput o = loop.step(0, 0, battery);
-  CHECK(o.pose.alpha == doctest::Approx(3.4).epsilon(1e-12));
-  // A reading two turns off the loop's alpha (a dead-reckoned alpha run away) still lands
-  // on the nearest branch of the truth.
-  loop.reset_pose({0, 0, 0, 3.4 + 4 * M_PI + 0.2});
-  loop.measure_alpha(real(3.4 - 2 * M_PI));
-  CHECK(loop.step(0, 0, battery).pose.alpha == doctest::Approx(3.4 + 4 * M_PI).epsilon(1e-12));
-  // kAlphaFreshTime: 5 steps at 50 ms, then no longer sensed.
-  for (int i = 0; i < 4; ++i) {
+  CHECK(loop.step(0, 0, battery).pose.alpha == 3.4);
+  // kAlphaFreshTime: 5 steps at 50 ms after the last reading, then no longer sensed.
+  for (int i = 0; i < 3; ++i) {
     loop.step(0, 0, battery);
     CHECK(loop.alpha_sensed());
   }
+  loop.step(0, 0, battery);
+  CHECK(!loop.alpha_sensed());
+  // A reading is for one step only.
+  loop.measure_alpha(1.0);
+  CHECK(loop.step(0, 0, battery).pose.alpha == 1.0);
+  CHECK(loop.step(0, 0, battery).pose.alpha == 1.0);
+  // At 5 ms: 50 steps.
+  REQUIRE(loop.set_period(0.005) == Status::Ok);
+  loop.measure_alpha(1.0);
+  loop.step(0, 0, battery);
+  for (int i = 1; i < 50; ++i) loop.step(0, 0, battery);
+  CHECK(loop.alpha_sensed());
   loop.step(0, 0, battery);
   CHECK(!loop.alpha_sensed());
 }

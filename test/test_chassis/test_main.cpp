@@ -24,11 +24,15 @@ struct Outcome {
   double worst_alpha;  // largest |alpha| on the way [rad]
 };
 
-// The plant's alpha as the AS5047P reads it (14 bits a turn, zero at alpha = 0).
-real sensor_alpha(double alpha) {
-  const double turn = alpha / (2 * M_PI) - std::floor(alpha / (2 * M_PI));
-  return alpha_of_reading(uint16_t(int(turn * 16384) & 0x3FFF), 0, false);
-}
+// The plant's alpha as the AS5047P reads it (14 bits a turn, zero at alpha = 0) and the
+// firmware passes it on (AlphaCounter).
+struct Sensor {
+  AlphaCounter counter;
+  real operator()(double alpha) {
+    const double turn = alpha / (2 * M_PI) - std::floor(alpha / (2 * M_PI));
+    return counter.update(uint16_t(int(turn * 16384) & 0x3FFF), 0, false);
+  }
+};
 
 // Chassis velocity control of the MotorRig for `seconds`, from the plant's Fig. 22 pose
 // (alpha = alpha0), refreshing the reference each step as the host would; `sensed`: the
@@ -43,6 +47,7 @@ Outcome drive(Vec2 chassis, double seconds, double T = 0.05, double alpha0 = 0,
   loop.reset_pose(start);
   std::pair<int16_t, int16_t> c = {0, 0};
   Outcome out = {{0, 0}, 0, 0};
+  Sensor sensor_alpha;
   if (sensed) {  // one Idle step with a reading: the loop has alpha measured from the start
     loop.measure_alpha(sensor_alpha(rig.plant.alpha));
     loop.step(0, 0, rig.p.motor.battery);
@@ -149,6 +154,7 @@ TEST_CASE("a reversing chassis stops kAlphaFreshTime after the alpha readings st
     ControlLoop loop;
     REQUIRE(loop.configure(rig.p, T) == Status::Ok);
     loop.reset_pose({0, 0, kHalfPi, 0});
+    Sensor sensor_alpha;
     loop.measure_alpha(0);
     loop.step(0, 0, rig.p.motor.battery);
     std::pair<int16_t, int16_t> c = {0, 0};

@@ -185,17 +185,11 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
   // sin(alpha) over the interval: sin(alpha + dalpha / 2) ~ s + c dalpha / 2, with dalpha
   // predicted by the previous interval's. With the sin(alpha) of the interval's start, a
   // robot whose alpha settles fast (0.1 rad a period) drifts ~0.03 rad of heading a second.
-  // A measured alpha gives the interval's change itself (on the branch nearest the last
-  // alpha: the sensor reads alpha mod 2 pi, and a step turns it by far less than pi).
+  // A measured alpha (measure_alpha) gives the interval's change itself.
   const bool measured = alpha_given_;
   alpha_given_ = false;
   if (measured) {
-    real d = alpha_in_ - pose_.alpha;
-    if (!abs_below(d, real(1000))) d = 0;  // a NaN or runaway estimate: not cast below
-    const real turns = d * real(1 / 6.283185307179586);
-    const int16_t n = int16_t(turns + (__builtin_signbit(turns) ? real(-0.5) : real(0.5)));
-    if (n) d -= kTwoPi * real(n);
-    half_dalpha_ = real(0.5) * d;
+    half_dalpha_ = real(0.5) * (alpha_in_ - pose_.alpha);
     alpha_age_ = 0;
   } else if (alpha_age_ != 0xFF) {
     ++alpha_age_;
@@ -215,7 +209,7 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
       const real g = h - hq * sin_cos_alpha_.s;
       half_dalpha_ = g * (1 - hq * sin_cos_alpha_.c);
     }
-    pose_.alpha += half_dalpha_ + half_dalpha_;
+    pose_.alpha = measured ? alpha_in_ : pose_.alpha + (half_dalpha_ + half_dalpha_);
     sin_cos_alpha_ = sincos_fast(pose_.alpha);
     carrier_step(pose_, heading_, hs, h, true);
     wrap_heading(pose_.th5, turns_);

@@ -40,4 +40,20 @@ constexpr bool diag_ok(uint16_t diaagc) { return (diaagc & 0x0F00) == 0x0100; }
 // alpha = 0 and whether the sensor's angle grows as alpha decreases.
 real alpha_of_reading(uint16_t angle, uint16_t zero, bool reversed);
 
+// alpha continuous over whole turns from successive readings, as ControlLoop::measure_alpha
+// takes it: each reading is put on the branch nearest the last one (alpha turns by far
+// less than half a turn between two readings, missed ones included), in integers, so that
+// the control step pays for one conversion and one multiply. The first reading after
+// construction or restart() starts on alpha_of_reading's branch.
+class AlphaCounter {
+ public:
+  void restart() { started_ = false; }
+  real update(uint16_t angle, uint16_t zero, bool reversed);
+
+ private:
+  int32_t counts_ = 0;  // since zero, whole turns included
+  uint16_t last_ = 0;   // the last reading's counts ahead of zero, mod a turn
+  bool started_ = false;
+};
+
 }  // namespace dwt

@@ -140,9 +140,11 @@ class BasicControlLoop : protected Constants {
   // and step() stops a reversing chassis once the measurements stop (alpha_lost). Like
   // manual(): calls while Manual (of either kind) only update the reference.
   Status manual_chassis(Vec2 chassis, ControllerMode mode, real rho);
-  // alpha as a sensor read it at the instant of the coming step's counts, any branch (e.g.
-  // alpha_of_reading's [-pi, pi): the loop keeps its alpha continuous), for that step()
-  // only. A step without one dead-reckons alpha (eqs. 9, 103) from the last.
+  // alpha as a sensor read it at the instant of the coming step's counts, continuous over
+  // whole turns (AlphaCounter), for that step() only: the step takes the change from its
+  // own alpha as the interval's (the wheel-rate solve's mean sin(alpha)), so a reading on
+  // another branch than the last is wrong for that step while the robot moves. A step
+  // without one dead-reckons alpha (eqs. 9, 103) from the last.
   void measure_alpha(real alpha) {
     alpha_in_ = alpha;
     alpha_given_ = true;
