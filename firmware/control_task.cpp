@@ -55,6 +55,7 @@ bool g_ok = false;                // set_period() accepted the period
 uint8_t g_status = 0;             // its Status if not
 volatile uint32_t g_steps = 0;
 volatile bool g_idle = true;
+volatile bool g_alpha_sensed = false;  // g_loop.alpha_sensed() after the last step
 uint16_t g_seq = 0;
 int16_t g_last1 = 0, g_last2 = 0;  // 16-bit ISR counts at the previous step
 int32_t g_total1 = 0, g_total2 = 0;
@@ -220,6 +221,8 @@ uint32_t steps() { return atomic_read(g_steps); }
 
 bool idle() { return g_idle; }
 
+bool alpha_sensed() { return g_alpha_sensed; }
+
 void step() {
   GPIOR0 |= pins::kMarkerStep;
   const uint16_t t0 = time_base::ticks();
@@ -319,6 +322,7 @@ void step() {
     motor::safe_stop();
   }
   g_idle = !run;
+  g_alpha_sensed = g_loop.alpha_sensed();
   // A byte lost to the full RX ring counts as a refused frame: it may have been a whole
   // one (the host resends its Stop until it sees Idle).
   if (commands::take_bad_frame() || telemetry::take_rx_lost()) g_pending |= kFaultBadFrame;

@@ -27,5 +27,8 @@ const uint8_t* alpha_record();
 // The alpha sensor's configuration, a link::AlphaSensorRecord's 4 bytes (boot: stored;
 // the AlphaSensor command, while idle): false, nothing changed, unless alpha_record_ok.
 bool use_alpha(const uint8_t* record);
+// ControlLoop::alpha_sensed as of the last step (read by loop(): the joystick's chassis
+// may reverse).
+bool alpha_sensed();
 
 }  // namespace control_task

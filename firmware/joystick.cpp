@@ -14,6 +14,8 @@
 #include <dwt/joystick_driver.h>
 #include <dwt/link.h>
 
+#include "control_task.h"
+
 namespace joystick {
 namespace {
 
@@ -73,6 +75,7 @@ __attribute__((noinline)) void feed(const hid::Report* r, uint32_t now_us, bool 
     asm volatile("" ::: "memory");
     g_disarm = false;
   }
+  g_driver.chassis_reverse = control_task::alpha_sensed();
   stage(g_driver.update(r, now_us, fresh));
 }
 

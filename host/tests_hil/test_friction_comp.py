@@ -106,6 +106,22 @@ def test_a_record_of_the_firmware_before_the_joint_still_loads(elf: Path, eeprom
     assert got == friction.as_float32(link.FrictionRecord(0.002, 2e-6, 0.0021, 1.9e-6))
 
 
+def test_a_record_of_the_firmware_before_the_alpha_sensor_still_loads(elf: Path,
+                                                                     eeprom: Path) -> None:
+    """Version 2 (settings.h): the 24-byte friction record, no alpha sensor. Flashing the
+    new firmware keeps the motors' and the joint's; the sensor is off."""
+    _stored(eeprom, b"F\x02" + struct.pack("<6f", *FITTED))
+    with robot(elf, eeprom) as sim:
+        p = Port(sim)
+        try:
+            got = friction.read(p.reader)
+        finally:
+            p.close()
+        frames = _frames(sim, 5)
+    assert got == friction.as_float32(FITTED)
+    assert all(t.alpha_sensor == 0 for t in frames)  # status 0: off
+
+
 @pytest.mark.parametrize("case", ["bad-crc", "out-of-range", "joint-out-of-range",
                                   "other-version"])
 def test_a_damaged_or_foreign_record_boots_uncompensated(elf: Path, eeprom: Path,
@@ -119,8 +135,8 @@ def test_a_damaged_or_foreign_record_boots_uncompensated(elf: Path, eeprom: Path
         _stored(eeprom, b"F\x02" + struct.pack("<6f", 0.002, 2e-6, 0.02, 2e-6, 0, 0))
     elif case == "joint-out-of-range":  # c_J = 0.1 N m is the excluded bound
         _stored(eeprom, b"F\x02" + struct.pack("<6f", 0.002, 2e-6, 0.002, 2e-6, 0.1, 0))
-    else:
-        _stored(eeprom, b"F\x03" + values)
+    else:  # a later version than this firmware's 3
+        _stored(eeprom, b"F\x04" + values + bytes(4))
     with robot(elf, eeprom) as sim:
         p = Port(sim)
         try:

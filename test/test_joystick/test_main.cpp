@@ -147,7 +147,7 @@ TEST_CASE("buttons 2-4 select the controller mode, carried by later actions") {
   CHECK(d.mode() == ControllerMode::Paper);
 }
 
-TEST_CASE("button 5 toggles chassis driving: Manual actions carry it, forward only") {
+TEST_CASE("button 5 toggles chassis driving: Manual actions carry it, forward unless alpha is measured") {
   JoystickDriver d(no_ramp());
   Report r = rep(0);
   d.update(&r, 0);
@@ -167,6 +167,13 @@ TEST_CASE("button 5 toggles chassis driving: Manual actions carry it, forward on
   CHECK(a.chassis);
   CHECK(a.v5 == 0);
   CHECK(a.w5 == doctest::Approx(-5.0));
+  d.chassis_reverse = true;  // alpha measured (ControlLoop::alpha_sensed): it backs
+  a = d.update(&r, 4 * kPoll + 1);
+  CHECK(a.chassis);
+  CHECK(a.v5 == doctest::Approx(-1.0));
+  d.chassis_reverse = false;  // the readings stopped: forward only again
+  a = d.update(&r, 4 * kPoll + 2);
+  CHECK(a.v5 == 0);
   r = rep(B1);  // released and held again across a disarm: the toggle stays, like the mode
   d.update(&r, 5 * kPoll);
   d.disarm();

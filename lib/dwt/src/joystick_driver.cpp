@@ -130,7 +130,7 @@ void JoystickDriver::drive(JoystickAction& a, const hid::Report* r, uint16_t b,
   // Multiplications by the constant 1/127, not divisions by 127: ~1,000 cycles less on the
   // AVR per report (float division is a ~500-cycle call).
   const real v = cfg_.v_max * r->y * (real(1) / 127);
-  v5_ = slew(v5_, chassis_ && v < 0 ? real(0) : v, cfg_.accel_v, dt);  // chassis: forward
+  v5_ = slew(v5_, chassis_ && !chassis_reverse && v < 0 ? real(0) : v, cfg_.accel_v, dt);
   w5_ = slew(w5_, cfg_.w_max * r->x * (real(-1) / 127), cfg_.accel_w, dt);  // X right = turn right
   a.type = JoystickAction::Manual;
   a.v5 = v5_;

@@ -19,7 +19,8 @@
 // mode is carried by every Manual and Start action and applies from the next one. So does
 // button 5 (edge-triggered, kept like the mode): with it on, Manual actions carry
 // `chassis` and the stick's (v, w) are the chassis' (ControlLoop::manual_chassis); the
-// chassis only goes forward, so the stick pulled back gives v = 0.
+// chassis goes backwards only while alpha is measured (chassis_reverse, which the firmware
+// sets from ControlLoop::alpha_sensed), so otherwise the stick pulled back gives v = 0.
 //
 // Manual drive (button 1 held, no reference input running): stick Y -> v5 in
 // [-v_max, v_max] (pushed forward = positive), stick X -> w5 in [-w_max, w_max] with X
@@ -84,6 +85,8 @@ class JoystickDriver {
   bool moving() const { return motion_ != kIdle; }
   ControllerMode mode() const { return mode_; }
   bool chassis() const { return chassis_; }  // button 5's toggle
+  // The chassis may reverse (alpha is measured): the stick pulled back then gives v < 0.
+  bool chassis_reverse = false;
 
  private:
   enum Motion : uint8_t { kIdle, kManual, kTrajectory };
