@@ -31,6 +31,7 @@ extern "C" {
 #include "eeprom_file.h"
 #include "elf_info.h"
 #include "faults.h"
+#include "interrupt_latch.h"
 #include "ls7184.h"
 #include "plant.h"
 #include "probes.h"
@@ -419,6 +420,12 @@ int main(int argc, char** argv) {
 
   sim::WatchdogFix wdt_fix(b);
   wdt_fix.start();
+  sim::InterruptLatch tick_latch(b, reg::kTimer1CompAVector, reg::kTimsk1, reg::kOcie1a,
+                                 reg::kTifr1, reg::kOcf1a);
+  if (!tick_latch.start()) {
+    std::fprintf(stderr, "dwt-robot-sim: no Timer1 COMPA vector in this simavr core\n");
+    return 1;
+  }
 
   sim::SerialLink link(b);
   if (!link.open(o.pty_link)) return 1;
