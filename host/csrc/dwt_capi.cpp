@@ -10,6 +10,7 @@
 #include <stdint.h>
 #include <string.h>
 
+#include "dwt/alpha_sensor.h"
 #include "dwt/control.h"
 #include "dwt/control_loop.h"
 #include "dwt/dynamics.h"
@@ -315,6 +316,11 @@ struct dwt_sim_config {
   // loop's compensation of it (control.h joint_compensation).
   double joint_viscous, joint_coulomb;
   double comp_joint_coulomb, comp_joint_viscous;
+  // loop 1: nonzero gives the loop the alpha sensor's reading of the true alpha at every
+  // control step (ControlLoop::measure_alpha of alpha_of_reading, zero 0, not reversed),
+  // as the firmware does with its AS5047P; 0: alpha is dead-reckoned (eq. 103).
+  int32_t alpha_sensor;
+  int32_t reserved;
 };
 
 struct dwt_sim_stats {
@@ -324,6 +330,9 @@ struct dwt_sim_stats {
   double final_energy;          // kinetic energy at the end [J]
   int32_t rows;                 // rows written
   int32_t reserved;
+  // loop 1: max |the loop's alpha - the true alpha| at its control steps [rad] (the
+  // estimate the loop steers by: dead-reckoned, or from the alpha sensor); loop 0: 0.
+  double max_alpha_error;
 };
 
 DWT_CAPI int dwt_sim_columns(void) { return kColCount; }
@@ -365,8 +374,13 @@ struct RunStats {
     max_e = fmax(max_e, e);
     ++samples;
   }
+  double max_alpha_error = 0;
+  void alpha(double estimate, double truth) {
+    max_alpha_error = fmax(max_alpha_error, fabs(estimate - truth));
+  }
   void put(dwt_sim_stats* out, double energy, int32_t rows) const {
     if (!out) return;
+    out->max_alpha_error = max_alpha_error;
     out->peak_tau1 = peak1;
     out->peak_tau2 = peak2;
     out->rms_path_error = samples > 0 ? sqrt(sum_e2 / samples) : 0.0;
@@ -376,6 +390,16 @@ struct RunStats {
     out->reserved = 0;
   }
 };
+
+// The AS5047P's angle at alpha (16384 counts a turn, zero 0, growing with alpha): the
+// whole counts below alpha mod 2 pi, as a sensor quantizes.
+uint16_t sensor_reading(double alpha) {
+  const double turn = 6.283185307179586;
+  double a = fmod(alpha, turn);
+  if (a < 0) a += turn;
+  const int32_t n = (int32_t)floor(a * (dwt::link::kAlphaCountsPerTurn / turn));
+  return uint16_t(n & 0x3FFF);  // a that rounds up to a whole turn: 16384 is 0 again
+}
 
 // loop 1 of dwt_simulate: the firmware's loop (dwt::ControlLoop) on the robot driven
 // through its motors. Rows as loop 0's, with the loop's last output held between its steps
@@ -408,6 +432,13 @@ int simulate_loop(const dwt_sim_config* c, double* out, dwt_sim_stats* stats) {
   rig.plant.th5 = c->th5;
   rig.plant.alpha = c->alpha;
 
+  // With the sensor, the loop is given the reading of the alpha at the instant of the
+  // step's counts, as the firmware reads its sensor at the start of each step.
+  auto measure = [&]() {
+    if (c->alpha_sensor)
+      loop.measure_alpha(dwt::alpha_of_reading(sensor_reading(rig.plant.alpha), 0, false));
+  };
+  measure();
   dwt::LoopOutput o = loop.step(0, 0, p.motor.battery);  // t = 0: the first reference
   rig.duty = o.duty;
   int32_t counts1 = 0, counts2 = 0, rows = 0;
@@ -417,12 +448,15 @@ int simulate_loop(const dwt_sim_config* c, double* out, dwt_sim_stats* stats) {
             rig.p.geometry, rig.plant, o.cmd.tau);
   };
   run.path(rig.plant, o.ref_pose);
+  run.alpha(o.pose.alpha, rig.plant.alpha);
   for (int32_t k = 0; k <= c->n_steps; ++k) {
     if (k > 0 && k % c->steps_per_control == 0) {  // a control step, at t = k dt
+      measure();
       o = loop.step(int16_t(counts1), int16_t(counts2), p.motor.battery);
       rig.duty = o.duty;
       counts1 = counts2 = 0;
       run.path(rig.plant, o.ref_pose);
+      run.alpha(o.pose.alpha, rig.plant.alpha);
     }
     if (k % c->steps_per_sample == 0 || k == c->n_steps) record(k * c->dt);
     if (k == c->n_steps) break;
@@ -456,6 +490,7 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
   if (!(c->joint_viscous >= 0) || !(c->joint_coulomb >= 0) || !isfinite(c->joint_viscous) ||
       !isfinite(c->joint_coulomb))
     return -10;
+  if (c->alpha_sensor != 0 && c->loop != 1) return -11;  // the torque law takes the true alpha
   if (c->loop == 1) {
     if (!(c->motor_coulomb >= 0) || !(c->motor_viscous >= 0) || !isfinite(c->motor_coulomb) ||
         !isfinite(c->motor_viscous) || c->kind == 0)
@@ -531,6 +566,34 @@ DWT_CAPI double dwt_friction_torque(double coulomb, double viscous, double phid_
 DWT_CAPI size_t dwt_link_sizeof_friction(void) { return sizeof(dwt::link::FrictionCommand); }
 DWT_CAPI int dwt_link_friction_pages(void) { return dwt::link::kFrictionPages; }
 
+// The alpha sensor's record and command (link.h), for the host's layout check: sizeof
+// AlphaSensorRecord, offsetof its zero, flags, reserved; sizeof AlphaSensorCommand, offsetof
+// its flags, zero; kAlphaSensor, kAlphaEnabled, kAlphaReversed, kAlphaCountsPerTurn,
+// kAlphaOff, kAlphaOk, kAlphaError; sizeof FrictionRecord; kMaxCommandPayload. Returns the
+// count written (at most n).
+DWT_CAPI int dwt_link_alpha_layout(size_t* out, int n) {
+  using namespace dwt::link;
+  const size_t v[] = {sizeof(AlphaSensorRecord), offsetof(AlphaSensorRecord, zero),
+                      offsetof(AlphaSensorRecord, flags), offsetof(AlphaSensorRecord, reserved),
+                      sizeof(AlphaSensorCommand), offsetof(AlphaSensorCommand, flags),
+                      offsetof(AlphaSensorCommand, zero), kAlphaSensor, kAlphaEnabled,
+                      kAlphaReversed, kAlphaCountsPerTurn, kAlphaOff, kAlphaOk, kAlphaError,
+                      sizeof(FrictionRecord), kMaxCommandPayload};
+  const int m = (int)(sizeof v / sizeof v[0]);
+  for (int i = 0; i < m && i < n; ++i) out[i] = v[i];
+  return m < n ? m : n;
+}
+// link.h's status_page: the byte of frame `seq` paging `friction` (a FrictionRecord's 24
+// bytes) then `alpha` (an AlphaSensorRecord's 4), with `status` in its low bits.
+DWT_CAPI int dwt_link_status_page(int status, const uint8_t* friction, const uint8_t* alpha,
+                                  int seq) {
+  return dwt::link::status_page(uint8_t(status), friction, alpha, uint16_t(seq));
+}
+// alpha [rad] in [-pi, pi) from an alpha sensor reading (alpha_sensor.h).
+DWT_CAPI double dwt_alpha_of_reading(int angle, int zero, int reversed) {
+  return dwt::alpha_of_reading(uint16_t(angle), uint16_t(zero), reversed != 0);
+}
+
 DWT_CAPI size_t dwt_link_sizeof_telemetry(void) { return sizeof(dwt::link::Telemetry); }
 DWT_CAPI size_t dwt_link_sizeof_start(void) { return sizeof(dwt::link::StartCommand); }
 DWT_CAPI size_t dwt_link_sizeof_manual(void) { return sizeof(dwt::link::ManualCommand); }
@@ -546,7 +609,7 @@ DWT_CAPI size_t dwt_link_max_payload(void) { return dwt::link::kMaxPayload; }
   X(thd1_ref) X(thd2_ref) X(thd1) X(thd2) X(x5_ref) X(y5_ref) X(x5) X(y5) X(th5)         \
   X(alpha) X(tau1) X(tau2) X(i1_mA) X(i2_mA) X(vtau1_mV) X(vtau2_mV) X(vemf1_mV)         \
   X(vemf2_mV) X(vf1_mV) X(vf2_mV) X(pwm1) X(pwm2) X(joy_buttons) X(joy_x) X(joy_y)       \
-  X(usb_state) X(status_page)
+  X(usb_state) X(status_page) X(alpha_sensor)
 
 #define DWT_COUNT_FIELD(name) +1
 #define DWT_OFFSET_FIELD(name) offsetof(dwt::link::Telemetry, name),

@@ -52,6 +52,8 @@ class SimConfig(ctypes.Structure):
         ("joint_coulomb", ctypes.c_double),
         ("comp_joint_coulomb", ctypes.c_double),
         ("comp_joint_viscous", ctypes.c_double),
+        ("alpha_sensor", ctypes.c_int32),
+        ("reserved", ctypes.c_int32),
     ]
 
 
@@ -65,6 +67,7 @@ class SimStats(ctypes.Structure):
         ("final_energy", ctypes.c_double),
         ("rows", ctypes.c_int32),
         ("reserved", ctypes.c_int32),
+        ("max_alpha_error", ctypes.c_double),
     ]
 
 
@@ -146,6 +149,9 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dwt_friction_torque": (d, [d, d, d]),
         "dwt_link_sizeof_friction": (sz, []),
         "dwt_link_friction_pages": (i, []),
+        "dwt_link_alpha_layout": (i, [c_size_t_p, i]),
+        "dwt_link_status_page": (i, [i, c_uint8_p, c_uint8_p, i]),
+        "dwt_alpha_of_reading": (d, [i, i, i]),
         "dwt_link_sizeof_telemetry": (sz, []),
         "dwt_link_sizeof_start": (sz, []),
         "dwt_link_sizeof_manual": (sz, []),

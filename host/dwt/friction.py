@@ -25,7 +25,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from . import link, logger, model
 
-BAD_FRICTION = 12   # dwt::Status::BadFriction, in Telemetry.last_status
+BAD_FRICTION = link.STATUS_BAD_FRICTION   # in Telemetry.last_status
 RESEND_S = 4.0      # commands not seen in force within this are sent again (a lost frame;
 #                     the same values again change nothing on the robot)
 # The robot applies one staged command per control step (the latest wins), so the two

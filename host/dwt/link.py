@@ -1,9 +1,10 @@
 """The serial link of lib/dwt/src/dwt/link.h (docs/protocol.md), in pure Python.
 
 A frame on the wire is COBS(payload || crc16_xmodem(payload) little-endian) 0x00. The robot
-sends one Telemetry frame (114-byte payload, schema version 2) per control step; the host
-sends Start, Manual, Stop, Config, Chassis and Friction commands. The friction
-compensation in force comes back a nibble per frame (FrictionPages).
+sends one Telemetry frame (116-byte payload, schema version 3) per control step; the host
+sends Start, Manual, Stop, Config, Chassis, Friction and AlphaSensor commands. The friction
+compensation in force and the alpha sensor's configuration come back a nibble per frame
+(SettingsPages; FrictionPages for the friction record alone).
 
 `Reader` turns a byte stream (a serial port or any object with read()) into Telemetry
 records and counts good, corrupt (COBS/CRC/length/version) and dropped (seq gap) frames,
@@ -11,11 +12,14 @@ and robot restarts (step going back: no frames counted dropped for those)."""
 from __future__ import annotations
 
 import binascii
+import math
 import struct
 from dataclasses import dataclass, fields
 from typing import Callable, Iterable, List, Optional, Protocol, Tuple
 
-SCHEMA_VERSION = 2   # 2: the friction record paged in status_page has the joint's too
+# 2: the friction record paged in status_page has the joint's too; 3: alpha_sensor added at
+# the end, and the AlphaSensorRecord paged after the friction record
+SCHEMA_VERSION = 3
 MAX_PAYLOAD = 128
 
 TYPE_TELEMETRY = 0x01
@@ -26,10 +30,11 @@ TYPE_CONFIG = 0x13
 TYPE_CHASSIS = 0x14   # Manual's layout, carrying the chassis' (v6, w6)
 TYPE_FRICTION = 0x15  # one motor's or the joint's friction compensation (while idle; kept in
 #                       EEPROM)
+TYPE_ALPHA_SENSOR = 0x16  # the alpha sensor's configuration (while idle; kept in EEPROM)
 
 # Telemetry, field by field as in link.h (packed, little-endian).
-TELEMETRY_FORMAT = "<BBHIHBBBBHHHfiiffffffffffffffhhhhhhhhhhHbbBB"
-TELEMETRY_SIZE = struct.calcsize(TELEMETRY_FORMAT)  # 114
+TELEMETRY_FORMAT = "<BBHIHBBBBHHHfiiffffffffffffffhhhhhhhhhhHbbBBH"
+TELEMETRY_SIZE = struct.calcsize(TELEMETRY_FORMAT)  # 116
 _TELEMETRY = struct.Struct(TELEMETRY_FORMAT)
 
 # Fault bits (Telemetry.faults).
@@ -47,7 +52,9 @@ FAULT_ENCODER = 1 << 4
 FAULT_WHEEL_STALLED = 1 << 15
 # The faults on which the firmware itself stops a run, and what each means for the robot.
 STOP_FAULTS = {
-    FAULT_ENCODER: "an implausible count jump (noise on an encoder line)",
+    FAULT_ENCODER: "an implausible count jump (noise on an encoder line), or the alpha sensor "
+                   "silent for 0.25 s while the chassis reversed (the log's alpha_status "
+                   "says which)",
     1 << 11: "motor 1 was driven hard while encoder 1 counted nothing (its cable unplugged, "
              "or the rotor blocked)",
     1 << 12: "motor 2 was driven hard while encoder 2 counted nothing (its cable unplugged, "
@@ -84,6 +91,50 @@ MANUAL_STATES = (STATE_MANUAL, STATE_CHASSIS)  # driven by a set-point (host or 
 
 def state_name(code: int) -> str:
     return STATE_NAMES.get(code, f"state {code}")
+
+
+# dwt::Status (lib/dwt/src/dwt/params.h): why a command (or the boot's configuration) was
+# refused, as Telemetry.last_status carries it.
+STATUS_NAMES = {
+    0: "Ok", 1: "BadGeometry", 2: "BadGear", 3: "BadLimit", 4: "BadMotor", 5: "BadGain",
+    6: "BadPeriod", 7: "BadEncoder", 8: "BadTrajectory", 9: "BadMode", 10: "BadReference",
+    11: "NotArmed", 12: "BadFriction", 13: "BadSensor",
+}
+STATUS_BAD_REFERENCE = 10   # e.g. a Chassis reversing while the alpha sensor does not read
+STATUS_NOT_ARMED = 11
+STATUS_BAD_FRICTION = 12
+STATUS_BAD_SENSOR = 13      # an AlphaSensor out of range, or sent while not idle
+
+
+def status_name(code: int) -> str:
+    """dwt::Status's name, e.g. 'BadSensor' for 13."""
+    return STATUS_NAMES.get(code, f"status {code}")
+
+
+# Telemetry.alpha_sensor (link.h AlphaStatus, kAlphaCountsPerTurn; AlphaSensorRecord flags).
+ALPHA_COUNTS = 16384        # the AS5047P's angle: 14 bits a turn
+ALPHA_OFF, ALPHA_OK, ALPHA_ERROR = 0, 1, 2
+ALPHA_STATUS_NAMES = {ALPHA_OFF: "off", ALPHA_OK: "reading", ALPHA_ERROR: "error"}
+ALPHA_ENABLED = 1 << 0      # read the sensor (D8 becomes its chip select)
+ALPHA_REVERSED = 1 << 1     # its angle grows as alpha decreases
+
+
+def alpha_status_name(code: int) -> str:
+    return ALPHA_STATUS_NAMES.get(code, f"status {code}")
+
+
+def alpha_counts(angle: int, zero: int, reversed: bool) -> int:
+    """alpha in sensor counts, in [-8192, 8192): what dwt::alpha_of_reading (alpha_sensor.h)
+    scales to [-pi, pi), from the angle read, the reading at alpha = 0 and the direction."""
+    d = (angle - zero) % ALPHA_COUNTS
+    if reversed:
+        d = -d % ALPHA_COUNTS
+    return d - ALPHA_COUNTS if d >= ALPHA_COUNTS // 2 else d
+
+
+def alpha_of_reading(angle: int, zero: int, reversed: bool) -> float:
+    """alpha [rad] in [-pi, pi) as the firmware takes it from a reading (alpha_counts)."""
+    return alpha_counts(angle, zero, reversed) * (2 * math.pi / ALPHA_COUNTS)
 
 
 @dataclass(frozen=True)
@@ -132,13 +183,26 @@ class Telemetry:
     joy_x: int
     joy_y: int
     usb_state: int
-    status_page: int = 0   # bits 0-3 the last refused dwt::Status, 4-7 a FrictionRecord nibble
-    #                        (nibble seq % 64; 0 past the record's 48)
+    status_page: int = 0   # bits 0-3 the last refused dwt::Status, 4-7 nibble seq % 64 of the
+    #                        FrictionRecord then the AlphaSensorRecord (0 past their 56)
+    alpha_sensor: int = 0  # bits 0-13 the angle the alpha sensor read, 14-15 its status
 
     @property
     def last_status(self) -> int:
         """The last dwt::Status a command (or the boot) was refused with; 0 = none."""
         return self.status_page & 0x0F
+
+    @property
+    def alpha_angle(self) -> int:
+        """The alpha sensor's angle this step, 0..16383 (ALPHA_COUNTS a turn; 0 unless
+        alpha_status is ALPHA_OK)."""
+        return self.alpha_sensor & 0x3FFF
+
+    @property
+    def alpha_status(self) -> int:
+        """ALPHA_OFF (no sensor configured: alpha dead-reckoned), ALPHA_OK (this step's
+        alpha is the sensor's) or ALPHA_ERROR (configured, but this step's reading failed)."""
+        return self.alpha_sensor >> 14
 
     def pack(self) -> bytes:
         return _TELEMETRY.pack(*[getattr(self, f.name) for f in fields(self)])
@@ -237,13 +301,15 @@ def decode_frame(frame: bytes) -> bytes:
 # ---- payloads ------------------------------------------------------------------------------
 
 def decode_telemetry(payload: bytes) -> Telemetry:
+    """A telemetry payload of this schema. A sound frame of another version is named as
+    such (SchemaVersionError) whatever its length: schema 2's was 114 bytes."""
+    if len(payload) >= 2 and payload[0] == TYPE_TELEMETRY and payload[1] != SCHEMA_VERSION:
+        raise SchemaVersionError(payload[1])
     if len(payload) != TELEMETRY_SIZE:
         raise FrameError(f"telemetry payload of {len(payload)} bytes, expected {TELEMETRY_SIZE}")
     t = Telemetry(*_TELEMETRY.unpack(payload))
     if t.type != TYPE_TELEMETRY:
         raise FrameError(f"not a telemetry frame (type 0x{t.type:02x})")
-    if t.version != SCHEMA_VERSION:
-        raise SchemaVersionError(t.version)
     return t
 
 
@@ -269,6 +335,17 @@ def friction_command(motor: int, coulomb: float, viscous: float) -> bytes:
     return struct.pack("<BBff", TYPE_FRICTION, motor, coulomb, viscous)
 
 
+def alpha_sensor_command(enabled: bool, reversed: bool, zero: int) -> bytes:
+    """AlphaSensorCommand payload: read the sensor (enabled) or not, its direction (reversed:
+    its angle grows as alpha decreases) and zero, the angle it reads at alpha = 0. Raises
+    ValueError for a zero outside 0..16383 (the robot refuses it with BadSensor)."""
+    if isinstance(zero, bool) or not isinstance(zero, int) or not 0 <= zero < ALPHA_COUNTS:
+        raise ValueError(f"the alpha sensor's zero must be an integer in 0..{ALPHA_COUNTS - 1} "
+                         f"(its counts a turn), not {zero!r}")
+    flags = (ALPHA_ENABLED if enabled else 0) | (ALPHA_REVERSED if reversed else 0)
+    return struct.pack("<BBH", TYPE_ALPHA_SENSOR, flags, zero)
+
+
 def stop_command() -> bytes:
     return struct.pack("<B", TYPE_STOP)
 
@@ -286,10 +363,13 @@ def fault_names(faults: int) -> List[str]:
     return [name for bit, name in FAULTS.items() if faults & bit]
 
 
-# ---- the friction record, a nibble per frame (link.h FrictionRecord) -----------------------
+# ---- the settings, a nibble per frame (link.h FrictionRecord, AlphaSensorRecord) ----------
 
-FRICTION_PAGES = 64   # frame seq carries nibble seq % 64 of the 24-byte record, 0 past it
+SETTINGS_PAGES = 64   # frame seq carries nibble seq % 64 of the 28 bytes, 0 past them
+FRICTION_PAGES = SETTINGS_PAGES
 FRICTION_RECORD_BYTES = 24
+ALPHA_RECORD_BYTES = 4
+SETTINGS_BYTES = FRICTION_RECORD_BYTES + ALPHA_RECORD_BYTES   # nibbles 0..55
 JOINT_FRICTION = 3    # friction_command's `motor` for the carrier-chassis joint
 
 
@@ -309,36 +389,93 @@ class FrictionRecord:
                 self.coulomb_joint, self.viscous_joint)
 
 
-class FrictionPages:
-    """Rebuilds the FrictionRecord from status_page's high nibbles. A record is complete
-    after FRICTION_PAGES frames of consecutive seq (a gap starts over: the nibbles of
-    lost frames are unknown), and taken as settled when two complete cycles agree (a
-    change mid-cycle would mix old and new bytes) and the nibbles past the record are 0
-    (as the robot sends them: anything else is not this layout)."""
+@dataclass(frozen=True)
+class AlphaSensorRecord:
+    """The alpha sensor's configuration as the robot keeps it: zero, the angle it reads at
+    alpha = 0 (0..16383), and the ALPHA_ENABLED / ALPHA_REVERSED flags."""
+    zero: int = 0
+    flags: int = 0
+
+    @classmethod
+    def of(cls, enabled: bool, reversed: bool, zero: int) -> "AlphaSensorRecord":
+        return cls(zero, (ALPHA_ENABLED if enabled else 0) | (ALPHA_REVERSED if reversed else 0))
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.flags & ALPHA_ENABLED)
+
+    @property
+    def reversed(self) -> bool:
+        return bool(self.flags & ALPHA_REVERSED)
+
+    def command(self) -> bytes:
+        """The AlphaSensor command that sets this record."""
+        return alpha_sensor_command(self.enabled, self.reversed, self.zero)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What status_page pages: the friction compensation, then the alpha sensor's."""
+    friction: FrictionRecord
+    alpha: AlphaSensorRecord
+
+
+def decode_settings(raw: bytes) -> Settings:
+    """The SETTINGS_BYTES bytes the pages carry -> the two records. The alpha record's
+    reserved byte is not looked at (the robot sends 0 there)."""
+    zero, flags, _reserved = struct.unpack("<HBB", raw[FRICTION_RECORD_BYTES:SETTINGS_BYTES])
+    return Settings(FrictionRecord(*struct.unpack("<6f", raw[:FRICTION_RECORD_BYTES])),
+                    AlphaSensorRecord(zero, flags))
+
+
+class SettingsPages:
+    """Rebuilds the records from status_page's high nibbles. They are complete after
+    SETTINGS_PAGES frames of consecutive seq (a gap starts over: the nibbles of lost frames
+    are unknown), and taken as settled when two complete cycles agree (a change mid-cycle
+    would mix old and new bytes) and the nibbles past the records are 0 (as the robot sends
+    them: anything else is not this layout)."""
 
     def __init__(self) -> None:
-        self._nibbles: List[Optional[int]] = [None] * FRICTION_PAGES
+        self._nibbles: List[Optional[int]] = [None] * SETTINGS_PAGES
         self._last_seq: Optional[int] = None
         self._run = 0
         self._previous: Optional[bytes] = None
-        self.record: Optional[FrictionRecord] = None   # the settled one, once there is
+        self.settings: Optional[Settings] = None   # the settled ones, once there are
 
-    def feed(self, t: Telemetry) -> Optional[FrictionRecord]:
-        """One frame; returns the settled record once known (None before)."""
+    def feed(self, t: Telemetry) -> Optional[Settings]:
+        """One frame; returns the settled records once known (None before)."""
         if self._last_seq is not None and t.seq != (self._last_seq + 1) & 0xFFFF:
-            self._nibbles = [None] * FRICTION_PAGES
+            self._nibbles = [None] * SETTINGS_PAGES
             self._run = 0
             self._previous = None
         self._last_seq = t.seq
-        self._nibbles[t.seq % FRICTION_PAGES] = t.status_page >> 4
+        self._nibbles[t.seq % SETTINGS_PAGES] = t.status_page >> 4
         self._run += 1
-        if self._run >= FRICTION_PAGES and t.seq % FRICTION_PAGES == FRICTION_PAGES - 1:
+        if self._run >= SETTINGS_PAGES and t.seq % SETTINGS_PAGES == SETTINGS_PAGES - 1:
             raw = bytes(n_lo | (n_hi << 4) for n_lo, n_hi in
                         zip(self._nibbles[0::2], self._nibbles[1::2]))  # type: ignore[operator]
-            padding_ok = not any(raw[FRICTION_RECORD_BYTES:])
+            padding_ok = not any(raw[SETTINGS_BYTES:])
             if raw == self._previous and padding_ok:
-                self.record = FrictionRecord(*struct.unpack("<6f", raw[:FRICTION_RECORD_BYTES]))
+                self.settings = decode_settings(raw)
             self._previous = raw
+        return self.settings
+
+
+class FrictionPages:
+    """SettingsPages for the friction record alone (`dwt friction`, `dwt check`)."""
+
+    def __init__(self) -> None:
+        self.pages = SettingsPages()
+
+    @property
+    def record(self) -> Optional[FrictionRecord]:
+        """The settled friction record, once there is one."""
+        s = self.pages.settings
+        return None if s is None else s.friction
+
+    def feed(self, t: Telemetry) -> Optional[FrictionRecord]:
+        """One frame; returns the settled record once known (None before)."""
+        self.pages.feed(t)
         return self.record
 
 

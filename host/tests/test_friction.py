@@ -20,8 +20,9 @@ RECORD = link.FrictionRecord(0.0021, 1.9e-6, 0.0032, 7.5e-7, 0.006, 0.025)
 
 def pages_of(r: link.FrictionRecord, start: int, n: int, status: int = 0) -> List[link.Telemetry]:
     """Frames seq = start.. carrying r as docs/protocol.md says: frame seq holds nibble
-    k = seq % 64 of the record's 24 bytes (c1, b1, c2, b2, c_J, b_J), 0 for k >= 48, in its
-    status_page's high 4 bits; nibble 2j is byte j's low half, 2j + 1 its high half."""
+    k = seq % 64 of the record's 24 bytes (c1, b1, c2, b2, c_J, b_J), then of the alpha
+    sensor's 4 (all 0 here: disabled, zero 0), 0 for k >= 56, in its status_page's high 4
+    bits; nibble 2j is byte j's low half, 2j + 1 its high half."""
     raw = struct.pack("<6f", r.coulomb1, r.viscous1, r.coulomb2, r.viscous2,
                       r.coulomb_joint, r.viscous_joint) + bytes(8)
     out = []

@@ -361,7 +361,8 @@ def test_frames_of_another_schema_version_are_named(tmp_path: Path) -> None:
         os.write(log.master, b"\x00" + b"".join(frame(s, version=1) for s in range(6)))
         stdout, stderr = log.proc.communicate(timeout=20)
     assert log.proc.returncode == 1, stderr
-    assert "frames of telemetry schema 1, this host reads schema 2" in stderr, stderr
+    assert f"frames of telemetry schema 1, this host reads schema {link.SCHEMA_VERSION}" \
+        in stderr, stderr
     assert not out.exists()
 
 
