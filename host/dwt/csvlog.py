@@ -25,6 +25,10 @@ FIRMWARE_COLUMNS: Sequence[str] = (
     "count2", "i1_A", "i2_A", "vtau1_V", "vtau2_V", "vemf1_V", "vemf2_V", "vf1_V", "vf2_V",
     "pwm1", "pwm2", "joy_buttons", "joy_x", "joy_y", "usb_state",
 )
+# Then, in logs of telemetry schema 3 on, the alpha sensor's reading: its angle (0..16383,
+# 16384 a turn) and its status (0 off, 1 reading, 2 error). Logs written before have
+# neither and are firmware logs all the same (Run.is_firmware_log).
+ALPHA_SENSOR_COLUMNS: Sequence[str] = ("alpha_angle", "alpha_status")
 
 Number = Union[int, float]
 
@@ -136,7 +140,13 @@ class Run:
 
     @property
     def is_firmware_log(self) -> bool:
+        """The firmware columns are there (ALPHA_SENSOR_COLUMNS need not be: older logs)."""
         return all(c in self.columns for c in FIRMWARE_COLUMNS)
+
+    @property
+    def has_alpha_sensor(self) -> bool:
+        """A log of schema 3 on: the alpha sensor's columns are there."""
+        return all(c in self.columns for c in ALPHA_SENSOR_COLUMNS)
 
     def as_dict(self) -> Dict[str, npt.NDArray[np.float64]]:
         return {c: self.data[:, i] for i, c in enumerate(self.columns)}

@@ -17,13 +17,13 @@ from typing import TYPE_CHECKING, Callable, List, Optional, TextIO, Tuple, Type,
 import numpy as np
 
 from . import model
-from .csvlog import COLUMNS, FIRMWARE_COLUMNS, CsvWriter
+from .csvlog import ALPHA_SENSOR_COLUMNS, COLUMNS, FIRMWARE_COLUMNS, CsvWriter
 from .link import LinkCounters, Reader, Telemetry
 
 if TYPE_CHECKING:
     import serial
 
-LOG_COLUMNS = (*COLUMNS, *FIRMWARE_COLUMNS)
+LOG_COLUMNS = (*COLUMNS, *FIRMWARE_COLUMNS, *ALPHA_SENSOR_COLUMNS)
 
 REASON_DURATION = "duration"      # --duration elapsed
 REASON_INTERRUPTED = "interrupted"  # Ctrl-C
@@ -80,6 +80,7 @@ class RowMaker:
             t.count1, t.count2, t.i1_mA / 1000.0, t.i2_mA / 1000.0, t.vtau1_mV / 1000.0,
             t.vtau2_mV / 1000.0, t.vemf1_mV / 1000.0, t.vemf2_mV / 1000.0, t.vf1_mV / 1000.0,
             t.vf2_mV / 1000.0, t.pwm1, t.pwm2, t.joy_buttons, t.joy_x, t.joy_y, t.usb_state,
+            t.alpha_angle, t.alpha_status,
         ]
 
 

@@ -55,3 +55,30 @@ def test_is_firmware_log_needs_all_firmware_columns(tmp_path: Path) -> None:
     p.write_text(f"{HEADER},seq\n{row(0)},7\n")     # seq but no step
     run = csvlog.read_run(p)
     assert "seq" in run and not run.is_firmware_log
+
+
+def test_logs_end_with_the_alpha_sensor_columns() -> None:
+    """Schema 3: the sensor's angle (bits 0-13 of alpha_sensor) and status (bits 14-15)."""
+    from test_link import sample
+    assert logger.LOG_COLUMNS[-2:] == ("alpha_angle", "alpha_status")
+    assert logger.LOG_COLUMNS[:-2] == (*csvlog.COLUMNS, *csvlog.FIRMWARE_COLUMNS)
+    maker = logger.RowMaker()
+    for field, angle, status in ((0x7FFF, 16383, 1), (0x8000, 0, 2), (0, 0, 0)):
+        row = maker.row(sample(alpha_sensor=field))
+        assert len(row) == len(logger.LOG_COLUMNS)
+        assert row[-2:] == [angle, status]
+
+
+def test_a_log_from_before_the_alpha_sensor_is_a_firmware_log(tmp_path: Path) -> None:
+    old = tmp_path / "old.csv"
+    cols = (*csvlog.COLUMNS, *csvlog.FIRMWARE_COLUMNS)
+    with csvlog.CsvWriter(old, cols) as w:
+        w.write([0.0] * len(cols))
+    run = csvlog.read_run(old)
+    assert run.is_firmware_log and not run.has_alpha_sensor
+    with pytest.raises(KeyError):
+        run["alpha_status"]
+    new = tmp_path / "new.csv"
+    with csvlog.CsvWriter(new, logger.LOG_COLUMNS) as w:
+        w.write([0.0] * len(logger.LOG_COLUMNS))
+    assert csvlog.read_run(new).has_alpha_sensor

@@ -73,6 +73,24 @@ def synthetic_log(path: Path, r: Tuple[float, float], k: Tuple[float, float], n:
 R_TRUE, K_TRUE = (12.5, 9.0), (0.0231, 0.0305)
 
 
+def test_logs_with_and_without_the_alpha_sensor_columns_fit_alike(tmp_path: Path) -> None:
+    """synthetic_log writes the columns of schema 1 and 2 (up to usb_state); the same log
+    with schema 3's alpha_angle and alpha_status appended fits to the same values."""
+    old, new = tmp_path / "old.csv", tmp_path / "new.csv"
+    synthetic_log(old, R_TRUE, K_TRUE)
+    run = csvlog.read_run(old)
+    assert not run.has_alpha_sensor and run.is_firmware_log
+    data = np.column_stack([run.data, np.full(len(run.data), 777.0), np.ones(len(run.data))])
+    csvlog.write_array(new, data, [*run.columns, *csvlog.ALPHA_SENSOR_COLUMNS])
+    a = fit.fit_runs([old], battery=BATTERY, current_offset=0.0)
+    b = fit.fit_runs([new], battery=BATTERY, current_offset=0.0)
+    for ma, mb in zip(a.motors, b.motors):
+        assert ma.resistance == pytest.approx(R_TRUE[ma.motor - 1], rel=1e-6)
+        assert (ma.resistance, ma.k_emf, ma.samples) == (mb.resistance, mb.k_emf, mb.samples)
+    r = run_dwt(["fit", str(old)])
+    assert r.returncode == 0 and "R" in r.stdout, r.stderr
+
+
 def test_noise_free_recovery(tmp_path: Path) -> None:
     log = tmp_path / "synthetic.csv"
     synthetic_log(log, R_TRUE, K_TRUE, clipped_row=200)

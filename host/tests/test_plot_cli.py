@@ -61,13 +61,13 @@ def test_sim_writes_csv_plot_and_one_summary_line(tmp_path: Path) -> None:
 
 
 def test_plot_of_a_firmware_log_and_errors(tmp_path: Path) -> None:
-    # a firmware-log-shaped CSV: the 44 columns, a few rows
+    # a firmware-log-shaped CSV: the 46 columns, a few rows
     p = tmp_path / "fw.csv"
     with csvlog.CsvWriter(p, logger.LOG_COLUMNS) as w:
         for i in range(30):
             t = i * 0.05
             w.write([t, 0.5, 0.45, 0, 0, 12.5, 12.0, 12.5, 12.0, 0, 0.5 * t, 0, 0.45 * t, 1.57,
-                     0, 0, 0.45 * t - 0.172, 1.57, 0.02, 0.02] + [i] * 24)
+                     0, 0, 0.45 * t - 0.172, 1.57, 0.02, 0.02] + [i] * 26)
     png = tmp_path / "fw.png"
     r = run_dwt(["plot", str(p), "--out", str(png)])
     assert r.returncode == 0, r.stderr
@@ -108,6 +108,16 @@ def test_plot_says_where_the_figure_went_and_a_cut_off_last_line(tmp_path: Path)
     r = run_dwt(["plot", str(p), "--out", str(png)])
     assert r.returncode == 0, r.stderr
     assert f"wrote {png}" in r.stderr and "cut off" in r.stderr
+    assert_png(png)
+
+
+def test_plot_of_a_log_from_before_the_alpha_sensor(tmp_path: Path) -> None:
+    """Logs of schema 1 and 2 end at usb_state, without alpha_angle and alpha_status."""
+    p, png = tmp_path / "old.csv", tmp_path / "old.png"
+    firmware_like_csv(p, tuple(csvlog.FIRMWARE_COLUMNS))
+    assert "alpha_status" not in csvlog.header_of(p)
+    r = run_dwt(["plot", str(p), "--out", str(png)])
+    assert r.returncode == 0 and f"wrote {png}" in r.stderr, r.stderr
     assert_png(png)
 
 
