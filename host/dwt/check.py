@@ -1,7 +1,8 @@
 """`dwt check`: a bring-up check of a robot over its serial port, from its telemetry.
 
 Without motion: the link (frame rate, drops, CRC errors), the firmware's start-up status,
-its faults at rest, the friction compensation it applies and the USB host's state. With
+its faults at rest, the alpha sensor (off, reading, or failing: a failed check), the
+friction compensation it applies and the USB host's state. With
 motion (asked for, or --yes): a slow Manual reference (0.05 m/s straight ahead) for at
 most 0.6 s, then Stop. The wiring
 mistakes it finds are the ones that telemetry can tell:
@@ -19,12 +20,14 @@ that telemetry shows them, while the robot is held still."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional, TextIO
 
 from . import friction, link, logger
+from .alpha import WIRING_HINT
 from .drive import KEEPALIVE_S
 from .runner import stop_and_close
 
@@ -78,7 +81,8 @@ def check_rest(last: link.Telemetry) -> List[Item]:
     items = []
     if last.last_status:
         items.append(Item(FAIL, "firmware", f"it refused its configuration or the last "
-                          f"command (dwt::Status {last.last_status}); the motors stay off"))
+                          f"command (dwt::Status {last.last_status}, "
+                          f"{link.status_name(last.last_status)}); the motors stay off"))
     else:
         items.append(Item(PASS, "firmware", f"schema {last.version}, state {last.state}, "
                           f"step {last.step}"))
@@ -87,6 +91,26 @@ def check_rest(last: link.Telemetry) -> List[Item]:
     items.append(Item(_passed(not bad), "faults at rest", ", ".join(faults) or "none"))
     items.append(Item(INFO, "usb", link.usb_state_name(last.usb_state)))
     return items
+
+
+def check_alpha(frames: List[link.Telemetry]) -> Item:
+    """The alpha sensor over the frames at rest: off (nothing to check: alpha is
+    dead-reckoned), reading (alpha as the latest frame has it), or failing. A sensor that
+    reads now but failed in some of the frames warns: a loose contact fails now and then."""
+    last = frames[-1]
+    failed = sum(f.alpha_status == link.ALPHA_ERROR for f in frames)
+    if last.alpha_status == link.ALPHA_OFF and not failed:
+        return Item(INFO, "alpha sensor", "off: alpha is dead-reckoned, and `dwt drive "
+                    "--chassis` goes forward only (`dwt alpha --help` sets one up)")
+    if last.alpha_status == link.ALPHA_OK:
+        text = (f"reading (alpha = {math.degrees(last.alpha):+.2f} deg, angle "
+                f"{last.alpha_angle})")
+        if failed:
+            return Item(WARN, "alpha sensor", f"{text}, but {failed} of {len(frames)} "
+                        f"readings failed: {WIRING_HINT}")
+        return Item(PASS, "alpha sensor", text)
+    return Item(FAIL, "alpha sensor", f"enabled, but {failed} of {len(frames)} readings "
+                f"failed: {WIRING_HINT}; `dwt alpha --off` disables it")
 
 
 def check_friction(reader: link.Reader, timeout: float = 12.0) -> Item:
@@ -245,6 +269,7 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
         return items
     say([check_link(reader, frames, seconds)])
     say(check_rest(frames[-1]))
+    say([check_alpha(frames)])
     if joystick is not None:
         say(check_joystick(reader, frames[-1], joystick, prompts))
     if motion:

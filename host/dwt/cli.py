@@ -30,6 +30,8 @@ subcommands:
   info   print the model parameters and where the native binding is
   fit    fit each motor's R, K_emf (= K_tau) and friction from firmware logs
   friction  show or set the friction compensation the robot applies (kept in its EEPROM)
+  alpha  show, zero or switch off the alpha sensor on the carrier-chassis joint (kept in
+         its EEPROM); with it, `drive --chassis` may reverse
 
 exit codes: 0 ok, 1 runtime error (e.g. missing port, lost port, binding not built),
 2 usage error (bad arguments), 130 run, drive or hil interrupted (Ctrl-C, SIGTERM)."""
@@ -404,6 +406,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .friction import add_parser as add_friction_parser
     add_friction_parser(sub, _finite, _positive(float))
 
+    from .alpha import add_parser as add_alpha_parser
+    from .link import ALPHA_COUNTS
+    add_alpha_parser(sub, _within(0, ALPHA_COUNTS - 1, int), _positive(float))
+
     sub.add_parser("info", help="model parameters and the native binding",
                    description="Print the library's parameters and the binding's path.")
     return ap
@@ -423,6 +429,7 @@ def _port_lost(args: argparse.Namespace, e: OSError) -> Optional[str]:
     if port is None or type(e).__module__.split(".")[0] != "serial":
         return None
     after = {"friction": f"; `dwt friction --port {port}` shows what the robot holds",
+             "alpha": f"; `dwt alpha --port {port}` shows what the robot holds",
              "drive": "; the robot stops by itself 200 ms after the last reference",
              "run": "; the reference input still ends by itself (Hold, then Idle)",
              }.get(args.command, "")
@@ -595,6 +602,11 @@ def cmd_friction(args: argparse.Namespace) -> int:
     return friction.run_cli(args)
 
 
+def cmd_alpha(args: argparse.Namespace) -> int:
+    from . import alpha
+    return alpha.run_cli(args)
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from . import _native, model
     print(f"binding: {_native.library_path()}")
@@ -609,7 +621,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 COMMANDS: Dict[str, Callable[[argparse.Namespace], int]] = {
     "sim": cmd_sim, "plot": cmd_plot, "log": cmd_log, "run": cmd_run, "drive": cmd_drive,
     "check": cmd_check, "hil": cmd_hil, "info": cmd_info,
-    "fit": cmd_fit, "friction": cmd_friction,
+    "fit": cmd_fit, "friction": cmd_friction, "alpha": cmd_alpha,
 }
 
 
@@ -698,7 +710,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     from ._native import NativeLibraryError
     from .csvlog import CsvFormatError, PlotError
     from .logger import PortError
-    if args.command in ("log", "run", "drive", "check", "hil", "friction"):
+    if args.command in ("log", "run", "drive", "check", "hil", "friction", "alpha"):
         signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         _check_outputs(args)

@@ -106,3 +106,36 @@ def test_the_friction_compensation_is_reported() -> None:
     assert none.status == INFO and "no compensation" in none.text
     short = check_friction(FramesReader(pages_of(RECORD, 0, 100)), timeout=0.5)  # type: ignore
     assert short.status == WARN and "no complete friction record" in short.text
+
+
+def sensor_frames(statuses: "list[int]", angle: int = 2048, alpha: float = 0.5) -> list:
+    """Frames at rest whose alpha sensor had these statuses (docs/protocol.md: status in bits
+    14-15 of alpha_sensor, the angle in bits 0-13 while it reads)."""
+    out = []
+    for k, s in enumerate(statuses):
+        f = frame(k, 0, 0, link.STATE_IDLE)
+        out.append(link.Telemetry(**{**f.__dict__, "alpha": alpha,
+                                     "alpha_sensor": (s << 14) | (angle if s == 1 else 0)}))
+    return out
+
+
+def test_the_alpha_sensor_is_reported() -> None:
+    from dwt.check import INFO, check_alpha
+    off = check_alpha(sensor_frames([0] * 20))
+    assert off.status == INFO and off.text.startswith("off"), off.text
+    ok = check_alpha(sensor_frames([1] * 20, alpha=0.5))
+    assert ok.status == PASS and ok.text == "reading (alpha = +28.65 deg, angle 2048)", ok.text
+    flaky = check_alpha(sensor_frames([2, 1] * 10))   # reads in the latest frame
+    assert flaky.status == WARN and "10 of 20 readings failed" in flaky.text, flaky.text
+    bad = check_alpha(sensor_frames([1] * 5 + [2] * 15))
+    assert bad.status == FAIL and "15 of 20 readings failed" in bad.text
+    assert "GPX trace to D8 is cut" in bad.text and "`dwt alpha --off`" in bad.text
+    # a sensor whose readings just went off again after failing is no pass either
+    assert check_alpha(sensor_frames([2, 2, 0])).status == FAIL
+
+
+@pytest.mark.parametrize("robot", [1.0], indirect=True)
+def test_the_stand_in_robot_has_no_alpha_sensor(robot: StandIn, tmp_path: Path) -> None:
+    r = run_dwt(["check", "--port", str(robot.link), "--no-motion"], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "INFO  alpha sensor: off: alpha is dead-reckoned" in r.stdout, r.stdout
