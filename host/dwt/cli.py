@@ -259,8 +259,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "drive ends once the path's time is up and the estimate is within 2 cm "
                     "of the last waypoint (or 3 s later). "
                     "Exit 0 after q, the script or the path, 1 on a missing, silent or lost "
-                    "port, refused commands or a restart, 2 on bad arguments or "
-                    "a bad script or path, 130 when interrupted.")
+                    "port, refused commands (a reversing chassis whose alpha sensor does "
+                    "not read), a stop by the firmware or a restart, 2 on bad arguments or "
+                    "a bad script or path (with --chassis, a script that reverses on a "
+                    "robot whose alpha sensor does not read), 130 when interrupted.")
     _add_port_option(p)
     p.add_argument("--out", required=True, type=Path, help="output CSV")
     p.add_argument("--script", type=Path, default=None,
@@ -280,8 +282,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="closed-loop pole -rho [1/s] (default 10, as the joystick's)")
     p.add_argument("--chassis", action="store_true",
                    help="the set-points are the chassis' (v6, w6) instead: chassis velocity "
-                        "control (report §5), forward only (v6 >= 0); the firmware steers "
-                        "the planet-carrier so that the chassis follows them")
+                        "control (report §5); the firmware steers the planet-carrier so that "
+                        "the chassis follows them. Forward only (v6 >= 0) unless the alpha "
+                        "sensor reads (`dwt alpha`): then it reverses too")
     p.add_argument("--v-max", type=_positive(float), default=0.5,
                    help="largest |v5| [m/s] (default 0.5; the firmware's limit is 1.0)")
     p.add_argument("--w-max", type=_positive(float), default=2.5,

@@ -5,7 +5,14 @@ host closes a pose loop on the firmware's pose estimate), and logged like `dwt l
 The firmware stops the robot 200 ms after the last Manual it received
 (kFaultCommandTimeout), so the set-point is re-sent every KEEPALIVE_S. Whatever ends the
 session sends Stop: q, the script's end, Ctrl-C, SIGTERM, a lost port or an error. If the
-PC itself dies, that time-out stops the robot."""
+PC itself dies, that time-out stops the robot.
+
+With --chassis the set-points are the chassis' (v6, w6). It reverses (v6 < 0) only while
+the alpha sensor reads (`dwt alpha`): the firmware refuses a reversing Chassis otherwise
+(BadReference), since a dead-reckoned alpha would diverge, and stops a reversing chassis
+whose sensor stops reading (kFaultEncoder). So the keys stop at v6 = 0 unless the latest
+frame shows the sensor reading, a script that reverses is refused on a robot whose sensor
+does not read, and either refusal or stop by the firmware ends the drive."""
 from __future__ import annotations
 
 import argparse
@@ -19,6 +26,7 @@ from pathlib import Path
 from typing import Callable, List, Optional, TextIO, Tuple
 
 from . import link, logger, model
+from .alpha import WIRING_HINT
 from .path import (END_GRACE_S, END_TOLERANCE_M, PathError, PathFollower, PathLimits,
                    WaypointPath, parse_waypoints)
 from .runner import RESTARTED, SessionDriver, read_script, stop_and_close
@@ -41,6 +49,11 @@ class Setpoint:
     w5: float = 0.0   # rad/s, left (counter-clockwise) > 0
 
 
+FORWARD_ONLY = ("the chassis only goes forward (V6 >= 0) unless its alpha sensor reads: "
+                "without it alpha is dead-reckoned, and reversing would make that estimate "
+                "diverge (`dwt alpha --help` sets one up)")
+
+
 class ScriptError(ValueError):
     """A drive script that cannot be run; the message names the line."""
 
@@ -53,6 +66,7 @@ class Script:
     times: Tuple[float, ...]
     points: Tuple[Setpoint, ...]
     end: float
+    reverse_line: Optional[int] = None   # the first line with V5 < 0 (chassis: reversing)
 
     @classmethod
     def parse(cls, text: str, v_max: float, w_max: float,
@@ -60,6 +74,7 @@ class Script:
         times: List[float] = []
         points: List[Setpoint] = []
         end: Optional[float] = None
+        reverse_line: Optional[int] = None
         for n, raw in enumerate(text.splitlines(), 1):
             words = raw.split("#", 1)[0].split()
             if not words:
@@ -88,15 +103,15 @@ class Script:
             if abs(v5) > v_max or abs(w5) > w_max:
                 raise ScriptError(f"line {n}: |v5| <= {v_max:g} m/s and |w5| <= {w_max:g} "
                                   f"rad/s (--v-max, --w-max): {raw.strip()!r}")
-            if forward_only and v5 < 0:
-                raise ScriptError(f"line {n}: the chassis only goes forward (V6 >= 0: "
-                                  f"without an encoder on alpha it cannot reverse): "
-                                  f"{raw.strip()!r}")
+            if v5 < 0 and reverse_line is None:
+                if forward_only:
+                    raise ScriptError(f"line {n}: {FORWARD_ONLY}: {raw.strip()!r}")
+                reverse_line = n
             times.append(t)
             points.append(Setpoint(v5, w5))
         if end is None:
             raise ScriptError("no `T stop` line: a script must say when it ends")
-        return cls(tuple(times), tuple(points), end)
+        return cls(tuple(times), tuple(points), end, reverse_line)
 
     def at(self, t: float) -> Optional[Setpoint]:
         """The set-point at robot time t; None from the end on."""
@@ -183,10 +198,11 @@ class ManualDriver(SessionDriver):
     rho: float = 10.0
     v_max: float = 0.5
     w_max: float = 2.5
-    chassis: bool = False  # set-points are the chassis' (v6 >= 0, w6): chassis velocity control
+    chassis: bool = False  # set-points are the chassis' (v6, w6): chassis velocity control
     script: Optional[Script] = None
     path: Optional[PathFollower] = None
     keys: Optional[Callable[[], bytes]] = None
+    notify: Callable[[str], None] = lambda text: None   # a notice for the user, once each
     boot_timeout: float = 15.0
     clock: Callable[[], float] = time.monotonic
     setpoint: Setpoint = Setpoint()
@@ -198,12 +214,32 @@ class ManualDriver(SessionDriver):
     _step0: int = 0
     _began: Optional[float] = None
     _moved: bool = False  # a frame has shown our Manual running
+    _rejects: Optional[int] = None  # rx_rejects as driving began
+    _told_forward: bool = False     # the keys were held at v6 = 0, and the user told why
+    alpha_lost: bool = False        # the firmware stopped a reversing chassis: no alpha
+
+    def may_reverse(self) -> bool:
+        """The chassis may reverse: the latest frame shows the alpha sensor reading (the
+        firmware's own rule is a reading within the last 0.25 s)."""
+        return self.last is not None and self.last.alpha_status == link.ALPHA_OK
+
+    def reversing(self) -> bool:
+        """The set-point last sent reverses the chassis."""
+        return self.chassis and self._sent is not None and self._sent.v5 < 0
+
+    def _sensor_state(self) -> str:
+        return "no frame yet" if self.last is None else \
+            link.alpha_status_name(self.last.alpha_status)
 
     def on_frame(self, t: link.Telemetry) -> None:
         self.last = t
         if self.setup(t):
             self.enter("driving")
             self._step0 = t.step
+            self._rejects = t.rx_rejects
+            if (self.chassis and self.script is not None and
+                    self.script.reverse_line is not None and not self.may_reverse()):
+                self.phase = "no-reverse"   # before anything moved
         if self.phase == "driving":
             if t.state in link.MANUAL_STATES:
                 self._moved = True
@@ -212,8 +248,14 @@ class ManualDriver(SessionDriver):
                 # stopped. Sending set-points again would set it going by itself, with
                 # nobody having asked; the session ends instead.
                 self.phase = "timed-out"
+            if (self.reversing() and self._rejects is not None and
+                    t.rx_rejects != self._rejects and
+                    t.last_status == link.STATUS_BAD_REFERENCE):
+                self.phase = "reverse-refused"   # the firmware saw no alpha reading
             self.note_faults(t)
             if self.stopped_by:  # the firmware stopped it on a fault: the same, with why
+                self.alpha_lost = bool(self.stopped_by & link.FAULT_ENCODER and
+                                       self.reversing() and t.alpha_status != link.ALPHA_OK)
                 self.phase = "faulted"
         if self.phase == "driving" and (self.script is not None or self.path is not None):
             elapsed = (t.step - self._step0) * t.period_us * 1e-6
@@ -237,8 +279,8 @@ class ManualDriver(SessionDriver):
                 if action == "quit":
                     self.phase = "done"
                 elif self.phase == "driving":  # keys typed before would start it moving
-                    sp = apply_key(self.setpoint, action, self.v_max, self.w_max)
-                    self.setpoint = Setpoint(max(sp.v5, 0.0), sp.w5) if self.chassis else sp
+                    self.setpoint = self._forward_unless_sensed(
+                        apply_key(self.setpoint, action, self.v_max, self.w_max))
         if self.phase in ("boot", "config") and now - self._began > self.boot_timeout:
             self.phase = "no-robot"
         if self.phase == "driving" and (self.setpoint != self._sent or
@@ -248,15 +290,27 @@ class ManualDriver(SessionDriver):
             self.send(command(self.mode, self.rho, sp.v5, sp.w5), "manual")
             self._sent, self._sent_at = sp, now
         return self.phase in ("done", "refused", "no-robot", "restarted", "timed-out",
-                              "faulted")
+                              "faulted", "no-reverse", "reverse-refused")
+
+    def _forward_unless_sensed(self, sp: Setpoint) -> Setpoint:
+        """A key's set-point; for the chassis, v6 held at 0 instead of reversing while the
+        alpha sensor does not read (the user told why, once)."""
+        if not self.chassis or sp.v5 >= 0 or self.may_reverse():
+            return sp
+        if not self._told_forward:
+            self._told_forward = True
+            self.notify(f"dwt drive: v6 stays at 0: the chassis reverses only while its alpha "
+                        f"sensor reads (it is {self._sensor_state()}); `dwt alpha --help`")
+        return Setpoint(0.0, sp.w5)
 
     def keep(self, t: link.Telemetry) -> bool:
-        # The frame that ended the drive on a fault or a time-out is kept: the log then
-        # shows why (dwt plot marks a stop on a fault).
-        return self.phase in ("driving", "done", "faulted", "timed-out")
+        # The frame that ended the drive on a fault, a time-out or a refusal is kept: the
+        # log then shows why (dwt plot marks a stop on a fault).
+        return self.phase in ("driving", "done", "faulted", "timed-out", "reverse-refused")
 
     def until(self, t: link.Telemetry) -> bool:
-        return self.phase in ("done", "refused", "restarted", "timed-out", "faulted")
+        return self.phase in ("done", "refused", "restarted", "timed-out", "faulted",
+                              "no-reverse", "reverse-refused")
 
 
 class DriveStatus:
@@ -291,6 +345,16 @@ class DriveStatus:
                 text = f"{drv.path.progress()}  {text}"
         try:
             self.stream.write("\r" + text + "\x1b[K" if self.tty else text + "\n")
+            self.stream.flush()
+        except (OSError, ValueError):
+            self.stream = None
+
+    def note(self, text: str) -> None:
+        """A line of its own, under the status line (which a terminal then rewrites)."""
+        if self.stream is None:
+            return
+        try:
+            self.stream.write(("\r\x1b[K" if self.tty else "") + text + "\n")
             self.stream.flush()
         except (OSError, ValueError):
             self.stream = None
@@ -365,7 +429,7 @@ def run_cli(args: argparse.Namespace) -> int:
             print(f"dwt drive: error: {e}", file=sys.stderr)
             return 2
         try:
-            script = Script.parse(text, args.v_max, args.w_max, forward_only=args.chassis)
+            script = Script.parse(text, args.v_max, args.w_max)
         except ScriptError as e:
             print(f"dwt drive: error: {args.script}: {e}", file=sys.stderr)
             return 2
@@ -381,6 +445,7 @@ def run_cli(args: argparse.Namespace) -> int:
                        path=follower, chassis=args.chassis,
                        boot_timeout=args.timeout)
     status = DriveStatus(sys.stderr)
+    drv.notify = status.note
 
     def on_poll() -> bool:
         done = drv.on_poll()
@@ -421,8 +486,24 @@ def run_cli(args: argparse.Namespace) -> int:
               "more than 200 ms after the last: did this PC stall?); not resumed: start "
               "dwt drive again", file=sys.stderr)
         return 1
+    if drv.phase == "no-reverse":
+        assert script is not None
+        print(f"dwt drive: error: {args.script}: line {script.reverse_line}: "
+              f"{FORWARD_ONLY}; its alpha sensor: {drv._sensor_state()}; nothing was driven",
+              file=sys.stderr)
+        return 2
+    if drv.phase == "reverse-refused":
+        print(f"dwt drive: error: the firmware refused to reverse the chassis (dwt::Status "
+              f"BadReference): its alpha sensor did not read within the last 0.25 s (now: "
+              f"{drv._sensor_state()}); `dwt check` or `dwt alpha` tells why", file=sys.stderr)
+        return 1
     if drv.phase == "faulted":
-        for why in link.stop_reasons(drv.stopped_by):
+        reasons = link.stop_reasons(drv.stopped_by & ~link.FAULT_ENCODER
+                                    if drv.alpha_lost else drv.stopped_by)
+        if drv.alpha_lost:
+            reasons.insert(0, "the alpha sensor stopped reading for 0.25 s while the chassis "
+                           f"reversed (now: {drv._sensor_state()}): {WIRING_HINT}")
+        for why in reasons:
             print(f"dwt drive: error: the firmware stopped the robot: {why}", file=sys.stderr)
         return 1
     return 1 if res.reason == logger.REASON_PORT_LOST else 0

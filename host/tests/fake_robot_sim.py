@@ -4,7 +4,10 @@ robot that follows its reference exactly. Runs 10x faster than real time (--spee
 --record FILE it appends the name of each command it receives to FILE, one per line;
 --restart-at S resets it (Idle, step from 0) at simulated time S; --trip-at S --trip-faults
 N stops a run at run time S with fault bits N latched until the next start, as the
-firmware's feedback monitor does; other options (the
+firmware's feedback monitor does; --alpha-reading A: its alpha sensor reads angle A (status
+ok) in every frame, until --alpha-lost-at S (simulated time: then its readings fail);
+without a reading a Chassis that reverses (v6 < 0) is refused as the firmware does
+(BadReference, rx_rejects, kFaultBadFrame); other options (the
 simulator's --joystick-* ...) are recorded as a line `args ...`."""
 from __future__ import annotations
 
@@ -42,6 +45,10 @@ def main() -> int:
                     help="simulated time of a reset: Idle, default period, step from 0")
     ap.add_argument("--trip-at", type=float, default=None, help="run time of a monitor trip")
     ap.add_argument("--trip-faults", type=int, default=1 << 13, help="the bits it latches")
+    ap.add_argument("--alpha-reading", type=int, default=None,
+                    help="the angle its alpha sensor reads (default: no sensor)")
+    ap.add_argument("--alpha-lost-at", type=float, default=None,
+                    help="simulated time from which its alpha sensor's readings fail")
     a, passed = ap.parse_known_args()   # the rest: simulator options it does not model
     signal.signal(signal.SIGTERM, on_term)
     master, slave = os.openpty()
@@ -59,9 +66,12 @@ def main() -> int:
     starts = 0
     latched = 0
     manual, manual_at = (0.0, 0.0), 0.0
+    rx_rejects, last_status, bad_frame = 0, 0, False
     buf = bytearray()
     sim_t = 0.0
     while not stop and sim_t < a.duration:
+        alpha_status = 0 if a.alpha_reading is None else \
+            2 if a.alpha_lost_at is not None and sim_t >= a.alpha_lost_at else 1
         try:
             buf += os.read(master, 4096)
         except (BlockingIOError, OSError):
@@ -93,6 +103,10 @@ def main() -> int:
                 pose = np.array(model.INITIAL_POSE)
             elif p[0] in (link.TYPE_MANUAL, link.TYPE_CHASSIS):  # the chassis' taken as y_d
                 _, mode, rho, v5, w5 = struct.unpack("<BBfff", p)
+                if p[0] == link.TYPE_CHASSIS and v5 < 0 and alpha_status != 1:
+                    rx_rejects, last_status = (rx_rejects + 1) & 0xFF, 10   # BadReference
+                    bad_frame = True
+                    continue
                 if state != 2:
                     t_run = 0.0
                 state, kind, manual, manual_at = 2, 0, (v5, w5), sim_t
@@ -105,7 +119,8 @@ def main() -> int:
             a.restart_at = None
             period_us, state, step, seq = 20000, 0, 0, 0
         dt = period_us / 1e6
-        faults = latched
+        faults = latched | (link.FAULT_BAD_FRAME if bad_frame else 0)
+        bad_frame = False
         if state in (1, 2) and a.trip_at is not None and t_run >= a.trip_at:
             state, latched = 0, a.trip_faults
             faults |= latched
@@ -117,13 +132,14 @@ def main() -> int:
         xd = model.output_matrix_inverse() @ ref[:2]
         tel = link.Telemetry(
             type=1, version=link.SCHEMA_VERSION, seq=seq & 0xFFFF, step=step, period_us=period_us, state=state,
-            mode=mode, kind=kind, rx_rejects=0, faults=faults, overruns=0, step_cycles=20000,
+            mode=mode, kind=kind, rx_rejects=rx_rejects, faults=faults, overruns=0, step_cycles=20000,
             t=t_run, count1=0, count2=0, v5_ref=ref[0], w5_ref=ref[1], thd1_ref=xd[0],
             thd2_ref=xd[1], thd1=xd[0], thd2=xd[1], x5_ref=pose[0], y5_ref=pose[1],
             x5=pose[0], y5=pose[1], th5=pose[2], alpha=0.0, tau1=0.001 * ref[2],
             tau2=0.001 * ref[2], i1_mA=0, i2_mA=0, vtau1_mV=0, vtau2_mV=0, vemf1_mV=0,
             vemf2_mV=0, vf1_mV=0, vf2_mV=0, pwm1=0, pwm2=0, joy_buttons=0, joy_x=0, joy_y=0,
-            usb_state=0)
+            usb_state=0, status_page=last_status,
+            alpha_sensor=(alpha_status << 14) | (a.alpha_reading if alpha_status == 1 else 0))
         try:
             os.write(master, link.encode_frame(tel.pack()))
         except OSError:

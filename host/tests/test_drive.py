@@ -76,10 +76,12 @@ class FakeReader:
 
 
 def frame(step: int, state: int = link.STATE_IDLE, period_us: int = 50000,
-          faults: int = 0) -> link.Telemetry:
+          faults: int = 0, alpha_status: int = link.ALPHA_OFF, rx_rejects: int = 0,
+          last_status: int = 0) -> link.Telemetry:
     fields = {name: 0 for name in link.Telemetry.__dataclass_fields__}
     fields.update(type=1, version=link.SCHEMA_VERSION, step=step, period_us=period_us, state=state,
-                  faults=faults, t=0.0)
+                  faults=faults, t=0.0, alpha_sensor=(alpha_status << 14) | 1234,
+                  rx_rejects=rx_rejects, status_page=last_status)
     return link.Telemetry(**fields)
 
 
@@ -124,23 +126,93 @@ def test_three_refusals_end_the_drive() -> None:
     assert d.phase == "refused" and d.until(frame(9))
 
 
-def test_chassis_set_points_go_out_as_chassis_commands_and_only_forward() -> None:
-    """--chassis: the set-points are the chassis' (v6, w6): sent as TYPE_CHASSIS, a script
-    may not reverse (V6 < 0), and the keys stop at v6 = 0 rather than go backwards."""
+def chassis_driver(typed: List[bytes], alpha_status: int = link.ALPHA_OFF,
+                   script: "Script | None" = None) -> "tuple[ManualDriver, FakeReader, list]":
+    """A --chassis driver, driving after two frames that show the sensor's alpha_status;
+    the notices it gave go to the list."""
+    r, notes = FakeReader(), []
+    d = ManualDriver(r, 50, keys=lambda: typed.pop(0) if typed else b"",  # type: ignore[arg-type]
+                     chassis=True, script=script, notify=notes.append)
+    d.on_frame(frame(0, alpha_status=alpha_status))
+    d.on_frame(frame(1, alpha_status=alpha_status))
+    return d, r, notes
+
+
+def chassis_sent(r: FakeReader) -> List[tuple]:
+    return [link.struct.unpack("<BBfff", p)[3:] for p in r.sent if p[0] == link.TYPE_CHASSIS]
+
+
+@pytest.mark.parametrize("status", [link.ALPHA_OFF, link.ALPHA_ERROR])
+def test_chassis_keys_stop_at_0_while_the_alpha_sensor_does_not_read(status: int) -> None:
+    """--chassis: the set-points are the chassis' (v6, w6), sent as TYPE_CHASSIS; the keys
+    stop at v6 = 0 rather than go backwards when the latest frame shows no reading, and
+    the user is told why once."""
     with pytest.raises(ScriptError, match="only goes forward"):
         Script.parse("0 -0.1 0\n1 stop\n", 0.5, 2.5, forward_only=True)
-    Script.parse("0 -0.1 0\n1 stop\n", 0.5, 2.5)  # the planet-carrier may reverse
-    typed = [b"s"]
-    r = FakeReader()
-    d = ManualDriver(r, 50, keys=lambda: typed.pop(0) if typed else b"",  # type: ignore[arg-type]
-                     chassis=True)
-    d.on_frame(frame(0))
-    d.on_frame(frame(1))                     # driving
+    assert Script.parse("0 0.1 0\n1 -0.1 0\n2 stop\n", 0.5, 2.5).reverse_line == 2
+    d, r, notes = chassis_driver([b"s"], status)
+    assert d.phase == "driving"
     d.on_poll()                              # "down" at v6 = 0: stays 0
     assert d.setpoint.v5 == 0
     sent = [p for p in r.sent if p[0] not in (link.TYPE_STOP, link.TYPE_CONFIG)]
     assert sent and all(p[0] == link.TYPE_CHASSIS for p in sent)
-    assert link.struct.unpack("<BBfff", sent[-1])[3:] == (0.0, 0.0)
+    assert chassis_sent(r)[-1] == (0.0, 0.0)
+    d.on_poll()
+    assert len(notes) == 1 and "reverses only while its alpha sensor reads" in notes[0]
+    assert link.alpha_status_name(status) in notes[0]
+
+
+def test_chassis_keys_reverse_while_the_alpha_sensor_reads() -> None:
+    d, r, notes = chassis_driver([b"s", b"s"], link.ALPHA_OK)
+    d.on_poll()
+    d.on_poll()
+    assert d.setpoint.v5 == pytest.approx(-2 * V_STEP) and notes == []
+    assert chassis_sent(r)[-1][0] == pytest.approx(-2 * V_STEP)
+    d.on_frame(frame(2, link.STATE_CHASSIS, alpha_status=link.ALPHA_ERROR))  # one bad reading
+    typed = [b"s"]
+    d.keys = lambda: typed.pop(0) if typed else b""
+    d.on_poll()                     # further back: not while the latest frame has no reading
+    assert d.setpoint.v5 == 0 and len(notes) == 1
+
+
+def test_a_reversing_script_needs_the_alpha_sensor_before_anything_moves() -> None:
+    script = Script.parse("0 0.2 0\n1 -0.1 0\n2 stop\n", 0.5, 2.5)
+    d, r, _ = chassis_driver([], link.ALPHA_OFF, script)
+    assert d.phase == "no-reverse" and d.until(frame(2))
+    d.on_poll()
+    assert chassis_sent(r) == []
+    d, r, _ = chassis_driver([], link.ALPHA_OK, script)
+    assert d.phase == "driving"
+    d.on_poll()
+    assert chassis_sent(r) == [(pytest.approx(0.2), 0.0)]
+
+
+def test_a_refused_reverse_ends_the_drive() -> None:
+    """The firmware refuses a reversing Chassis while its sensor has not read within 0.25
+    s: BadReference in status_page, one more rx_rejects. The drive ends at once."""
+    d, r, _ = chassis_driver([b"s"], link.ALPHA_OK)
+    d.on_poll()
+    assert chassis_sent(r)[-1][0] < 0
+    # a BadReference of an earlier command (no new refusal) changes nothing
+    d.on_frame(frame(2, link.STATE_CHASSIS, alpha_status=link.ALPHA_OK, last_status=10))
+    assert d.phase == "driving"
+    refused = frame(3, link.STATE_IDLE, faults=link.FAULT_BAD_FRAME,
+                    alpha_status=link.ALPHA_ERROR, rx_rejects=1, last_status=10)
+    d.on_frame(refused)
+    assert d.phase == "reverse-refused" and d.until(frame(4)) and d.keep(refused)
+
+
+@pytest.mark.parametrize("status, lost", [(link.ALPHA_ERROR, True), (link.ALPHA_OK, False)])
+def test_a_stop_on_the_encoder_fault_while_reversing_names_the_alpha_sensor(
+        status: int, lost: bool) -> None:
+    """kFaultEncoder while the chassis reverses: the alpha sensor stopped reading (its
+    status in that frame says no reading), else an encoder's count jump."""
+    d, r, _ = chassis_driver([b"s"], link.ALPHA_OK)
+    d.on_poll()
+    d.on_frame(frame(2, link.STATE_CHASSIS, alpha_status=link.ALPHA_OK))
+    d.on_frame(frame(3, link.STATE_IDLE, faults=link.FAULT_ENCODER, alpha_status=status))
+    assert d.phase == "faulted" and d.stopped_by == link.FAULT_ENCODER
+    assert d.alpha_lost is lost
 
 
 def test_a_stop_by_the_feedback_monitor_ends_the_drive_but_an_old_one_does_not() -> None:
@@ -245,3 +317,50 @@ def test_a_robot_that_restarts_ends_the_drive(tmp_path: Path) -> None:
         robot.close()
     assert r.returncode == 1 and "the robot restarted" in r.stderr, r.stderr
     assert last == "stop"
+
+
+@pytest.mark.parametrize("reading", [None, 4321])
+def test_a_reversing_chassis_script_on_the_stand_in(tmp_path: Path, reading: "int | None") -> None:
+    """Without a reading alpha sensor the script is refused (exit 2, naming its line) once
+    the robot's frames say so, before it drives; with one it reverses."""
+    extra = [] if reading is None else ["--alpha-reading", str(reading)]
+    robot = StandIn(tmp_path, 1.0, *extra)
+    try:
+        script = tmp_path / "s.txt"
+        script.write_text("0 0.2 0\n0.4 -0.15 0.5\n0.8 stop\n")
+        r = run_dwt(["drive", "--port", str(robot.link), "--out", str(tmp_path / "d.csv"),
+                     "--script", str(script), "--chassis"], cwd=tmp_path)
+        last, got = robot.last_command(), robot.commands()
+    finally:
+        robot.close()
+    assert last == "stop"
+    if reading is None:
+        assert r.returncode == 2, r.stderr
+        assert "line 2: the chassis only goes forward" in r.stderr, r.stderr
+        assert "alpha sensor: off" in r.stderr and "chassis" not in got
+    else:
+        assert r.returncode == 0, r.stderr
+        sent = " ".join(got)   # the stand-in's record: "chassis V W" per command
+        assert "chassis 0.200 0.000" in sent and "chassis -0.150 0.500" in sent, got
+        run = csvlog.read_run(tmp_path / "d.csv")
+        assert set(run["alpha_status"]) == {1.0} and set(run["alpha_angle"]) == {reading}
+
+
+def test_a_sensor_that_stops_reading_ends_a_reversing_drive(tmp_path: Path) -> None:
+    """The stand-in's sensor fails from 1 s on: the next reversing Chassis is refused
+    (BadReference), and the drive ends with exit 1 and a Stop."""
+    robot = StandIn(tmp_path, 1.0, "--alpha-reading", "100", "--alpha-lost-at", "1.0")
+    try:
+        script = tmp_path / "s.txt"
+        script.write_text("0 -0.1 0\n5 stop\n")
+        r = run_dwt(["drive", "--port", str(robot.link), "--out", str(tmp_path / "d.csv"),
+                     "--script", str(script), "--chassis"], cwd=tmp_path)
+        last = robot.last_command()
+    finally:
+        robot.close()
+    assert r.returncode == 1, r.stderr
+    assert "refused to reverse the chassis (dwt::Status BadReference)" in r.stderr, r.stderr
+    assert "(now: error)" in r.stderr, r.stderr
+    assert last == "stop"
+    run = csvlog.read_run(tmp_path / "d.csv")
+    assert run["t_s"][-1] < 2.0 and run["alpha_status"][-1] == 2
