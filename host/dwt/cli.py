@@ -193,6 +193,10 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar=("C", "B"),
                    help="the compensation of the joint's friction the loop is told, as `dwt "
                    "friction --joint` sets the robot's (firmware loop; default none)")
+    f.add_argument("--alpha-sensor", action="store_true",
+                   help="give the loop the alpha sensor's reading of the true alpha at every "
+                   "control step (16384 counts a turn), as the robot's once `dwt alpha` has "
+                   "set it up, instead of dead-reckoning alpha (firmware loop)")
     p.add_argument("-v", "--verbose", action="store_true",
                    help="also print rows, simulated time and wall time to stderr")
 
@@ -463,7 +467,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
                           motor_coulomb=args.motor_coulomb, motor_viscous=args.motor_viscous,
                           compensation=tuple(args.compensate_friction or (0.0, 0.0)),
                           joint_viscous=args.joint_viscous, joint_coulomb=args.joint_coulomb,
-                          joint_compensation=tuple(args.compensate_joint or (0.0, 0.0)))
+                          joint_compensation=tuple(args.compensate_joint or (0.0, 0.0)),
+                          alpha_sensor=args.alpha_sensor)
     try:
         res = sim.simulate(opts)
     except sim.SimError as e:
@@ -482,6 +487,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.verbose:
         print(f"{len(res.data)} rows, {res.duration:g} s simulated in {res.wall_time * 1000:.1f} ms "
               f"(native loop), final kinetic energy {res.final_energy:.3g} J", file=sys.stderr)
+        if args.loop == "firmware":
+            print(f"the loop's alpha within {res.max_alpha_error:.3g} rad of the true alpha "
+                  f"({'from the alpha sensor' if args.alpha_sensor else 'dead-reckoned'})",
+                  file=sys.stderr)
     return EXIT_OK
 
 

@@ -58,6 +58,9 @@ class SimOptions:
     # The firmware loop's compensation of it (c, b), as `dwt friction --joint` sets the
     # robot's (control.h joint_compensation).
     joint_compensation: Tuple[float, float] = (0.0, 0.0)
+    # The firmware loop given the alpha sensor's reading of the true alpha at every control
+    # step (as `dwt alpha` sets the robot's up), instead of dead-reckoning it (eq. 103).
+    alpha_sensor: bool = False
 
 
 # Accepted plant mismatch: within a factor of 4 of the report's inertia, within 25 % of
@@ -89,6 +92,8 @@ class SimResult:
     summary: Summary
     final_energy: float
     wall_time: float
+    # firmware loop: max |its alpha estimate - the true alpha| over its control steps [rad]
+    max_alpha_error: float = 0.0
     columns: tuple = field(default=tuple(COLUMNS))
 
     def column(self, name: str) -> npt.NDArray[np.float64]:
@@ -113,6 +118,8 @@ class SimResult:
             if any(o.joint_compensation):
                 plant += (f" joint-compensated c={o.joint_compensation[0]:g} "
                           f"b={o.joint_compensation[1]:g}")
+            if o.alpha_sensor:
+                plant += " alpha-sensor"
         return (f"{o.trajectory} {o.controller} {o.dynamics} rho={self.rho:g} {per}{plant}")
 
 
@@ -133,6 +140,9 @@ def _check_loop(opts: SimOptions) -> None:
                 any(opts.joint_compensation)):
             raise SimError("motor friction and its compensation need the firmware loop "
                            "(--loop firmware): the torque loop has no motors")
+        if opts.alpha_sensor:
+            raise SimError("the alpha sensor needs the firmware loop (--loop firmware): the "
+                           "torque law is given the true alpha")
         return
     if opts.period_ms is None:
         raise SimError("the firmware loop runs at a period (--period-ms), not --continuous")
@@ -247,7 +257,7 @@ def simulate(opts: SimOptions) -> SimResult:
         motor_viscous=opts.motor_viscous, comp_coulomb=opts.compensation[0],
         comp_viscous=opts.compensation[1], joint_viscous=opts.joint_viscous,
         joint_coulomb=opts.joint_coulomb, comp_joint_coulomb=opts.joint_compensation[0],
-        comp_joint_viscous=opts.joint_compensation[1])
+        comp_joint_viscous=opts.joint_compensation[1], alpha_sensor=int(opts.alpha_sensor))
     rows = int(lib.dwt_sim_rows(cfg))
     if rows != n_rows:   # the config did not reach the library as meant
         raise SimError(f"the library counts {rows} rows for {n_rows}: config not taken as given")
@@ -264,7 +274,8 @@ def simulate(opts: SimOptions) -> SimResult:
     data = out if stats.rows == rows else out[: stats.rows].copy()
     summary = Summary(stats.peak_tau1, stats.peak_tau2, stats.rms_path_error,
                       stats.max_path_error)
-    return SimResult(opts, rho, duration, data, summary, stats.final_energy, wall)
+    return SimResult(opts, rho, duration, data, summary, stats.final_energy, wall,
+                     stats.max_alpha_error)
 
 
 def summarize(t: npt.NDArray[np.float64], tau1: npt.NDArray[np.float64],

@@ -93,7 +93,44 @@ def test_joint_friction_costs_tracking_and_none_changes_nothing(loop: str) -> No
     assert rms[2] > 3 * plain.summary.rms_path_error
 
 
+COUNT = 2 * math.pi / 16384   # one count of the alpha sensor (AS5047P: 14 bits a turn)
+
+
+@pytest.mark.parametrize("kind", ["step", "straight", "rotation", "circle", "parking"])
+def test_with_the_alpha_sensor_the_loops_alpha_is_the_true_one_within_a_count(kind: str) -> None:
+    """The sensor reads the whole counts below alpha mod 2 pi, and the loop takes that on
+    the branch nearest its last alpha: its alpha is then the true one less at most one
+    count at every control step. In the rotation alpha runs through a whole turn (the
+    chassis trails the carrier round), so the readings wrap at 16384 on the way."""
+    r = run(kind, "computed-torque", alpha_sensor=True)
+    assert r.max_alpha_error < COUNT * (1 + 1e-9)
+    if kind == "rotation":
+        assert r.column("alpha_rad").max() > 2 * math.pi - 0.1
+    assert "alpha-sensor" in r.label()
+
+
+@pytest.mark.parametrize("controller", ["paper", "computed-torque"])
+def test_dead_reckoned_the_alpha_of_parking_drifts_beyond_a_count(controller: str) -> None:
+    """Parking swings alpha both ways (by 0.4 rad and more): eq. 103 integrated from the
+    encoder counts errs by more than the sensor's one count, which the sensor removes."""
+    dead = run("parking", controller)
+    sensed = run("parking", controller, alpha_sensor=True)
+    alpha = dead.column("alpha_rad")
+    assert alpha.min() < -0.3 and alpha.max() > 0.3
+    assert dead.max_alpha_error > COUNT > sensed.max_alpha_error
+
+
+def test_the_alpha_sensor_from_the_command_line(tmp_path) -> None:  # type: ignore
+    r = run_dwt(["sim", "--trajectory", "parking", "--loop", "firmware", "--alpha-sensor",
+                 "-v", "--out", str(tmp_path / "p.csv")])
+    assert r.returncode == 0, r.stderr
+    assert "alpha-sensor" in r.stdout and "(from the alpha sensor)" in r.stderr, r.stderr
+    line = next(ln for ln in r.stderr.splitlines() if "of the true alpha" in ln)
+    assert float(line.split("within ")[1].split()[0]) < COUNT
+
+
 @pytest.mark.parametrize("args, why", [
+    (["--alpha-sensor"], "the alpha sensor needs the firmware loop"),
     (["--motor-coulomb", "0.001"], "need the firmware loop"),
     (["--compensate-friction", "0.001", "0"], "need the firmware loop"),
     (["--loop", "firmware", "--continuous"], "not --continuous"),
