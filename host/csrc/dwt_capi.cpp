@@ -317,8 +317,8 @@ struct dwt_sim_config {
   double joint_viscous, joint_coulomb;
   double comp_joint_coulomb, comp_joint_viscous;
   // loop 1: nonzero gives the loop the alpha sensor's reading of the true alpha at every
-  // control step (ControlLoop::measure_alpha of alpha_of_reading, zero 0, not reversed),
-  // as the firmware does with its AS5047P; 0: alpha is dead-reckoned (eq. 103).
+  // control step (ControlLoop::measure_alpha of AlphaCounter::update, zero 0, not
+  // reversed), as the firmware does with its AS5047P; 0: alpha is dead-reckoned (eq. 103).
   int32_t alpha_sensor;
   int32_t reserved;
 };
@@ -433,10 +433,12 @@ int simulate_loop(const dwt_sim_config* c, double* out, dwt_sim_stats* stats) {
   rig.plant.alpha = c->alpha;
 
   // With the sensor, the loop is given the reading of the alpha at the instant of the
-  // step's counts, as the firmware reads its sensor at the start of each step.
+  // step's counts, continuous over turns as the firmware's AlphaCounter makes it (its
+  // first reading on alpha_of_reading's branch, [-pi, pi): the start's alpha is in it).
+  dwt::AlphaCounter alpha_counts;
   auto measure = [&]() {
     if (c->alpha_sensor)
-      loop.measure_alpha(dwt::alpha_of_reading(sensor_reading(rig.plant.alpha), 0, false));
+      loop.measure_alpha(alpha_counts.update(sensor_reading(rig.plant.alpha), 0, false));
   };
   measure();
   dwt::LoopOutput o = loop.step(0, 0, p.motor.battery);  // t = 0: the first reference

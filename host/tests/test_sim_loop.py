@@ -98,10 +98,11 @@ COUNT = 2 * math.pi / 16384   # one count of the alpha sensor (AS5047P: 14 bits 
 
 @pytest.mark.parametrize("kind", ["step", "straight", "rotation", "circle", "parking"])
 def test_with_the_alpha_sensor_the_loops_alpha_is_the_true_one_within_a_count(kind: str) -> None:
-    """The sensor reads the whole counts below alpha mod 2 pi, and the loop takes that on
-    the branch nearest its last alpha: its alpha is then the true one less at most one
-    count at every control step. In the rotation alpha runs through a whole turn (the
-    chassis trails the carrier round), so the readings wrap at 16384 on the way."""
+    """The sensor reads the whole counts below alpha mod 2 pi, which the firmware's
+    AlphaCounter puts on the branch nearest its last reading: the loop's alpha is then the
+    true one less at most one count at every control step. In the rotation alpha runs
+    through a whole turn (the chassis trails the carrier round), so the readings wrap at
+    16384 on the way."""
     r = run(kind, "computed-torque", alpha_sensor=True)
     assert r.max_alpha_error < COUNT * (1 + 1e-9)
     if kind == "rotation":
