@@ -2,7 +2,8 @@
 line; answers Config/Start/Manual/Stop over the pty like the firmware's control loop would, with a
 robot that follows its reference exactly. Runs 10x faster than real time (--speed). With
 --record FILE it appends the name of each command it receives to FILE, one per line;
---restart-at S resets it (Idle, step from 0) at simulated time S; --trip-at S --trip-faults
+--restart-at S resets it (Idle, step from 0) at run time S (into a Start's or a Manual's
+run: a host slow to start cannot miss it); --trip-at S --trip-faults
 N stops a run at run time S with fault bits N latched until the next start, as the
 firmware's feedback monitor does; --alpha-reading A: its alpha sensor reads angle A (status
 ok) in every frame, until --alpha-lost-at S (simulated time: then its readings fail);
@@ -42,7 +43,7 @@ def main() -> int:
     ap.add_argument("--speed", type=float, default=10.0, help="simulated / wall time")
     ap.add_argument("--record", default=None, help="append received command names here")
     ap.add_argument("--restart-at", type=float, default=None,
-                    help="simulated time of a reset: Idle, default period, step from 0")
+                    help="run time of a reset: Idle, default period, step from 0")
     ap.add_argument("--trip-at", type=float, default=None, help="run time of a monitor trip")
     ap.add_argument("--trip-faults", type=int, default=1 << 13, help="the bits it latches")
     ap.add_argument("--alpha-reading", type=int, default=None,
@@ -115,7 +116,7 @@ def main() -> int:
                     a.lose_stops -= 1
                     continue
                 state = 0
-        if a.restart_at is not None and sim_t >= a.restart_at:
+        if a.restart_at is not None and state in (1, 2) and t_run >= a.restart_at:
             a.restart_at = None
             period_us, state, step, seq = 20000, 0, 0, 0
         dt = period_us / 1e6
