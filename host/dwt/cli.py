@@ -30,6 +30,8 @@ subcommands:
   info   print the model parameters and where the native binding is
   fit    fit each motor's R, K_emf (= K_tau) and friction from firmware logs
   friction  show or set the friction compensation the robot applies (kept in its EEPROM)
+  alpha  show, zero or switch off the alpha sensor on the carrier-chassis joint (kept in
+         its EEPROM); with it, `drive --chassis` may reverse
 
 exit codes: 0 ok, 1 runtime error (e.g. missing port, lost port, binding not built),
 2 usage error (bad arguments), 130 run, drive or hil interrupted (Ctrl-C, SIGTERM)."""
@@ -191,6 +193,10 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar=("C", "B"),
                    help="the compensation of the joint's friction the loop is told, as `dwt "
                    "friction --joint` sets the robot's (firmware loop; default none)")
+    f.add_argument("--alpha-sensor", action="store_true",
+                   help="give the loop the alpha sensor's reading of the true alpha at every "
+                   "control step (16384 counts a turn), as the robot's once `dwt alpha` has "
+                   "set it up, instead of dead-reckoning alpha (firmware loop)")
     p.add_argument("-v", "--verbose", action="store_true",
                    help="also print rows, simulated time and wall time to stderr")
 
@@ -257,8 +263,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "drive ends once the path's time is up and the estimate is within 2 cm "
                     "of the last waypoint (or 3 s later). "
                     "Exit 0 after q, the script or the path, 1 on a missing, silent or lost "
-                    "port, refused commands or a restart, 2 on bad arguments or "
-                    "a bad script or path, 130 when interrupted.")
+                    "port, refused commands (a reversing chassis whose alpha sensor does "
+                    "not read), a stop by the firmware or a restart, 2 on bad arguments or "
+                    "a bad script or path (with --chassis, a script that reverses on a "
+                    "robot whose alpha sensor does not read), 130 when interrupted.")
     _add_port_option(p)
     p.add_argument("--out", required=True, type=Path, help="output CSV")
     p.add_argument("--script", type=Path, default=None,
@@ -278,8 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="closed-loop pole -rho [1/s] (default 10, as the joystick's)")
     p.add_argument("--chassis", action="store_true",
                    help="the set-points are the chassis' (v6, w6) instead: chassis velocity "
-                        "control (report §5), forward only (v6 >= 0); the firmware steers "
-                        "the planet-carrier so that the chassis follows them")
+                        "control (report §5); the firmware steers the planet-carrier so that "
+                        "the chassis follows them. Forward only (v6 >= 0) unless the alpha "
+                        "sensor reads (`dwt alpha`): then it reverses too")
     p.add_argument("--v-max", type=_positive(float), default=0.5,
                    help="largest |v5| [m/s] (default 0.5; the firmware's limit is 1.0)")
     p.add_argument("--w-max", type=_positive(float), default=2.5,
@@ -404,6 +413,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .friction import add_parser as add_friction_parser
     add_friction_parser(sub, _finite, _positive(float))
 
+    from .alpha import add_parser as add_alpha_parser
+    from .link import ALPHA_COUNTS
+    add_alpha_parser(sub, _within(0, ALPHA_COUNTS - 1, int), _positive(float))
+
     sub.add_parser("info", help="model parameters and the native binding",
                    description="Print the library's parameters and the binding's path.")
     return ap
@@ -423,6 +436,7 @@ def _port_lost(args: argparse.Namespace, e: OSError) -> Optional[str]:
     if port is None or type(e).__module__.split(".")[0] != "serial":
         return None
     after = {"friction": f"; `dwt friction --port {port}` shows what the robot holds",
+             "alpha": f"; `dwt alpha --port {port}` shows what the robot holds",
              "drive": "; the robot stops by itself 200 ms after the last reference",
              "run": "; the reference input still ends by itself (Hold, then Idle)",
              }.get(args.command, "")
@@ -453,7 +467,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
                           motor_coulomb=args.motor_coulomb, motor_viscous=args.motor_viscous,
                           compensation=tuple(args.compensate_friction or (0.0, 0.0)),
                           joint_viscous=args.joint_viscous, joint_coulomb=args.joint_coulomb,
-                          joint_compensation=tuple(args.compensate_joint or (0.0, 0.0)))
+                          joint_compensation=tuple(args.compensate_joint or (0.0, 0.0)),
+                          alpha_sensor=args.alpha_sensor)
     try:
         res = sim.simulate(opts)
     except sim.SimError as e:
@@ -472,6 +487,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.verbose:
         print(f"{len(res.data)} rows, {res.duration:g} s simulated in {res.wall_time * 1000:.1f} ms "
               f"(native loop), final kinetic energy {res.final_energy:.3g} J", file=sys.stderr)
+        if args.loop == "firmware":
+            print(f"the loop's alpha within {res.max_alpha_error:.3g} rad of the true alpha "
+                  f"({'from the alpha sensor' if args.alpha_sensor else 'dead-reckoned'})",
+                  file=sys.stderr)
     return EXIT_OK
 
 
@@ -595,6 +614,11 @@ def cmd_friction(args: argparse.Namespace) -> int:
     return friction.run_cli(args)
 
 
+def cmd_alpha(args: argparse.Namespace) -> int:
+    from . import alpha
+    return alpha.run_cli(args)
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     from . import _native, model
     print(f"binding: {_native.library_path()}")
@@ -609,7 +633,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 COMMANDS: Dict[str, Callable[[argparse.Namespace], int]] = {
     "sim": cmd_sim, "plot": cmd_plot, "log": cmd_log, "run": cmd_run, "drive": cmd_drive,
     "check": cmd_check, "hil": cmd_hil, "info": cmd_info,
-    "fit": cmd_fit, "friction": cmd_friction,
+    "fit": cmd_fit, "friction": cmd_friction, "alpha": cmd_alpha,
 }
 
 
@@ -698,7 +722,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     from ._native import NativeLibraryError
     from .csvlog import CsvFormatError, PlotError
     from .logger import PortError
-    if args.command in ("log", "run", "drive", "check", "hil", "friction"):
+    if args.command in ("log", "run", "drive", "check", "hil", "friction", "alpha"):
         signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         _check_outputs(args)
