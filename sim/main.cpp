@@ -36,6 +36,7 @@ extern "C" {
 #include "plant.h"
 #include "probes.h"
 #include "serial_link.h"
+#include "spi_bus.h"
 #include "summary.h"
 #include "tick_test.h"
 #include "usb_device.h"
@@ -471,7 +472,9 @@ int main(int argc, char** argv) {
   if (o.faults.stall_wheel) faults.note("stalled_wheel", o.faults.stall_at, o.faults.stall_wheel);
   if (o.cut_encoder) faults.note("cut_encoder", o.cut_encoder_at, o.cut_encoder);
 
-  if (!sim::attach_usb(b, o.joy)) return 2;  // a descriptor or script refused (it said why)
+  sim::SpiBus bus;
+  if (!bus.attach(b)) return 1;
+  if (!sim::attach_usb(b, o.joy, bus)) return 2;  // a descriptor or script refused (it said why)
 
   Pacer pacer{&b, wall_now(), 0.0, b.cycles_of(0.005)};
   if (o.realtime) {

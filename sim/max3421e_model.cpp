@@ -386,7 +386,6 @@ std::string Max3421eModel::summary_json() const {
 #ifndef SIM_USB_MODEL_ONLY
 
 #include <simavr/avr_ioport.h>
-#include <simavr/avr_spi.h>
 #include <simavr/sim_avr.h>
 #include <simavr/sim_cycle_timers.h>
 #include <simavr/sim_io.h>
@@ -395,6 +394,7 @@ std::string Max3421eModel::summary_json() const {
 
 #include "../firmware/pins.h"
 #include "board.h"
+#include "spi_bus.h"
 #include "usb_device.h"
 
 namespace sim {
@@ -415,10 +415,7 @@ struct Glue {
   JoystickOptions opt;
   HidDevice dev;
   std::unique_ptr<Max3421eModel> chip;
-  avr_spi_t* spi = nullptr;
-  avr_irq_t* spi_in = nullptr;
   avr_irq_t* int_irq = nullptr;
-  uint8_t reply = 0;
   Slot slots[kSlots];
 };
 Glue* g_glue = nullptr;
@@ -430,27 +427,6 @@ avr_cycle_count_t on_timer(avr_t*, avr_cycle_count_t, void* param) {
   if (s->id < Max3421eModel::kEvents) g->chip->event(Max3421eModel::Event(s->id));
   else g->chip->plug(s->id != kUnplug, g->opt.low_speed);
   return 0;
-}
-
-avr_cycle_count_t on_spi_done(avr_t*, avr_cycle_count_t, void* param) {
-  Glue* g = static_cast<Glue*>(param);
-  avr_raise_irq(g->spi_in, g->reply);  // simavr's input path: SPDR read value + SPIF
-  return 0;
-}
-
-// Replaces simavr 1.6's SPDR write handler, which completes every byte after a fixed
-// 100 us whatever the clock: at the real fosc/2 a byte takes 16 cycles, and the firmware's
-// usb::task() budget (< 200 us) can only be measured with real SPI timing.
-void on_spdr_write(avr_t* avr, avr_io_addr_t addr, uint8_t v, void* param) {
-  Glue* g = static_cast<Glue*>(param);
-  avr_regbit_clear(avr, g->spi->spi.raised);
-  avr_core_watch_write(avr, addr, v);
-  if (!avr_regbit_get(avr, g->spi->spe) || !avr_regbit_get(avr, g->spi->mstr)) return;
-  static const uint8_t kDiv[4] = {4, 16, 64, 128};
-  unsigned div = kDiv[avr->data[g->spi->r_spcr] & 3];
-  if (avr_regbit_get(avr, g->spi->spr[2])) div /= 2;  // SPI2X
-  g->reply = g->chip ? g->chip->spi(v) : 0;  // no shield: MISO reads 0
-  avr_cycle_timer_register(avr, div * 8, on_spi_done, g);
 }
 
 void on_ss(avr_irq_t*, uint32_t v, void* param) {
@@ -471,7 +447,7 @@ void arm(Slot& s, uint64_t due) {
 
 }  // namespace
 
-bool attach_usb(Board& b, const JoystickOptions& opt) {
+bool attach_usb(Board& b, const JoystickOptions& opt, SpiBus& bus) {
   avr_t* avr = b.avr;
   std::unique_ptr<Glue> g(new Glue);
   g->b = &b;
@@ -505,17 +481,12 @@ bool attach_usb(Board& b, const JoystickOptions& opt) {
     avr_raise_irq(g->int_irq, 1);  // INT idles high (pulled up on the shield)
   }
 
-  // SPI: take over SPDR writes (see on_spdr_write); keep simavr's read side.
-  g->spi_in = avr_io_getirq(avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_INPUT);
-  avr_io_addr_t spdr = 0x4E;  // ATmega328P SPDR, data space
-  auto& slot = avr->io[AVR_DATA_TO_IO(spdr)].w;
-  g->spi = static_cast<avr_spi_t*>(slot.param);
-  if (!g->spi || !g->spi_in) {
-    std::fprintf(stderr, "usb: no SPI in this simavr core\n");
-    return false;
+  // On the bus while SS is low; no shield: nothing answers, MISO reads 0 (spi_bus.h).
+  if (g->chip) {
+    Max3421eModel* chip = g->chip.get();
+    bus.add({[chip] { return chip->selected(); },
+             [chip](uint8_t mosi, uint8_t) { return chip->spi(mosi); }});
   }
-  slot.c = on_spdr_write;
-  slot.param = gp;
   avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(pins::kUsbSs.port),
                                         pins::kUsbSs.bit), on_ss, gp);
   avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(pins::kUsbReset.port),

@@ -27,6 +27,7 @@ class Max3421eModel {
 
   // SPI: SS edges and one byte exchanged (MOSI in, MISO out).
   void ss(bool high);
+  bool selected() const { return selected_; }  // SS low: spi() takes the byte
   uint8_t spi(uint8_t mosi);
   void reset_pin(bool high);  // RES#: low holds the chip in reset
   void event(Event e);

@@ -7,6 +7,7 @@
 namespace sim {
 
 struct Board;
+class SpiBus;
 
 struct JoystickOptions {
   bool chip_present = true;      // a MAX3421E is on the bus (the shield is fitted)
@@ -21,11 +22,12 @@ struct JoystickOptions {
   bool chipres_clears_pinctl = false;  // usb-facts.md §3.1 conflict: the other side
 };
 
-// Attaches the model to the simulated AVR. Returns false (with a message on stderr) if a
-// file cannot be read or parsed. The chip and the device are not reset with the AVR:
-// their pending events (plug schedule, transfer, frame, oscillator) are registered again
-// after an AVR reset through Board::rearm, on Board's monotonic clock.
-bool attach_usb(Board& b, const JoystickOptions& opt);
+// Attaches the model to the simulated AVR, the chip as a slave on `bus` (none with
+// chip_present false). Returns false (with a message on stderr) if a file cannot be read
+// or parsed. The chip and the device are not reset with the AVR: their pending events
+// (plug schedule, transfer, frame, oscillator) are registered again after an AVR reset
+// through Board::rearm, on Board's monotonic clock.
+bool attach_usb(Board& b, const JoystickOptions& opt, SpiBus& bus);
 
 // JSON object (no trailing newline) for the simulator's summary: enumeration result,
 // transactions, NAKs, STALLs, reports delivered, plug events.

@@ -6,7 +6,7 @@
 
 namespace sim {
 
-__attribute__((weak)) bool attach_usb(Board&, const JoystickOptions& opt) {
+__attribute__((weak)) bool attach_usb(Board&, const JoystickOptions& opt, SpiBus&) {
   if (opt.chip_present)
     std::fprintf(stderr, "dwt-robot-sim: USB model not linked; the SPI bus has no MAX3421E\n");
   return true;
