@@ -26,6 +26,7 @@ extern "C" {
 #include <sim_elf.h>
 }
 
+#include "alpha_sensor.h"
 #include "board.h"
 #include "dwt/validate.h"
 #include "eeprom_file.h"
@@ -73,6 +74,9 @@ struct Options {
   double plant_inertia_scale = 1, plant_wheel_radius = NAN;
   dwt::JointFriction joint;  // friction at the alpha joint (dynamics.h)
   std::string eeprom;  // --eeprom FILE: the EEPROM kept between runs (eeprom_file.h)
+  // --alpha-sensor ZERO: an AS5047P on alpha (as5047p.h); its zero, reversal, magnet loss.
+  bool alpha_sensor = false;
+  sim::As5047p::Options alpha;
 };
 
 void usage() {
@@ -94,7 +98,8 @@ void usage() {
       "  [--no-usb-chip] [--joystick-descriptor FILE] [--joystick-script FILE]\n"
       "  [--joystick-low-speed] [--joystick-plug S] [--joystick-unplug S]\n"
       "  [--joystick-replug S] [--joystick-nak-rate F] [--joystick-stall-set-idle]\n"
-      "  [--joystick-chipres-clears-pinctl] [--profile FILE]\n");
+      "  [--joystick-chipres-clears-pinctl] [--profile FILE]\n"
+      "  [--alpha-sensor ZERO [--alpha-sensor-reversed] [--alpha-sensor-fail-at S]]\n");
 }
 
 // Simulated times: finite and at most ~32 years (1.6e16 cycles, far from uint64's end).
@@ -212,6 +217,13 @@ bool parse(int argc, char** argv, Options& o) {
     }
     else if (a == "--joystick-stall-set-idle") o.joy.stall_set_idle = true;
     else if (a == "--joystick-chipres-clears-pinctl") o.joy.chipres_clears_pinctl = true;
+    // The angle it reads at alpha = 0: one of its 16384 counts a turn.
+    else if (a == "--alpha-sensor") {
+      o.alpha_sensor = true;
+      o.alpha.zero = uint16_t(num(0, 16383, kInteger));
+    }
+    else if (a == "--alpha-sensor-reversed") o.alpha.reversed = true;
+    else if (a == "--alpha-sensor-fail-at") o.alpha.fail_at = seconds();
     else if (a == "-h" || a == "--help") {
       usage();
       std::exit(0);
@@ -240,6 +252,8 @@ bool parse(int argc, char** argv, Options& o) {
       {"--trace-hz", "--trace-csv"},
       {"--joystick-script", "--joystick-descriptor"},
       {"--joystick-replug", "--joystick-unplug"},
+      {"--alpha-sensor-reversed", "--alpha-sensor"},
+      {"--alpha-sensor-fail-at", "--alpha-sensor"},
   };
   for (const auto& n : needs) {
     if (seen.count(n[0]) && !seen.count(n[1])) {
@@ -475,6 +489,12 @@ int main(int argc, char** argv) {
   sim::SpiBus bus;
   if (!bus.attach(b)) return 1;
   if (!sim::attach_usb(b, o.joy, bus)) return 2;  // a descriptor or script refused (it said why)
+  std::unique_ptr<sim::AlphaSensor> alpha_sensor;
+  if (o.alpha_sensor) {
+    sim::Plant* pl = plant.get();
+    alpha_sensor.reset(new sim::AlphaSensor(b, bus, o.alpha,
+                                            [pl] { return double(pl->state().alpha); }));
+  }
 
   Pacer pacer{&b, wall_now(), 0.0, b.cycles_of(0.005)};
   if (o.realtime) {
@@ -547,6 +567,8 @@ int main(int argc, char** argv) {
   r.faults = &faults;
   r.tick = tick.get();
   r.usb_json = sim::usb_summary_json();
+  r.alpha_sensor = alpha_sensor ? &alpha_sensor->chip() : nullptr;
+  r.spi_conflicts = bus.conflicts();
   r.watchdog_forced = wdt_fix.forced();
   r.watchdog_feed_max_us = double(wdt_fix.feed_max_cycles()) * 1e6 / b.freq();
   r.watchdog_timeout_us = double(wdt_fix.timeout_cycles()) * 1e6 / b.freq();

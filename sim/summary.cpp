@@ -102,6 +102,21 @@ static std::string backlash_json(const Plant& pl, double play_deg) {
   return b.done();
 }
 
+// The alpha sensor's frames and errors (as5047p.h) and the bus's conflicts (spi_bus.h),
+// the latter also without the sensor. The CSn times: the shortest seen, null until seen.
+static std::string alpha_sensor_json(const As5047p* chip, uint64_t conflicts) {
+  const As5047p::Stats st = chip ? chip->stats() : As5047p::Stats();
+  auto ns = [](double s) { return s < 0 ? NAN : s * 1e9; };
+  Json a;
+  a.boolean("fitted", chip != nullptr);
+  a.num("frames", st.frames).num("angle_reads", st.angle_reads);
+  a.num("mode_errors", st.mode_errors).num("parity_errors", st.parity_errors);
+  a.num("framing_errors", st.framing_errors).num("invalid_commands", st.invalid_commands);
+  a.num("bus_conflicts", conflicts);
+  a.num("csn_high_min_ns", ns(st.csn_high_min_s)).num("csn_lead_min_ns", ns(st.csn_lead_min_s));
+  return a.done();
+}
+
 std::string make_summary(const RunInfo& r) {
   Json j;
   j.str("elf", r.elf);
@@ -228,6 +243,7 @@ std::string make_summary(const RunInfo& r) {
     j.raw("serial", s.done());
   }
   j.raw("usb", r.usb_json);
+  j.raw("alpha_sensor", alpha_sensor_json(r.alpha_sensor, r.spi_conflicts));
   return j.done();
 }
 

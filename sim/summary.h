@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "as5047p.h"
 #include "faults.h"
 #include "ls7184.h"
 #include "plant.h"
@@ -51,6 +52,8 @@ struct RunInfo {
   const Faults* faults = nullptr;
   const TickTest* tick = nullptr;
   std::string usb_json;
+  const As5047p* alpha_sensor = nullptr;  // --alpha-sensor, else not fitted
+  uint64_t spi_conflicts = 0;             // SpiBus::conflicts()
   uint32_t watchdog_forced = 0;  // see watchdog.h
   double watchdog_feed_max_us = 0, watchdog_timeout_us = 0;  // see watchdog.h
 };

@@ -74,6 +74,11 @@ BAD = [
     ("--joystick-replug", ["1.0"]),  # without --joystick-unplug
     ("--joystick-script", [NEUTRAL]),  # without --joystick-descriptor
     ("--joystick-descriptor", [str(FREEDOM), "--no-usb-chip"]),
+    ("--alpha-sensor", ["abc"]), ("--alpha-sensor", ["16384"]),  # 14 bits a turn
+    ("--alpha-sensor", ["1.5"]), ("--alpha-sensor", ["-1"]),
+    ("--alpha-sensor-reversed", []), ("--alpha-sensor-fail-at", ["1.0"]),  # without it
+    ("--alpha-sensor-fail-at", ["inf", "--alpha-sensor", "0"]),
+    ("--alpha-sensor-fail-at", ["-1", "--alpha-sensor", "0"]),
 ]
 
 
