@@ -358,6 +358,14 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("--duration", type=_positive(float), default=None,
                    help="robot time [s] a joystick run is logged (default: the script's end "
                         "+ 2 s)")
+    a = p.add_argument_group("simulated alpha sensor (passed to the simulator, sim/README.md)")
+    a.add_argument("--alpha-sensor", type=_within(0, 16383, int), default=None,
+                   metavar="ZERO", help="fit an AS5047P on alpha (CSn D8) that reads ZERO "
+                                        "(0..16383) at alpha = 0")
+    a.add_argument("--alpha-sensor-reversed", action="store_true",
+                   help="its angle grows as alpha decreases")
+    a.add_argument("--alpha-sensor-fail-at", type=_within(0, 1e9), default=None, metavar="S",
+                   help="robot time [s] its magnet is lost (DIAAGC then says so)")
     p.add_argument("--repo", type=Path, default=None,
                    help="repository root (default: found from the working directory)")
     p.add_argument("--simulator", type=Path, default=None,
@@ -587,6 +595,10 @@ def cmd_hil(args: argparse.Namespace) -> int:
                 raise UsageError(f"no such file: {f}")
     elif args.duration is not None:
         raise UsageError("--duration is for joystick runs (a reference input ends by itself)")
+    if args.alpha_sensor is None:
+        for name in ("reversed", "fail_at"):
+            if getattr(args, f"alpha_sensor_{name}") not in (None, False):
+                raise UsageError(f"--alpha-sensor-{name.replace('_', '-')} needs --alpha-sensor")
     # Given explicitly, they must be there: only the defaults are built when missing.
     for name in ("elf", "simulator"):
         f = getattr(args, name)

@@ -167,19 +167,35 @@ class Simulator:
 
 JOYSTICK_OPTIONS = ("descriptor", "script", "plug", "unplug", "replug", "nak_rate")
 JOYSTICK_FLAGS = ("low_speed", "stall_set_idle")
+# The simulated alpha sensor (sim/README.md): --alpha-sensor ZERO fits it.
+ALPHA_SENSOR_OPTIONS = ("alpha_sensor", "alpha_sensor_fail_at")
+ALPHA_SENSOR_FLAGS = ("alpha_sensor_reversed",)
+
+
+def _passed_through(args: argparse.Namespace, options: Sequence[str],
+                    flags: Sequence[str]) -> List[str]:
+    """The simulator options of these arguments, as they are: --NAME VALUE for each option
+    given, --NAME for each flag set (NAME with dashes for underscores)."""
+    out: List[str] = []
+    for name in options:
+        value = getattr(args, name, None)
+        if value is not None:
+            out += [f"--{name.replace('_', '-')}", str(value)]
+    for name in flags:
+        if getattr(args, name, False):
+            out.append(f"--{name.replace('_', '-')}")
+    return out
 
 
 def joystick_sim_args(args: argparse.Namespace) -> List[str]:
     """The simulator options of the --joystick-* arguments, passed through as they are."""
-    out: List[str] = []
-    for name in JOYSTICK_OPTIONS:
-        value = getattr(args, f"joystick_{name}", None)
-        if value is not None:
-            out += [f"--joystick-{name.replace('_', '-')}", str(value)]
-    for name in JOYSTICK_FLAGS:
-        if getattr(args, f"joystick_{name}", False):
-            out.append(f"--joystick-{name.replace('_', '-')}")
-    return out
+    return _passed_through(args, [f"joystick_{n}" for n in JOYSTICK_OPTIONS],
+                           [f"joystick_{n}" for n in JOYSTICK_FLAGS])
+
+
+def alpha_sensor_sim_args(args: argparse.Namespace) -> List[str]:
+    """The simulator options of the --alpha-sensor* arguments, passed through as they are."""
+    return _passed_through(args, ALPHA_SENSOR_OPTIONS, ALPHA_SENSOR_FLAGS)
 
 
 class ScriptError(ValueError):
@@ -229,7 +245,8 @@ def run_cli(args: argparse.Namespace) -> int:
         # simulated time budget: generous, the run is stopped by us (SIGTERM) when done;
         # the simulator may run faster than real time. --sim-arg --duration S overrides.
         sim = Simulator(repo, simulator, elf, Path(tmp) / "pty", max(3600.0, 10 * timeout),
-                        joystick_sim_args(args) + list(args.sim_arg))
+                        joystick_sim_args(args) + alpha_sensor_sim_args(args) +
+                        list(args.sim_arg))
         try:
             outcome = runner.run_on_port(sim.wait_pty(timeout=30), args, observe=observe)
         except PortError as e:

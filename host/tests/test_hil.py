@@ -199,11 +199,32 @@ def test_a_joystick_run_passes_the_options_and_sends_no_start(tmp_path: Path) ->
     assert (len(run["t_s"]) - 1) * 0.02 == pytest.approx(0.6 + 2.0, abs=0.021)
 
 
+def test_the_alpha_sensor_options_reach_the_simulator(tmp_path: Path) -> None:
+    """--alpha-sensor ZERO, --alpha-sensor-reversed and --alpha-sensor-fail-at S are the
+    simulator's own (sim/README.md), passed through as they are."""
+    record = tmp_path / "received.txt"
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    r = run_dwt(["hil", "--trajectory", "rotation", "--period-ms", "20",
+                 "--out", str(tmp_path / "a.csv"), "--alpha-sensor", "5000",
+                 "--alpha-sensor-reversed", "--alpha-sensor-fail-at", "2.5", "--simulator",
+                 str(fake_sim(tmp_path, "--record", str(record))), "--elf", str(elf),
+                 "--timeout", "30"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    lines = record.read_text().splitlines()
+    assert lines[0] == "args --alpha-sensor 5000 --alpha-sensor-fail-at 2.5 --alpha-sensor-reversed"
+
+
 @pytest.mark.parametrize("args, what", [
     ([], "--trajectory, or a joystick run"),
     (["--joystick-script", "j.txt"], "--trajectory, or a joystick run"),
     (["--trajectory", "step", "--duration", "3"], "--duration is for joystick runs"),
     (["--joystick-script", "nope.txt", "--joystick-descriptor", "d.hex"], "no such file"),
+    (["--trajectory", "step", "--alpha-sensor-reversed"], "needs --alpha-sensor"),
+    (["--trajectory", "step", "--alpha-sensor-fail-at", "1"], "needs --alpha-sensor"),
+    (["--trajectory", "step", "--alpha-sensor", "16384"], "must be in [0, 16383]"),
+    (["--trajectory", "step", "--alpha-sensor", "0", "--alpha-sensor-fail-at", "-1"],
+     "must be in [0, 1000000000]"),
 ])
 def test_hil_joystick_usage_errors(tmp_path: Path, args: list, what: str) -> None:
     (tmp_path / "j.txt").write_text("0 0 0 0 0 c 0\n")
