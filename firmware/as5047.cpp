@@ -24,10 +24,13 @@ uint8_t xfer(uint8_t b) {
   return SPDR;
 }
 
-// One 16-bit frame: the command out, the answer to the previous frame's command in. CSn
-// goes high between frames for well over the chip's 350 ns (the call and return alone).
+// One 16-bit frame: the command out, the answer to the previous frame's command in. The
+// chip wants 350 ns from CSn falling to the first clock edge (the SPDR write alone comes
+// 250 ns after it: 4 cycles more) and 350 ns of CSn high between frames (the call and
+// return alone give 800 ns).
 uint16_t frame(uint16_t command) {
   port::write(pins::kAlphaCs, false);
+  __builtin_avr_delay_cycles(4);
   const uint8_t hi = xfer(uint8_t(command >> 8));
   const uint8_t lo = xfer(uint8_t(command));
   port::write(pins::kAlphaCs, true);

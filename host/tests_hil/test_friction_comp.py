@@ -56,10 +56,12 @@ def test_set_read_back_and_kept_over_a_power_off(elf: Path, eeprom: Path) -> Non
     assert got == friction.as_float32(FITTED)
     raw = eeprom.read_bytes()
     assert len(raw) == 1024
-    # settings.h: 'F', version 2, c1 b1 c2 b2 c_J b_J (binary32), CRC-16 of those 26 bytes.
-    assert raw[:2] == b"F\x02"
+    # settings.h: 'F', version 3, c1 b1 c2 b2 c_J b_J (binary32), the alpha sensor's u16
+    # zero, u8 flags, u8 0 (off: all 0), CRC-16 of those 30 bytes.
+    assert raw[:2] == b"F\x03"
     assert struct.unpack("<6f", raw[2:26]) == pytest.approx(FITTED.values(), rel=1e-6)
-    assert struct.unpack("<H", raw[26:28])[0] == link.crc16(raw[:26])
+    assert raw[26:30] == bytes(4)
+    assert struct.unpack("<H", raw[30:32])[0] == link.crc16(raw[:30])
     with robot(elf, eeprom) as sim:  # powered on again
         p = Port(sim)
         try:

@@ -125,13 +125,13 @@ def _stored_from_fit(elf: Path, fit: Path, eeprom: Path, motors_only: bool = Fal
         r = _dwt(["friction", "--port", sim.pty, *args])
         assert r.returncode == 0, r.stderr
         print(r.stdout)
-        # The robot writes the record to its EEPROM a byte per ~3.4 ms after taking it (28
-        # bytes: ~0.1 s, settings.h); a power-off before that keeps the old one.
+        # The robot writes the record to its EEPROM a byte per ~3.4 ms after taking it (32
+        # bytes: ~0.11 s, settings.h); a power-off before that keeps the old one.
         time.sleep(0.5)
         sim.reopen()
         sim.stop()
     raw = eeprom.read_bytes()
-    assert raw[:2] == b"F\x02" and struct.unpack("<H", raw[26:28])[0] == link.crc16(raw[:26])
+    assert raw[:2] == b"F\x03" and struct.unpack("<H", raw[30:32])[0] == link.crc16(raw[:30])
 
 
 def test_the_fitted_joint_friction_compensated_gives_the_frictionless_path_back(
