@@ -10,13 +10,14 @@ import binascii
 import math
 import struct
 from pathlib import Path
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, Sequence, Tuple
 
 import numpy as np
 import pytest
 
-from dwt import csvlog, link, model
+from dwt import csvlog, link
 from simrobot import SIM, SimRobot
+from test_chassis import chassis_twist
 from test_reference_inputs import _dwt
 from test_run_real import dwt
 
@@ -128,13 +129,9 @@ def test_the_chassis_reverses_with_the_sensor(elf: Path, tmp_path: Path, v6: flo
     code, stderr, run, summ = _drive(elf, tmp_path, f"0 {v6} {w6}\n4.0 stop\n",
                                      ["--eeprom", str(eeprom), "--alpha-sensor", str(ZERO)])
     assert code == 0, stderr
-    prm = model.params()
     late = (run["state"] == link.STATE_CHASSIS) & (run["t_s"] > 3.0)  # the last second
     assert late.sum() >= 15
-    v5 = 0.5 * prm.r * (run["thd1_radps"][late] + run["thd2_radps"][late])
-    alpha = run["alpha_rad"][late]
-    got_v6 = float(np.mean(v5 * np.cos(alpha)))
-    got_w6 = float(np.mean(v5 * np.sin(alpha) / prm.l0))
+    got_v6, got_w6 = chassis_twist(run, late)
     assert got_v6 == pytest.approx(v6, abs=0.03), (got_v6, got_w6)
     assert got_w6 == pytest.approx(w6, abs=0.05 * abs(w6) + 0.05), (got_v6, got_w6)
     assert (run["alpha_status"] == link.ALPHA_OK).all()

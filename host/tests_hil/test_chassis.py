@@ -15,6 +15,14 @@ from simrobot import SimRobot
 from test_run_real import dwt
 
 
+def chassis_twist(run: dict, rows: np.ndarray) -> tuple:
+    """The chassis' mean (v6, w6) over the log's rows, from its wheel rates and alpha."""
+    prm = model.params()
+    v5 = 0.5 * prm.r * (run["thd1_radps"][rows] + run["thd2_radps"][rows])
+    alpha = run["alpha_rad"][rows]
+    return (float(np.mean(v5 * np.cos(alpha))), float(np.mean(v5 * np.sin(alpha) / prm.l0)))
+
+
 @pytest.mark.parametrize("v6,w6", [(0.4, 0.8), (0.3, -1.5), (0.0, 1.0)])
 def test_the_chassis_follows_its_set_point(elf: Path, tmp_path: Path, v6: float,
                                            w6: float) -> None:
@@ -27,16 +35,13 @@ def test_the_chassis_follows_its_set_point(elf: Path, tmp_path: Path, v6: float,
         _, stderr = p.communicate(timeout=60)
     assert p.returncode == 0, stderr
     run = csvlog.read_run(out)
-    prm = model.params()
     # Telemetry says the set-point is the chassis' (state 3), never the carrier's (2).
     assert (run["state"] == link.STATE_CHASSIS).sum() >= 70
     assert not (run["state"] == link.STATE_MANUAL).any()
     late = (run["state"] == link.STATE_CHASSIS) & (run["t_s"] > 3.0)  # the last second
     assert late.sum() >= 15
-    v5 = 0.5 * prm.r * (run["thd1_radps"][late] + run["thd2_radps"][late])
+    got_v6, got_w6 = chassis_twist(run, late)
     alpha = run["alpha_rad"][late]
-    got_v6 = float(np.mean(v5 * np.cos(alpha)))
-    got_w6 = float(np.mean(v5 * np.sin(alpha) / prm.l0))
     assert got_v6 == pytest.approx(v6, abs=0.03), (got_v6, got_w6)
     assert got_w6 == pytest.approx(w6, abs=0.05 * abs(w6) + 0.05), (got_v6, got_w6)
     if v6 == 0:  # spinning on its axle: the planet-carrier runs round it sideways

@@ -8,7 +8,7 @@ from __future__ import annotations
 import itertools
 import struct
 from pathlib import Path
-from typing import List
+from typing import List, Tuple
 
 import pytest
 
@@ -95,16 +95,22 @@ def _stored(eeprom: Path, body: bytes, crc_ok: bool = True) -> None:
     eeprom.write_bytes(body + struct.pack("<H", crc) + b"\xff" * (1024 - len(body) - 2))
 
 
-def test_a_record_of_the_firmware_before_the_joint_still_loads(elf: Path, eeprom: Path) -> None:
-    """Version 1 (settings.h): the motors' 16 bytes, no joint. Flashing the new firmware
-    keeps what the robot had; the joint is uncompensated."""
-    _stored(eeprom, b"F\x01" + struct.pack("<4f", 0.002, 2e-6, 0.0021, 1.9e-6))
+def _boot_and_read(elf: Path, eeprom: Path) -> Tuple[link.FrictionRecord, List[link.Telemetry]]:
+    """What a robot booted with this EEPROM compensates, and 5 frames after that."""
     with robot(elf, eeprom) as sim:
         p = Port(sim)
         try:
             got = friction.read(p.reader)
         finally:
             p.close()
+        return got, _frames(sim, 5)
+
+
+def test_a_record_of_the_firmware_before_the_joint_still_loads(elf: Path, eeprom: Path) -> None:
+    """Version 1 (settings.h): the motors' 16 bytes, no joint. Flashing the new firmware
+    keeps what the robot had; the joint is uncompensated."""
+    _stored(eeprom, b"F\x01" + struct.pack("<4f", 0.002, 2e-6, 0.0021, 1.9e-6))
+    got, _ = _boot_and_read(elf, eeprom)
     assert got == friction.as_float32(link.FrictionRecord(0.002, 2e-6, 0.0021, 1.9e-6))
 
 
@@ -112,14 +118,8 @@ def test_a_record_of_the_firmware_before_the_alpha_sensor_still_loads(elf: Path,
                                                                      eeprom: Path) -> None:
     """Version 2 (settings.h): the 24-byte friction record, no alpha sensor. Flashing the
     new firmware keeps the motors' and the joint's; the sensor is off."""
-    _stored(eeprom, b"F\x02" + struct.pack("<6f", *FITTED))
-    with robot(elf, eeprom) as sim:
-        p = Port(sim)
-        try:
-            got = friction.read(p.reader)
-        finally:
-            p.close()
-        frames = _frames(sim, 5)
+    _stored(eeprom, b"F\x02" + struct.pack("<6f", *FITTED.values()))
+    got, frames = _boot_and_read(elf, eeprom)
     assert got == friction.as_float32(FITTED)
     assert all(t.alpha_sensor == 0 for t in frames)  # status 0: off
 
