@@ -12,7 +12,6 @@ and robot restarts (step going back: no frames counted dropped for those)."""
 from __future__ import annotations
 
 import binascii
-import math
 import struct
 from dataclasses import dataclass, fields
 from typing import Callable, Iterable, List, Optional, Protocol, Tuple
@@ -125,16 +124,16 @@ def alpha_status_name(code: int) -> str:
 
 def alpha_counts(angle: int, zero: int, reversed: bool) -> int:
     """alpha in sensor counts, in [-8192, 8192): what dwt::alpha_of_reading (alpha_sensor.h)
-    scales to [-pi, pi), from the angle read, the reading at alpha = 0 and the direction."""
+    scales to [-pi, pi), from the angle read, the reading at alpha = 0 and the direction
+    (the host's use: how far apart two readings are, in whole counts)."""
     d = (angle - zero) % ALPHA_COUNTS
     if reversed:
         d = -d % ALPHA_COUNTS
     return d - ALPHA_COUNTS if d >= ALPHA_COUNTS // 2 else d
 
 
-def alpha_of_reading(angle: int, zero: int, reversed: bool) -> float:
-    """alpha [rad] in [-pi, pi) as the firmware takes it from a reading (alpha_counts)."""
-    return alpha_counts(angle, zero, reversed) * (2 * math.pi / ALPHA_COUNTS)
+def _alpha_flags(enabled: bool, reversed: bool) -> int:
+    return (ALPHA_ENABLED if enabled else 0) | (ALPHA_REVERSED if reversed else 0)
 
 
 @dataclass(frozen=True)
@@ -342,8 +341,7 @@ def alpha_sensor_command(enabled: bool, reversed: bool, zero: int) -> bytes:
     if isinstance(zero, bool) or not isinstance(zero, int) or not 0 <= zero < ALPHA_COUNTS:
         raise ValueError(f"the alpha sensor's zero must be an integer in 0..{ALPHA_COUNTS - 1} "
                          f"(its counts a turn), not {zero!r}")
-    flags = (ALPHA_ENABLED if enabled else 0) | (ALPHA_REVERSED if reversed else 0)
-    return struct.pack("<BBH", TYPE_ALPHA_SENSOR, flags, zero)
+    return struct.pack("<BBH", TYPE_ALPHA_SENSOR, _alpha_flags(enabled, reversed), zero)
 
 
 def stop_command() -> bytes:
@@ -398,7 +396,7 @@ class AlphaSensorRecord:
 
     @classmethod
     def of(cls, enabled: bool, reversed: bool, zero: int) -> "AlphaSensorRecord":
-        return cls(zero, (ALPHA_ENABLED if enabled else 0) | (ALPHA_REVERSED if reversed else 0))
+        return cls(zero, _alpha_flags(enabled, reversed))
 
     @property
     def enabled(self) -> bool:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ctypes
+import math
 import struct
 
 import pytest
@@ -230,12 +231,14 @@ def test_a_schema_2_frame_is_another_version_not_garbage() -> None:
 
 @pytest.mark.parametrize("zero", [0, 1, 5000, 8191, 8192, 16383])
 @pytest.mark.parametrize("reversed_", [False, True])
-def test_alpha_of_reading_as_the_library(native: ctypes.CDLL, zero: int,
-                                          reversed_: bool) -> None:
+def test_alpha_counts_as_the_library(native: ctypes.CDLL, zero: int,
+                                     reversed_: bool) -> None:
+    """link.alpha_counts are the counts that dwt::alpha_of_reading scales to radians."""
     for angle in list(range(0, 16384, 97)) + [zero, (zero + 8192) % 16384,
                                               (zero + 8191) % 16384, (zero - 1) % 16384]:
-        got = link.alpha_of_reading(angle, zero, reversed_)
-        assert got == native.dwt_alpha_of_reading(angle, zero, int(reversed_)), (angle, zero)
+        got = native.dwt_alpha_of_reading(angle, zero, int(reversed_))
+        want = link.alpha_counts(angle, zero, reversed_) * (2 * math.pi / 16384)
+        assert got == want, (angle, zero)
         assert -8192 <= link.alpha_counts(angle, zero, reversed_) < 8192
     # half a turn from the zero is -pi, not +pi ([-pi, pi)); one count past the zero is
     # +1 count, or -1 reversed
