@@ -5,6 +5,7 @@
 #   make test-hil   pytest host/tests_hil (firmware ELF in the simulated robot)
 #   make test-sim-sanitized  the same on build/san/dwt-robot-sim (ASan, UBSan)
 #   make bench-sim  flash/RAM/stack/cycle/tick-rate figures into bench/results.json
+#   make bench-stages  the control step's library stages, each timed alone: bench/stages.json
 .PHONY: sim sim-sanitized test-hil test-sim-sanitized bench-sim
 
 APT_EXTRA += libsimavr-dev libelf-dev pkg-config
@@ -92,3 +93,16 @@ BENCH_STEPS += bench-usb
 # host/tests has one end-to-end `dwt hil` test that needs the simulator and the ELF: build
 # them first so that it runs rather than skips.
 test-python: sim firmware
+
+# The control step's library stages, each timed alone on the AVR (bench/stages/main.cpp,
+# built by env bench_stages of platformio.ini) in the simulator: bench/stages.json.
+# bench-stages-elf only builds it (test_bench_stages.py runs it too).
+.PHONY: bench-stages bench-stages-elf
+bench-stages-elf: $(SETUP_STAMP)
+	$(PIO) run -e bench_stages
+
+bench-stages: bench-stages-elf sim
+	$(call header,bench-stages)
+	$(PYTHON) host/tests_hil/bench_stages.py --out bench/stages.json
+
+BENCH_STEPS += bench-stages

@@ -128,7 +128,7 @@ Status BasicControlLoop<C>::manual_chassis(Vec2 chassis, ControllerMode mode, re
   const real v_max = this->k().v_max();
   const real inv_l0 = this->k().ratios.inv_l0;
   if (!(abs_of(chassis.a) <= v_max) || !(abs_of(chassis.b) <= v_max * inv_l0) ||
-      (__builtin_signbit(chassis.a) && nonzero(chassis.a) && !alpha_sensed()))
+      (negative(chassis.a) && !alpha_sensed()))
     return Status::BadReference;
   if (state_ != LoopState::Manual) begin_run(mode, rho, LoopState::Manual);
   else if (mode != mode_ || rho != rho_) set_law(mode, rho);
@@ -239,7 +239,7 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
       o.ref = traj_.at(t_, mode_ != ControllerMode::Paper);
     }
   } else if (chassis_) {
-    if (__builtin_signbit(chassis_sp_.v5) && nonzero(chassis_sp_.v5) && !alpha_sensed()) {
+    if (negative(chassis_sp_.v5) && !alpha_sensed()) {
       stop();  // reversing on a dead-reckoned alpha would jackknife (manual_chassis)
       o.alpha_lost = true;
       return o;

@@ -97,10 +97,13 @@ inline bool abs_below(float x, float limit) {  // |x| < limit
   return (bits_of(x) & 0x7fffffffUL) < bits_of(limit);
 }
 inline bool nonzero(float x) { return (bits_of(x) & 0x7fffffffUL) != 0; }  // true for NaN
+// x < 0: the sign bit set and a nonzero magnitude (-0 is not negative).
+inline bool negative(float x) { return bits_of(x) > 0x80000000UL; }
 #else
 inline bool abs_above(real x, real limit) { return abs_of(x) > limit; }
 inline bool abs_below(real x, real limit) { return abs_of(x) < limit; }
 inline bool nonzero(real x) { return x != 0; }
+inline bool negative(real x) { return x < 0; }
 #endif
 
 // Clamps x to [-limit, limit]; limit >= 0. One compare; NaN passes through.
