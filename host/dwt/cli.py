@@ -200,13 +200,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true",
                    help="also print rows, simulated time and wall time to stderr")
 
-    p = sub.add_parser("plot", help="figure of a run CSV",
+    p = sub.add_parser("plot", help="figure of a run CSV, or of two compared",
                        description="Draw an Appendix-B-style figure of a run CSV (simulated "
                                    "or a firmware log): v5, w5, wheel rates, torques with "
-                                   "their limits, paths in the plane and alpha.")
+                                   "their limits, paths in the plane and alpha. With "
+                                   "--compare OTHER (the same reference input run on the "
+                                   "robot and simulated, say), OTHER's actual traces are "
+                                   "drawn on the same panels and stderr gets the RMS and "
+                                   "max difference of v5, w5, the wheel rates, the torques, "
+                                   "alpha and the planet-carrier's position (mm), with OTHER "
+                                   "interpolated onto the CSV's times over the span both "
+                                   "cover. Each run's time starts at its run's start, as "
+                                   "`dwt run`, `dwt hil` and `dwt sim` write them; runs that "
+                                   "do not overlap in time are an error (exit 1).")
     p.add_argument("csv", type=Path, help="run CSV (docs/design.md schema)")
     p.add_argument("--out", required=True, type=Path, help="output image (PNG)")
     p.add_argument("--title", default=None, help="figure title (default: the file name)")
+    p.add_argument("--compare", metavar="OTHER", type=Path, default=None,
+                   help="another run CSV to draw on the same panels and compare with")
 
     p = sub.add_parser(
         "log", help="log telemetry from a serial port",
@@ -503,16 +514,24 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from . import compare
     from .csvlog import read_run
     run = read_run(args.csv)  # fails fast, before matplotlib is imported
     if len(run.data) == 0:
         _err(f"{args.csv}: no rows to plot (only a header)")
         return EXIT_ERROR
+    other = read_run(args.compare) if args.compare is not None else None
+    # Compared before the figure is drawn: runs that cannot be compared leave no figure.
+    comparison = compare.compare(run, other) if other is not None else None
     _check_figure(args.out)
     from . import plot
-    plot.plot_run(run, args.out, title=args.title)
+    plot.plot_run(run, args.out, title=args.title, compare=other)
     note = " (its last line was cut off and is left out)" if run.truncated else ""
     print(f"wrote {args.out}{note}", file=sys.stderr)
+    if comparison is not None and other is not None:
+        cut = f" (the last line of {other.path} was cut off and is left out)" \
+            if other.truncated else ""
+        print(comparison.summary(other.path.name) + cut, file=sys.stderr)
     return EXIT_OK
 
 
@@ -689,7 +708,7 @@ def _parse(ap: argparse.ArgumentParser, argv: Optional[List[str]]) -> argparse.N
 
 
 OUTPUT_ARGS = ("out", "plot", "json")
-INPUT_ARGS = ("csv", "script", "path", "joystick_script", "joystick_descriptor", "elf",
+INPUT_ARGS = ("csv", "compare", "script", "path", "joystick_script", "joystick_descriptor", "elf",
               "simulator", "from_fit")
 
 
@@ -732,6 +751,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         ap.print_help(sys.stderr)
         return EXIT_USAGE
     from ._native import NativeLibraryError
+    from .compare import CompareError
     from .csvlog import CsvFormatError, PlotError
     from .logger import PortError
     if args.command in ("log", "run", "drive", "check", "hil", "friction", "alpha"):
@@ -749,7 +769,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     except UsageError as e:
         print(f"dwt {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except (PortError, NativeLibraryError, CsvFormatError, PlotError) as e:
+    except (PortError, NativeLibraryError, CsvFormatError, PlotError, CompareError) as e:
         _err(str(e))
         return EXIT_ERROR
     except OSError as e:

@@ -188,6 +188,19 @@ def read_run(path: Union[str, Path]) -> Run:
     return Run(p, header, data, truncated)
 
 
+def time_axis(run: Run) -> np.ndarray:
+    """The run's time axis: t_s, except for firmware logs whose t_s is not increasing (t
+    is 'time since the run started': it stops or restarts while idle): then steps x the
+    control period. Here rather than in plot.py: compare.py needs it without matplotlib."""
+    t = run["t_s"]
+    if not run.is_firmware_log or t.size < 2 or np.all(np.diff(t) > 0):
+        return t
+    dts = np.diff(t)[np.diff(run["step"]) == 1]
+    dts = dts[dts > 0]
+    dt = float(np.median(dts)) if dts.size else 0.05
+    return t[0] + (run["step"] - run["step"][0]) * dt
+
+
 def header_of(path: Union[str, Path]) -> List[str]:
     with open(path, newline="", encoding="utf-8-sig", errors="replace") as f:
         return [h.strip() for h in next(csv.reader(f), [])]

@@ -18,7 +18,7 @@ from matplotlib.axes import Axes  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import link  # noqa: E402
-from .csvlog import PlotError, Run, read_run, replacing  # noqa: E402
+from .csvlog import PlotError, Run, read_run, replacing, time_axis  # noqa: E402
 
 # Report §3.6 limits (the library's defaults; used when the binding is not available).
 WHEEL_RATE_LIMIT = 25.0     # rad/s
@@ -40,24 +40,12 @@ def _limit_lines(ax: Axes, value: float, label: str) -> None:
 
 
 def _pair(ax: Axes, t: np.ndarray, ref: np.ndarray, act: np.ndarray, title: str,
-          unit: str) -> None:
+          unit: str, actual: str = "actual") -> None:
     ax.plot(t, ref, "r--", lw=1.2, label="desired")
-    ax.plot(t, act, "b-", lw=1.0, label="actual")
+    ax.plot(t, act, "b-", lw=1.0, label=actual)
     ax.set_title(title, fontsize=9)
     ax.set_ylabel(unit, fontsize=8)
     ax.grid(True, lw=0.3)
-
-
-def time_axis(run: Run) -> np.ndarray:
-    """t_s, except for firmware logs whose t_s is not increasing (t is 'time since the run
-    started': it stops or restarts while idle): then steps x the control period."""
-    t = run["t_s"]
-    if not run.is_firmware_log or t.size < 2 or np.all(np.diff(t) > 0):
-        return t
-    dts = np.diff(t)[np.diff(run["step"]) == 1]
-    dts = dts[dts > 0]
-    dt = float(np.median(dts)) if dts.size else 0.05
-    return t[0] + (run["step"] - run["step"][0]) * dt
 
 
 MAX_MARKED_STOPS = 5  # a log of many runs: the first few stops are marked
@@ -94,20 +82,55 @@ def _mark_stops(time_axes: List[Axes], path_ax: Axes, run: Run, t: np.ndarray) -
         path_ax.legend(fontsize=7, loc="best")
 
 
-def figure(run: Run, title: Optional[str] = None) -> "matplotlib.figure.Figure":
+# A compared run's traces: a colour and style none of the run's own has.
+OTHER_STYLE = {"color": "tab:orange", "ls": "-.", "lw": 1.0}
+OTHER_CHASSIS_STYLE = {"color": "tab:purple", "ls": "-.", "lw": 1.0}
+
+
+def _shown(name: str) -> str:
+    """A file name as text in the figure: a '$' must not start matplotlib's mathtext."""
+    return name.replace("$", r"\$")
+
+
+def _names(run: Run, other: Run) -> Tuple[str, str]:
+    """What tells the two runs apart in the legends: their file names, or their paths if
+    the names are the same (a/run.csv and b/run.csv)."""
+    a, b = run.path.name, other.path.name
+    if a == b:
+        a, b = str(run.path), str(other.path)
+    return _shown(a), _shown(b)
+
+
+def figure(run: Run, title: Optional[str] = None,
+           compare: Optional[Run] = None) -> "matplotlib.figure.Figure":
+    """The figure of `run`; with `compare`, that run's actual traces on the same panels
+    (its own time axis: both start at their run's start)."""
     rate_lim, tau_lim = _limits()
     t = time_axis(run)
+    ours, theirs = _names(run, compare) if compare is not None else ("", "")
+    # ("actual: x" rather than "x": a label starting with '_' would be left out of legends)
+    actual = f"actual: {ours}" if compare is not None else "actual"
+    t_other = time_axis(compare) if compare is not None else t
+
+    def other(ax: Axes, column: str, what: str = "actual") -> None:
+        if compare is not None:
+            ax.plot(t_other, compare[column], label=f"{what}: {theirs}", **OTHER_STYLE)
+
     fig = plt.figure(figsize=(15, 10))
     gs = fig.add_gridspec(3, 3, hspace=0.45, wspace=0.3)
 
     ax = fig.add_subplot(gs[0, 0])
-    _pair(ax, t, run["v5_ref_mps"], run["v5_mps"], "planet-carrier velocity $v_5$", "m/s")
+    _pair(ax, t, run["v5_ref_mps"], run["v5_mps"], "planet-carrier velocity $v_5$", "m/s",
+          actual)
+    other(ax, "v5_mps")
     ax.legend(fontsize=7, loc="best")
     ax = fig.add_subplot(gs[0, 1])
     _pair(ax, t, run["w5_ref_radps"], run["w5_radps"], "planet-carrier angular velocity $\\omega_5$",
-          "rad/s")
+          "rad/s", actual)
+    other(ax, "w5_radps")
     ax = fig.add_subplot(gs[0, 2])
-    ax.plot(t, run["alpha_rad"], "b-", lw=1.0)
+    ax.plot(t, run["alpha_rad"], "b-", lw=1.0, label=actual)
+    other(ax, "alpha_rad")
     ax.set_title("angle $\\alpha$ (planet-carrier to chassis)", fontsize=9)
     ax.set_ylabel("rad", fontsize=8)
     ax.grid(True, lw=0.3)
@@ -115,11 +138,14 @@ def figure(run: Run, title: Optional[str] = None) -> "matplotlib.figure.Figure":
     for j, w in enumerate(("1", "2")):
         ax = fig.add_subplot(gs[1, j])
         _pair(ax, t, run[f"thd{w}_ref_radps"], run[f"thd{w}_radps"],
-              f"wheel {w} rate $\\dot\\theta_{w}$", "rad/s")
+              f"wheel {w} rate $\\dot\\theta_{w}$", "rad/s", actual)
+        other(ax, f"thd{w}_radps")
         _limit_lines(ax, rate_lim, f"limit ±{rate_lim:g} rad/s")
         ax.legend(fontsize=7, loc="best")
         ax = fig.add_subplot(gs[2, j])
-        ax.plot(t, run[f"tau{w}_Nm"], "b-", lw=1.0, label=f"$\\tau_{w}$")
+        ax.plot(t, run[f"tau{w}_Nm"], "b-", lw=1.0,
+                label=f"$\\tau_{w}$" + (f": {ours}" if compare is not None else ""))
+        other(ax, f"tau{w}_Nm", f"$\\tau_{w}$")
         _limit_lines(ax, tau_lim, f"limit ±{tau_lim:g} N m")
         ax.set_title(f"wheel {w} torque $\\tau_{w}$", fontsize=9)
         ax.set_ylabel("N m", fontsize=8)
@@ -129,8 +155,15 @@ def figure(run: Run, title: Optional[str] = None) -> "matplotlib.figure.Figure":
 
     ax = fig.add_subplot(gs[1:, 2])
     ax.plot(run["x5_ref_m"], run["y5_ref_m"], "r--", lw=1.2, label="planet-carrier, desired")
-    ax.plot(run["x5_m"], run["y5_m"], "b-", lw=1.0, label="planet-carrier, actual")
-    ax.plot(run["x6_m"], run["y6_m"], "g-", lw=1.0, label="chassis")
+    ax.plot(run["x5_m"], run["y5_m"], "b-", lw=1.0,
+            label=f"planet-carrier: {ours}" if compare is not None else "planet-carrier, actual")
+    ax.plot(run["x6_m"], run["y6_m"], "g-", lw=1.0,
+            label=f"chassis: {ours}" if compare is not None else "chassis")
+    if compare is not None:
+        ax.plot(compare["x5_m"], compare["y5_m"], label=f"planet-carrier: {theirs}",
+                **OTHER_STYLE)
+        ax.plot(compare["x6_m"], compare["y6_m"], label=f"chassis: {theirs}",
+                **OTHER_CHASSIS_STYLE)
     if len(t):
         ax.plot(run["x5_m"][:1], run["y5_m"][:1], "ko", ms=4, label="start")
     ax.set_aspect("equal", adjustable="datalim")
@@ -139,12 +172,15 @@ def figure(run: Run, title: Optional[str] = None) -> "matplotlib.figure.Figure":
     ax.set_ylabel("y [m]", fontsize=8)
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=7, loc="best")
+    if compare is not None:  # every panel says which trace is which run
+        for a in fig.axes:
+            a.legend(fontsize=7, loc="best")
     _mark_stops([a for a in fig.axes if a is not ax], ax, run, t)
 
     for a in fig.axes:
         a.tick_params(labelsize=7)
-    # A file name is shown as it is: a '$' in it must not start matplotlib's mathtext.
-    fig.suptitle(title or run.path.name.replace("$", r"\$"), fontsize=11)
+    default = _shown(run.path.name) if compare is None else f"{ours} compared with {theirs}"
+    fig.suptitle(title or default, fontsize=11)
     return fig
 
 
@@ -167,10 +203,11 @@ def output_problem(out: Union[str, Path]) -> Optional[str]:
 
 
 def plot_run(run: Union[Run, str, Path], out: Union[str, Path],
-             title: Optional[str] = None) -> Path:
-    """Writes the figure of a run (a Run or a CSV path) to `out` (PNG, or by extension)."""
+             title: Optional[str] = None, compare: Optional[Run] = None) -> Path:
+    """Writes the figure of a run (a Run or a CSV path) to `out` (PNG, or by extension),
+    with another run's traces on it if `compare` is given."""
     r = run if isinstance(run, Run) else read_run(run)
-    fig = figure(r, title)
+    fig = figure(r, title, compare)
     try:
         # Drawn to a temporary file first: a figure that fails half-way (or a full disk)
         # leaves an earlier one at `out` as it was.
