@@ -18,6 +18,7 @@ TRACES: Sequence[Tuple[str, str, str]] = (
 )
 PATH_COLUMNS: Sequence[str] = ("x5_m", "y5_m")
 NEEDED: Sequence[str] = (*(c for c, _, _ in TRACES), *PATH_COLUMNS)
+TIME_SLACK = 1e-9  # relative: a time this close to the common span is in it
 
 
 class CompareError(ValueError):
@@ -84,7 +85,10 @@ def compare(run: Run, other: Run) -> Comparison:
             f"{run.path.name} ({timed.min():.3f}..{timed.max():.3f} s) and "
             f"{other.path.name} ({t_other[0]:.3f}..{t_other[-1]:.3f} s) do not overlap "
             "in time")
-    inside = np.isfinite(t_run) & (t_run >= start) & (t_run <= end)
+    # Times written with 10 digits (csvlog.write_array) and in full (CsvWriter) differ in
+    # the last: a row at an end of the span is in it all the same (interp holds the end).
+    slack = TIME_SLACK * max(1.0, abs(start), abs(end))
+    inside = np.isfinite(t_run) & (t_run >= start - slack) & (t_run <= end + slack)
     t = t_run[inside]
     ours = {c: run[c][inside] for c in NEEDED}
     theirs = {c: np.interp(t, t_other, other[c][placed]) for c in NEEDED}

@@ -87,11 +87,12 @@ def test_info_and_version() -> None:
 
 
 def firmware_like_csv(path: Path, columns: "tuple[str, ...]", rows: int = 30,
-                      t_restarts: bool = False) -> None:
-    """A CSV of the 20 run columns plus `columns`; t_s restarts at row 15 if asked."""
+                      t_restarts: bool = False, t0: float = 0.0, dt: float = 0.05) -> None:
+    """A CSV of the 20 run columns plus `columns`, each constant or linear in t_s (t0, then
+    every dt); t_s restarts at row 15 if asked."""
     with csvlog.CsvWriter(path, (*csvlog.COLUMNS, *columns)) as w:
         for i in range(rows):
-            t = (i % 15 if t_restarts else i) * 0.05
+            t = t0 + (i % 15 if t_restarts else i) * dt
             w.write([t, 0.5, 0.45, 0, 0, 12.5, 12.0, 12.5, 12.0, 0, 0.5 * t, 0, 0.45 * t, 1.57,
                      0, 0, 0.45 * t - 0.172, 1.57, 0.02, 0.02] + [i] * len(columns))
 
