@@ -180,6 +180,10 @@ ADC_LSB_A = 5.0 / 1024.0             # [A] 5 V AVcc reference / 1024 counts at 1
 DEFAULT_CURRENT_OFFSET = ADC_LSB_A / 2 + 0.0005   # mean truncation of a reading [A]
 DEFAULT_CURRENT_MAX = 1022 * ADC_LSB_A             # readings at/above: clipped ADC [A]
 MIN_SAMPLES = 10
+# The firmware's step_cycles (the previous step's CPU cycles, saturating at 0xFFFF): how long
+# after t_j a step wrote its compare value (drive_delays).
+CPU_HZ = 16e6                        # the Uno's clock
+STEP_CYCLES_SATURATED = 0xFFFF
 # Current sense models (VPROPI, sim/plant.h): the winding current |i| at the reading
 # instant ("instant"), or duty x |i| ("filtered": the SENSE resistor carries the current in
 # the PWM on-time only and an RC filter averages it; |i| = reading / duty then, from
@@ -222,6 +226,8 @@ class MotorRows:
     #                                                    [rad/s] (joint_rates); NaN: unknown
     joint_gain: Array = field(default_factory=_empty)  # this motor's rotor torque per unit
     #                                                    joint torque at the row's alpha [1]
+    drive_delay: Array = field(default_factory=_empty)  # when the row's pwm took effect:
+    #                                   t_j + this x period (drive_delays); NaN: unknown, 0
 
     def extend(self, other: "MotorRows") -> "MotorRows":
         gap = np.full(SEPARATOR_ROWS, np.nan)
@@ -233,11 +239,12 @@ class MotorRows:
                          cat(self.amps, other.amps), self.rows + other.rows,
                          cat(self.tau_need, other.tau_need),
                          cat(self.column("alpha_rate"), other.column("alpha_rate")),
-                         cat(self.column("joint_gain"), other.column("joint_gain")))
+                         cat(self.column("joint_gain"), other.column("joint_gain")),
+                         cat(self.column("drive_delay"), other.column("drive_delay")))
 
     def column(self, name: str) -> Array:
-        """An optional column (alpha_rate, joint_gain), NaN where rows were made without
-        it (rows built by hand in tests carry only the motor's own columns)."""
+        """An optional column (alpha_rate, joint_gain, drive_delay), NaN where rows were
+        made without it (rows built by hand in tests carry only the motor's own columns)."""
         x: Array = getattr(self, name)
         return x if x.size == self.volts.size else np.full(self.volts.size, np.nan)
 
@@ -370,6 +377,24 @@ def joint_rates(t: Array, alpha: Array, thd: Array, w_ok: BoolArray) -> Tuple[Ar
     return rate, gain
 
 
+def drive_delays(t: Array, step: Array, cycles: Array) -> Array:
+    """When each row's compare value took effect, as a fraction of the period after t_j:
+    the firmware writes it at the end of its step (control_task.cpp: motor::drive, then
+    only the telemetry frame), and the step's length in cycles is the next row's
+    step_cycles. A few % of the period late in the simulator (~0.1 ms of frame after the
+    write): the voltage steps about 0.1 ms before the end. Where the next row does not
+    follow or its count saturated, the log's median (0 when there is none: the compare
+    value in effect from t_j, what logs without step_cycles assume)."""
+    out = np.full(t.size, np.nan)
+    if t.size > 1:
+        with np.errstate(invalid="ignore"):
+            ok = ((np.diff(step) == 1) & (cycles[1:] > 0) &
+                  (cycles[1:] < STEP_CYCLES_SATURATED) & (np.diff(t) > 0))
+        out[:-1] = np.where(ok, cycles[1:] / CPU_HZ / np.where(ok, np.diff(t), 1.0), np.nan)
+    fill = float(np.nanmedian(out)) if np.isfinite(out).any() else 0.0
+    return np.clip(np.where(np.isfinite(out), out, fill), 0.0, 1.0)
+
+
 def rows_from_run(run: csvlog.Run, battery: float,
                   current_offset: float = DEFAULT_CURRENT_OFFSET,
                   current_max: float = DEFAULT_CURRENT_MAX) -> List[MotorRows]:
@@ -392,6 +417,8 @@ def rows_from_run(run: csvlog.Run, battery: float,
     thd = np.column_stack([run["thd1_radps"], run["thd2_radps"]])
     tau = rotor_torques_needed(run["t_s"], run["alpha_rad"], thd, w_ok)
     alpha_rate, joint_gain = joint_rates(run["t_s"], run["alpha_rad"], thd, w_ok)
+    delay = (drive_delays(run["t_s"], step, run["step_cycles"]) if "step_cycles" in run
+             else np.zeros(n))
     out = []
     for m in (1, 2):
         pwm = run[f"pwm{m}"]
@@ -402,7 +429,7 @@ def rows_from_run(run: csvlog.Run, battery: float,
                              w_mean=np.where(w_ok, w[:, m - 1], np.nan),
                              amps=np.where(i_ok, amps + current_offset, np.nan), rows=n,
                              tau_need=tau[:, m - 1], alpha_rate=alpha_rate,
-                             joint_gain=joint_gain[:, m - 1]))
+                             joint_gain=joint_gain[:, m - 1], drive_delay=delay))
     return out
 
 
@@ -667,20 +694,45 @@ class FrictionFit:
 
 def _friction_equations(rows: MotorRows, s: MotorSamples, r: float, k: float,
                         sigma: float) -> Tuple[IndexArray, Array, Array]:
-    """Rows j, their rotor speeds w(t_j) and y_j = K_tau i(t_j) - tau_need_j [N m] with i the
-    mean of the current just before and just after t_j: the reading's side plus half the
-    voltage step over R (the acceleration is the mean of both sides', a central
-    difference). The current's sign is that of V - K_emf w; rows where that is small are
-    left out, as are those below MIN_ROTOR_SPEED."""
+    """Rows j, their rotor speeds w(t_j) and y_j = K_tau i_j - tau_need_j [N m], i_j the
+    current averaged as tau_need's central difference averages the acceleration (module
+    docstring, "Friction"): the reading's sign from V - K_emf w on its side, rows where
+    that is small left out, as are those below MIN_ROTOR_SPEED."""
     v, sign, amps, alt = _sides(s, r, k, sigma)
-    v_other = np.where(alt, s.v_primary, s.v_alt)
     clear = np.abs(v - k * s.w_point) > max(SIGN_SIGMAS * sigma, SIGN_FLOOR_V)
+    w_t = 0.5 * (rows.w_mean + _shift(rows.w_mean, 1))      # w(t_j): the periods either side
+    current = _current_at_rows(rows, sign * amps, v, s.w_point - w_t, r, k)
     with np.errstate(invalid="ignore"):
-        ok = (clear & (np.abs(s.w_point) > MIN_ROTOR_SPEED) & np.isfinite(amps) &
-              np.isfinite(v_other) & np.isfinite(rows.tau_need))
+        ok = (clear & (np.abs(w_t) > MIN_ROTOR_SPEED) & np.isfinite(current) &
+              np.isfinite(rows.tau_need))
     j = np.flatnonzero(ok)
-    current = sign[j] * amps[j] + (v_other[j] - v[j]) / (2 * r)
-    return j, s.w_point[j], k * current - rows.tau_need[j]
+    return j, w_t[j], k * current[j] - rows.tau_need[j]
+
+
+def _current_at_rows(rows: MotorRows, reading: Array, v: Array, dw: Array, r: float,
+                     k: float) -> Array:
+    """The current that tau_need_j pairs with: tau_need's central difference of the period
+    means is the acceleration weighted by the triangle 1 - |t - t_j| / T over t_j +- T, and
+    the torque K i follows the same weights. With the voltage stepping from V_{j-1} to V_j
+    at t_j + d_j T (drive_delays: when the firmware wrote the compare value) and from
+    V_{j-2} at t_j - T + d_{j-1} T, the weighted current is, to the back-EMF's curvature,
+
+        i(t_j-) + (V_j - V_{j-1}) (1 - d_j)^2 / (2R) - (V_{j-1} - V_{j-2}) d_{j-1}^2 / (2R)
+
+    (d = 0: the half step at t_j). i(t_j-), under V_{j-1}: the reading (signed, under v at
+    t_j + offset T, dw = w there - w(t_j)) plus (V_{j-1} - v) / R for its side and K dw / R
+    for the back-EMF it saw: a reading late by 0.2 T (the simulator's motor 2) is off by
+    K^2 / R x the rotor's acceleration x 0.2 T otherwise."""
+    v_prev, v_prev2 = _shift(rows.volts, -1), _shift(rows.volts, -2)
+    delay = rows.column("drive_delay")
+    d = np.where(np.isfinite(delay), delay, 0.0)
+    d_prev = _shift(d, -1)
+    d_prev = np.where(np.isfinite(d_prev), d_prev, 0.0)
+    before = reading + (v_prev - v) / r + k * dw / r
+    step = (rows.volts - v_prev) * (1 - d) ** 2 / (2 * r)
+    with np.errstate(invalid="ignore"):   # no previous step's share where it is 0
+        earlier = np.where(d_prev > 0, (v_prev - v_prev2) * d_prev ** 2 / (2 * r), 0.0)
+    return before + step - earlier
 
 
 def trimmed(a: Array, y: Array, groups: Optional[IndexArray] = None) -> BoolArray:
