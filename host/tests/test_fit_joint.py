@@ -29,6 +29,7 @@ JOINT_SMOOTHING = 0.01             # [rad/s] dynamics.h kJointSmoothing
 NOISE_A = 0.002                    # [A] std of the current readings' noise (~ the ADC's
 #                                    4.9 mA step's 1.4 mA, plus some)
 PERIODS = 1500
+CPU_HZ = 16e6                      # the Uno's: step_cycles counts its cycles
 VoltsFn = Callable[[float], np.ndarray]
 Motor = Tuple[float, float, float, float]             # R, K, c, b
 Motors = Tuple[Motor, Motor]
@@ -67,10 +68,15 @@ class Truth:
 
 
 def robot_log(path: Path, joint: Tuple[float, float], volts_fn: Optional[VoltsFn] = None,
-              n: int = PERIODS, motors: Motors = MOTORS, seed: int = 1) -> Truth:
+              n: int = PERIODS, motors: Motors = MOTORS, seed: int = 1, drive: int = 0,
+              late2: int = 0) -> Truth:
     """Simulates n periods of the motors (MOTORS: R_TRUE, K_TRUE, C_TRUE, B_TRUE) with joint
     friction (c_J, b_J),
-    writes a firmware-log CSV, returns the truth at the rows."""
+    writes a firmware-log CSV, returns the truth at the rows. drive: row j's pwm takes
+    effect that many plant steps after t_j (the firmware's step length, logged as the next
+    row's step_cycles); late2: motor 2's current is read that many plant steps after t_j
+    (before the pwm changes: late2 < drive), motor 1's at t_j."""
+    assert drive == 0 or late2 < drive
     g = model.params().gearhead
     rng = np.random.default_rng(seed)
     t = np.arange(n) * PERIOD
@@ -82,24 +88,33 @@ def robot_log(path: Path, joint: Tuple[float, float], volts_fn: Optional[VoltsFn
     state = model.initial_state()
     truth = Truth(np.zeros(n), np.zeros((n, 2)), np.zeros((n, 2)))
     thd = np.zeros((n, 2))
+    read = np.zeros((n, 2))                      # signed current at each reading
     for j in range(1, n):
         v = pwm[j - 1] / 255 * BATTERY           # row j-1's pwm drives period j
+        v_old = pwm[max(j - 2, 0)] / 255 * BATTERY   # ... from `drive` plant steps in
         th0 = state[0:2].copy()
-        for _ in range(SUBSTEPS):
+        for q in range(SUBSTEPS):
             w = g * model.motor_speeds(state[7], state[2:4])
-            _, tau_rotor = _rotor_torques(v, w, motors)
+            amps_q, tau_rotor = _rotor_torques(v if q >= drive else v_old, w, motors)
+            if late2 and q == late2:             # row j-1's reading of motor 2
+                read[j - 1, 1] = amps_q[1]
             tau = model.wheel_torques(g * tau_rotor) + _joint_torque(state[7], state[2:4], joint)
             state = model.plant_step(state, tau, PERIOD / SUBSTEPS)
         thd[j] = (state[0:2] - th0) / PERIOD     # what the encoders counted
         truth.alpha[j], truth.thd[j] = state[7], state[2:4]
         w = g * model.motor_speeds(state[7], state[2:4])
         truth.amps[j] = _rotor_torques(v, w, motors)[0]   # at t_j, before the new pwm
-    amps = np.maximum(np.abs(truth.amps) + rng.normal(0.0, NOISE_A, (n, 2)), 0.0)
+        read[j, 0] = truth.amps[j, 0]
+        if not late2:
+            read[j, 1] = truth.amps[j, 1]
+    read[n - 1] = truth.amps[n - 1]              # no later period to read motor 2 in
+    amps = np.maximum(np.abs(read) + rng.normal(0.0, NOISE_A, (n, 2)), 0.0)
     cols: Dict[str, np.ndarray] = {k: np.zeros(n) for k in
                                    (*csvlog.COLUMNS, *csvlog.FIRMWARE_COLUMNS)}
     cols.update(t_s=t, thd1_radps=thd[:, 0], thd2_radps=thd[:, 1], alpha_rad=truth.alpha,
                 seq=np.arange(n), step=np.arange(n) + 3, state=np.ones(n), pwm1=pwm[:, 0],
-                pwm2=pwm[:, 1], i1_A=amps[:, 0], i2_A=amps[:, 1])
+                pwm2=pwm[:, 1], i1_A=amps[:, 0], i2_A=amps[:, 1],
+                step_cycles=np.full(n, drive * PERIOD / SUBSTEPS * CPU_HZ))
     names = list(cols)
     csvlog.write_array(path, np.column_stack([cols[k] for k in names]), names)
     return truth

@@ -25,27 +25,27 @@ JOINT = ["--joint-viscous", f"{BJ_SIM:g}", "--joint-coulomb", f"{CJ_SIM:g}"]
 
 # Tolerances. The simulated robot runs the model the fit uses, so what is left are the
 # log's limits, as in test_friction_fit: the encoder's steps differenced into
-# accelerations (~3e-4 N m per row), the current's ADC steps, motor 2's late reading. They
-# reach the joint's unknowns through its small share of each rotor's torque (g ~ 0.01: the
-# joint's 5e-3 N m Coulomb is 5e-5 N m on a rotor, a sixth of a row's residual), so that
-# the standard errors are ~10 % of the simulator's values, not test_friction_fit's 1 %:
-# c_J and b_J within SE_BAND (3) standard errors of the simulator's; and those errors below
-# a quarter of the values (a fit that found none would then be 4 of them off: the test
-# means something). The motors' joint-aware values as test_friction_fit demands of the
-# motors' own. Without the joint's friction both within SE_BAND standard errors of 0, the
-# errors again below a quarter of the simulator's values. Known: b_J comes high by 6-25 %
-# (1-2.8 standard errors; fit.py's docstring), with a run-to-run spread of up to ~0.8
-# standard errors (the circle's timing varies a little): BJ_BIAS below.
+# accelerations (~3e-4 N m per row), the current's ADC steps. They reach the joint's
+# unknowns through its small share of each rotor's torque (g ~ 0.01: the joint's 5e-3 N m
+# Coulomb is 5e-5 N m on a rotor, a sixth of a row's residual), so that the standard
+# errors are ~10 % of the simulator's values, not test_friction_fit's 1 %: c_J and b_J
+# within SE_BAND (3) standard errors of the simulator's; and those errors below a quarter
+# of the values (a fit that found none would then be 4 of them off: the test means
+# something). The motors' joint-aware values as test_friction_fit demands of the motors'
+# own. Without the joint's friction both within SE_BAND standard errors of 0, the errors
+# again below a quarter of the simulator's values.
 SE_MAX = 0.25
-# b_J's known bias, allowed on top of the band: the logged balance K_tau i - tau_need puts
-# b_J 8 % high on a run where the simulator's trace of it gives 1 % (2.14e-2 against
-# 1.98e-2, fit.py's docstring); runs measured came 1-2.8 standard errors high, too near the
-# band's 3 to pass every time on the band alone.
-BJ_BIAS = 0.1
+# When the simulated firmware reads the currents (fit.py's docstring): motor 1 at t_j,
+# motor 2 at the step's second ADC poll, after its ~2.2 ms of work (0.22 of 10 ms; it
+# varies 1.6-2.9 ms with the encoder interrupts). Told to the fit: the friction balance
+# moves that reading back to t_j. Without it b_J came 10 % high on average over the
+# quantizers' phases (2.2e-2, 1-2.8 standard errors in the runs), which the band used to
+# be widened for; with it 2.02e-2 +- 0.04e-2.
+TIMING = ["--timing", "0,before", "--timing", "0.22,before"]
 
 
 def _fit(logs: List[Path], out: Path) -> None:
-    r = _dwt(["fit", *map(str, logs), "--json", str(out)])
+    r = _dwt(["fit", *map(str, logs), *TIMING, "--json", str(out)])
     assert r.returncode == 0, r.stderr
     print(r.stdout)
 
@@ -77,9 +77,9 @@ def fits(fit_files: Dict[str, Path]) -> Dict[str, Dict]:
 def test_fit_finds_the_joint_friction(fits: Dict[str, Dict]) -> None:
     j = fits["joint"]["joint_friction"]
     assert j["refused"] is None, j
-    for value, se, sim, bias in ((j["coulomb"], j["se_coulomb"], CJ_SIM, 0.0),
-                                 (j["viscous"], j["se_viscous"], BJ_SIM, BJ_BIAS)):
-        assert abs(value - sim) < SE_BAND * se + bias * sim, j
+    for value, se, sim in ((j["coulomb"], j["se_coulomb"], CJ_SIM),
+                           (j["viscous"], j["se_viscous"], BJ_SIM)):
+        assert abs(value - sim) < SE_BAND * se, j
         assert 0 < se < SE_MAX * sim, j
 
 
