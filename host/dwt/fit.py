@@ -4,7 +4,9 @@ motors from firmware logs, by least squares on the DC motor equation (report §4
 
 What a firmware log row j holds (docs/design.md, firmware/control_task.cpp, control_loop):
 
-- pwm1/pwm2: the signed compare value step j wrote, in effect from step j on; the terminal
+- pwm1/pwm2: the signed compare value step j wrote, in effect from step j on (from t_j
+  plus the step's work, ~2.2 ms in the simulator, when the firmware writes it: row j+1's
+  step_cycles, drive_delays; the electrical fit needs only the side); the terminal
   voltage is V = pwm/255 x battery (the DRV8801 averages the PWM; pwm 0 while running is
   the brake, V = 0; a saturated pwm is still a known voltage). While the loop is Idle the
   bridge sleeps (coasting: zero current whatever the speed): no voltage is known then.
@@ -47,6 +49,12 @@ motor 1 is read at the start of step j (offset 0, before) and motor 2 at the sec
 poll, ~2 ms later, after the new compare value was written but usually before the
 simulator's next 100 us plant step took it up: offset ~2 ms / period, mostly before.
 With offset 0 for both motors R of motor 2 then reads ~1-2 % high at a 10-20 ms period.
+(Matched against the simulator's trace through its ADC chain, motor 2's readings are
+those of t_j + the step's length - 0.2..0.3 ms, all before the plant took up the new
+value.) A real ATmega328P holds its input 1.5 ADC clocks after a conversion starts, i.e.
+at the poll before the one that reads it (datasheet; not measured here): motor 2 at
+~t_j, motor 1 at the end of step j-1, under V_{j-1} (offset about -(1 - that step's
+length / T), after).
 
 Friction (fit_friction; the report's §5, "modeling friction and dissipative forces"). With
 K_tau, R, the timing and the sense of the electrical fit (params.h's, offset 0, before,
@@ -62,9 +70,14 @@ side of t_j: thd(t_j) ~ their mean, thdd(t_j) ~ their difference over t_{j+1} - 
 central difference: exact for a speed linear within each period, and it is the mean of
 the accelerations just before and just after t_j, where the voltage steps; a one-sided
 difference would lag or lead by half a period, and fitting a smoother through the rates
-would spread each step's jump over several rows). The current is therefore taken as the
-mean of both sides of t_j too: the sample on its side (as the electrical fit assigned it)
-plus half the voltage step over R. alpha(t_j) is the row's alpha. The current's sign is
+would spread each step's jump over several rows). Exactly, the difference of two period
+means is the acceleration weighted by the triangle 1 - |t - t_j| / T over t_j +- T, and
+the current is weighted so too (_current_at_rows): the sample moved to t_j- (its side's
+voltage step undone; a reading at t_j + f T, the Timing's offset, moved back by the
+back-EMF K (w(t_j + f T) - w(t_j)) / R), plus the voltage steps of rows j and j-1 at the
+instants the firmware wrote them (d T after the row), weighted (1 - d)^2 / 2 and d^2 / 2:
+half of row j's step at t_j when d = 0 (logs without step_cycles). The friction's speed
+is w(t_j), the mean of the two period means. alpha(t_j) is the row's alpha. The current's sign is
 that of V - K_emf w on the sample's side; rows where |V - K_emf w| < SIGN_SIGMAS x the
 electrical RMS residual (at least SIGN_FLOOR_V) are left out: there the sign is
 unknown, and so is the current to a few mA. Only rows with |phid| > MIN_ROTOR_SPEED are
@@ -83,10 +96,12 @@ What it assumes, and where it is biased:
   lands in c and b, as a rotor torque of that motor;
 - the current is sampled at an instant, the speed averaged over a period: the rate and
   acceleration at t_j are off by O(T^2) of the speed's curvature, the motor friction
-  torque is taken at one speed per row. A reading late by f periods (the simulator's
-  motor 2, f ~ 0.2; see above) pairs the current with the acceleration of f T earlier:
-  an error of the order of the change of the motion torque over f T, which averages out
-  over a run's rises and falls but not within one;
+  torque is taken at one speed per row;
+- the reading's instant is the Timing's (--timing): a reading late by f periods that the
+  fit is not told of (the simulator's motor 2, f ~ 0.22 at 10 ms; see above) is off by
+  K^2 / R x the rotor's acceleration x f T, a torque in step with the acceleration,
+  which the joint fit took partly as b_J (below). The voltage step's instant comes from
+  step_cycles, a few % of the period late (the frame the firmware sends after the write);
 - the friction is c sign(phid) + b phid exactly: the simulator's tanh differs from
   sign by < 4e-9 above 10 rad/s; a real motor's friction curve (Stribeck, the brushes)
   is fitted by the line that is nearest above the threshold;
@@ -142,16 +157,18 @@ What the joint fit assumes, and where it is biased (besides fit_friction's):
   motors': on the simulator's logs with joint friction alone (b_J = 0.02 N m s/rad, c_J =
   0.005 N m) it found b of -2e-7 and +1.4e-7 N m s/rad, 4 standard errors from 0.
 On the simulator's logs (circle and parking, b_J = 0.02, c_J = 0.005, motors c = 0.002,
-b = 2e-6) c_J came 4.90e-3 +- 5.1e-4 at 10 ms, 5.47e-3 +- 4.7e-4 at 50 ms; b_J 2.32e-2 +-
-1.6e-3 and 2.12e-2 +- 1.5e-3: high by 6-25 % (1-2.8 standard errors) over all the runs
-measured, with or without the motors' friction. The bias is in the logged balance K_tau i
-- tau_need, not in the regressors or the model: on a parking log (10 ms, joint friction
-only) with the simulator's trace, the logged alphadot is the trace's to a slope of 1.000,
-and the trace's K_tau i - tau_need at t_j with the log's regressors gives b_J = 1.98e-2
-where the log's gives 2.14e-2 (test_fit_joint's synthetic logs give b_J to 0.1 %); which
-of the current (the ADC's steps, the half voltage step) or the differenced rates puts it
-there was not found. The motors' c came within 1.1 %, b within 1.3 (10 ms) and 2.4 (50 ms)
-standard errors; without the joint's friction c_J and b_J within 2 standard errors of 0.
+b = 2e-6), with motor 2's timing given (--timing 0,before --timing 0.22,before at 10 ms,
+0.044 at 50 ms), c_J came 4.53e-3 +- 6.0e-4 at 10 ms, 4.95e-3 +- 4.2e-4 at 50 ms; b_J
+2.27e-2 +- 2.0e-3 and 1.97e-2 +- 1.2e-3. The 10 ms run's +13 % is the quantizers': with
+the simulator's trace (10 kHz), the log's currents and rates replaced by the trace's
+through the same ADC chain and encoder counts from random phases, twelve draws gave b_J
+2.019e-2 +- 0.035e-2 (their mean), spread 0.12e-2; the trace's own balance at t_j
+2.003e-2. Before (the current's mean of both sides at t_j, motor 2 taken at t_j) b_J came
+6-25 % high in every run: 2.20e-2 +- 0.04e-2 over the same draws, most of it motor 2's
+late reading (the back-EMF's drift over 0.22 T, in step with the acceleration). The
+motors' c came within 0.3 %, b within 1 % at 10 ms (2.9 standard errors low at 50 ms,
+the central difference's curvature); without the joint's friction c_J and b_J within 1
+standard error of 0.
 """
 from __future__ import annotations
 
