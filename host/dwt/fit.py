@@ -4,7 +4,9 @@ motors from firmware logs, by least squares on the DC motor equation (report §4
 
 What a firmware log row j holds (docs/design.md, firmware/control_task.cpp, control_loop):
 
-- pwm1/pwm2: the signed compare value step j wrote, in effect from step j on; the terminal
+- pwm1/pwm2: the signed compare value step j wrote, in effect from step j on (from t_j
+  plus the step's work, ~2.2 ms in the simulator, when the firmware writes it: row j+1's
+  step_cycles, drive_delays; the electrical fit needs only the side); the terminal
   voltage is V = pwm/255 x battery (the DRV8801 averages the PWM; pwm 0 while running is
   the brake, V = 0; a saturated pwm is still a known voltage). While the loop is Idle the
   bridge sleeps (coasting: zero current whatever the speed): no voltage is known then.
@@ -47,6 +49,12 @@ motor 1 is read at the start of step j (offset 0, before) and motor 2 at the sec
 poll, ~2 ms later, after the new compare value was written but usually before the
 simulator's next 100 us plant step took it up: offset ~2 ms / period, mostly before.
 With offset 0 for both motors R of motor 2 then reads ~1-2 % high at a 10-20 ms period.
+(Matched against the simulator's trace through its ADC chain, motor 2's readings are
+those of t_j + the step's length - 0.2..0.3 ms, all before the plant took up the new
+value.) A real ATmega328P holds its input 1.5 ADC clocks after a conversion starts, i.e.
+at the poll before the one that reads it (datasheet; not measured here): motor 2 at
+~t_j, motor 1 at the end of step j-1, under V_{j-1} (offset about -(1 - that step's
+length / T), after).
 
 Friction (fit_friction; the report's §5, "modeling friction and dissipative forces"). With
 K_tau, R, the timing and the sense of the electrical fit (params.h's, offset 0, before,
@@ -62,9 +70,14 @@ side of t_j: thd(t_j) ~ their mean, thdd(t_j) ~ their difference over t_{j+1} - 
 central difference: exact for a speed linear within each period, and it is the mean of
 the accelerations just before and just after t_j, where the voltage steps; a one-sided
 difference would lag or lead by half a period, and fitting a smoother through the rates
-would spread each step's jump over several rows). The current is therefore taken as the
-mean of both sides of t_j too: the sample on its side (as the electrical fit assigned it)
-plus half the voltage step over R. alpha(t_j) is the row's alpha. The current's sign is
+would spread each step's jump over several rows). Exactly, the difference of two period
+means is the acceleration weighted by the triangle 1 - |t - t_j| / T over t_j +- T, and
+the current is weighted so too (_current_at_rows): the sample moved to t_j- (its side's
+voltage step undone; a reading at t_j + f T, the Timing's offset, moved back by the
+back-EMF K (w(t_j + f T) - w(t_j)) / R), plus the voltage steps of rows j and j-1 at the
+instants the firmware wrote them (d T after the row), weighted (1 - d)^2 / 2 and d^2 / 2:
+half of row j's step at t_j when d = 0 (logs without step_cycles). The friction's speed
+is w(t_j), the mean of the two period means. alpha(t_j) is the row's alpha. The current's sign is
 that of V - K_emf w on the sample's side; rows where |V - K_emf w| < SIGN_SIGMAS x the
 electrical RMS residual (at least SIGN_FLOOR_V) are left out: there the sign is
 unknown, and so is the current to a few mA. Only rows with |phid| > MIN_ROTOR_SPEED are
@@ -83,10 +96,12 @@ What it assumes, and where it is biased:
   lands in c and b, as a rotor torque of that motor;
 - the current is sampled at an instant, the speed averaged over a period: the rate and
   acceleration at t_j are off by O(T^2) of the speed's curvature, the motor friction
-  torque is taken at one speed per row. A reading late by f periods (the simulator's
-  motor 2, f ~ 0.2; see above) pairs the current with the acceleration of f T earlier:
-  an error of the order of the change of the motion torque over f T, which averages out
-  over a run's rises and falls but not within one;
+  torque is taken at one speed per row;
+- the reading's instant is the Timing's (--timing): a reading late by f periods that the
+  fit is not told of (the simulator's motor 2, f ~ 0.22 at 10 ms; see above) is off by
+  K^2 / R x the rotor's acceleration x f T, a torque in step with the acceleration,
+  which the joint fit took partly as b_J (below). The voltage step's instant comes from
+  step_cycles, a few % of the period late (the frame the firmware sends after the write);
 - the friction is c sign(phid) + b phid exactly: the simulator's tanh differs from
   sign by < 4e-9 above 10 rad/s; a real motor's friction curve (Stribeck, the brushes)
   is fitted by the line that is nearest above the threshold;
@@ -142,16 +157,18 @@ What the joint fit assumes, and where it is biased (besides fit_friction's):
   motors': on the simulator's logs with joint friction alone (b_J = 0.02 N m s/rad, c_J =
   0.005 N m) it found b of -2e-7 and +1.4e-7 N m s/rad, 4 standard errors from 0.
 On the simulator's logs (circle and parking, b_J = 0.02, c_J = 0.005, motors c = 0.002,
-b = 2e-6) c_J came 4.90e-3 +- 5.1e-4 at 10 ms, 5.47e-3 +- 4.7e-4 at 50 ms; b_J 2.32e-2 +-
-1.6e-3 and 2.12e-2 +- 1.5e-3: high by 6-25 % (1-2.8 standard errors) over all the runs
-measured, with or without the motors' friction. The bias is in the logged balance K_tau i
-- tau_need, not in the regressors or the model: on a parking log (10 ms, joint friction
-only) with the simulator's trace, the logged alphadot is the trace's to a slope of 1.000,
-and the trace's K_tau i - tau_need at t_j with the log's regressors gives b_J = 1.98e-2
-where the log's gives 2.14e-2 (test_fit_joint's synthetic logs give b_J to 0.1 %); which
-of the current (the ADC's steps, the half voltage step) or the differenced rates puts it
-there was not found. The motors' c came within 1.1 %, b within 1.3 (10 ms) and 2.4 (50 ms)
-standard errors; without the joint's friction c_J and b_J within 2 standard errors of 0.
+b = 2e-6), with motor 2's timing given (--timing 0,before --timing 0.22,before at 10 ms,
+0.044 at 50 ms), c_J came 4.53e-3 +- 6.0e-4 at 10 ms, 4.95e-3 +- 4.2e-4 at 50 ms; b_J
+2.27e-2 +- 2.0e-3 and 1.97e-2 +- 1.2e-3. The 10 ms run's +13 % is the quantizers': with
+the simulator's trace (10 kHz), the log's currents and rates replaced by the trace's
+through the same ADC chain and encoder counts from random phases, twelve draws gave b_J
+2.019e-2 +- 0.035e-2 (their mean), spread 0.12e-2; the trace's own balance at t_j
+2.003e-2. Before (the current's mean of both sides at t_j, motor 2 taken at t_j) b_J came
+6-25 % high in every run: 2.20e-2 +- 0.04e-2 over the same draws, most of it motor 2's
+late reading (the back-EMF's drift over 0.22 T, in step with the acceleration). The
+motors' c came within 0.3 %, b within 1 % at 10 ms (2.9 standard errors low at 50 ms,
+the central difference's curvature); without the joint's friction c_J and b_J within 1
+standard error of 0.
 """
 from __future__ import annotations
 
@@ -180,6 +197,10 @@ ADC_LSB_A = 5.0 / 1024.0             # [A] 5 V AVcc reference / 1024 counts at 1
 DEFAULT_CURRENT_OFFSET = ADC_LSB_A / 2 + 0.0005   # mean truncation of a reading [A]
 DEFAULT_CURRENT_MAX = 1022 * ADC_LSB_A             # readings at/above: clipped ADC [A]
 MIN_SAMPLES = 10
+# The firmware's step_cycles (the previous step's CPU cycles, saturating at 0xFFFF): how long
+# after t_j a step wrote its compare value (drive_delays).
+CPU_HZ = 16e6                        # the Uno's clock
+STEP_CYCLES_SATURATED = 0xFFFF
 # Current sense models (VPROPI, sim/plant.h): the winding current |i| at the reading
 # instant ("instant"), or duty x |i| ("filtered": the SENSE resistor carries the current in
 # the PWM on-time only and an RC filter averages it; |i| = reading / duty then, from
@@ -222,6 +243,8 @@ class MotorRows:
     #                                                    [rad/s] (joint_rates); NaN: unknown
     joint_gain: Array = field(default_factory=_empty)  # this motor's rotor torque per unit
     #                                                    joint torque at the row's alpha [1]
+    drive_delay: Array = field(default_factory=_empty)  # when the row's pwm took effect:
+    #                                   t_j + this x period (drive_delays); NaN: unknown, 0
 
     def extend(self, other: "MotorRows") -> "MotorRows":
         gap = np.full(SEPARATOR_ROWS, np.nan)
@@ -233,11 +256,12 @@ class MotorRows:
                          cat(self.amps, other.amps), self.rows + other.rows,
                          cat(self.tau_need, other.tau_need),
                          cat(self.column("alpha_rate"), other.column("alpha_rate")),
-                         cat(self.column("joint_gain"), other.column("joint_gain")))
+                         cat(self.column("joint_gain"), other.column("joint_gain")),
+                         cat(self.column("drive_delay"), other.column("drive_delay")))
 
     def column(self, name: str) -> Array:
-        """An optional column (alpha_rate, joint_gain), NaN where rows were made without
-        it (rows built by hand in tests carry only the motor's own columns)."""
+        """An optional column (alpha_rate, joint_gain, drive_delay), NaN where rows were
+        made without it (rows built by hand in tests carry only the motor's own columns)."""
         x: Array = getattr(self, name)
         return x if x.size == self.volts.size else np.full(self.volts.size, np.nan)
 
@@ -370,6 +394,24 @@ def joint_rates(t: Array, alpha: Array, thd: Array, w_ok: BoolArray) -> Tuple[Ar
     return rate, gain
 
 
+def drive_delays(t: Array, step: Array, cycles: Array) -> Array:
+    """When each row's compare value took effect, as a fraction of the period after t_j:
+    the firmware writes it at the end of its step (control_task.cpp: motor::drive, then
+    only the telemetry frame), and the step's length in cycles is the next row's
+    step_cycles. A few % of the period late in the simulator (~0.1 ms of frame after the
+    write): the voltage steps about 0.1 ms before the end. Where the next row does not
+    follow or its count saturated, the log's median (0 when there is none: the compare
+    value in effect from t_j, what logs without step_cycles assume)."""
+    out = np.full(t.size, np.nan)
+    if t.size > 1:
+        with np.errstate(invalid="ignore"):
+            ok = ((np.diff(step) == 1) & (cycles[1:] > 0) &
+                  (cycles[1:] < STEP_CYCLES_SATURATED) & (np.diff(t) > 0))
+        out[:-1] = np.where(ok, cycles[1:] / CPU_HZ / np.where(ok, np.diff(t), 1.0), np.nan)
+    fill = float(np.nanmedian(out)) if np.isfinite(out).any() else 0.0
+    return np.clip(np.where(np.isfinite(out), out, fill), 0.0, 1.0)
+
+
 def rows_from_run(run: csvlog.Run, battery: float,
                   current_offset: float = DEFAULT_CURRENT_OFFSET,
                   current_max: float = DEFAULT_CURRENT_MAX) -> List[MotorRows]:
@@ -392,6 +434,8 @@ def rows_from_run(run: csvlog.Run, battery: float,
     thd = np.column_stack([run["thd1_radps"], run["thd2_radps"]])
     tau = rotor_torques_needed(run["t_s"], run["alpha_rad"], thd, w_ok)
     alpha_rate, joint_gain = joint_rates(run["t_s"], run["alpha_rad"], thd, w_ok)
+    delay = (drive_delays(run["t_s"], step, run["step_cycles"]) if "step_cycles" in run
+             else np.zeros(n))
     out = []
     for m in (1, 2):
         pwm = run[f"pwm{m}"]
@@ -402,7 +446,7 @@ def rows_from_run(run: csvlog.Run, battery: float,
                              w_mean=np.where(w_ok, w[:, m - 1], np.nan),
                              amps=np.where(i_ok, amps + current_offset, np.nan), rows=n,
                              tau_need=tau[:, m - 1], alpha_rate=alpha_rate,
-                             joint_gain=joint_gain[:, m - 1]))
+                             joint_gain=joint_gain[:, m - 1], drive_delay=delay))
     return out
 
 
@@ -667,20 +711,45 @@ class FrictionFit:
 
 def _friction_equations(rows: MotorRows, s: MotorSamples, r: float, k: float,
                         sigma: float) -> Tuple[IndexArray, Array, Array]:
-    """Rows j, their rotor speeds w(t_j) and y_j = K_tau i(t_j) - tau_need_j [N m] with i the
-    mean of the current just before and just after t_j: the reading's side plus half the
-    voltage step over R (the acceleration is the mean of both sides', a central
-    difference). The current's sign is that of V - K_emf w; rows where that is small are
-    left out, as are those below MIN_ROTOR_SPEED."""
+    """Rows j, their rotor speeds w(t_j) and y_j = K_tau i_j - tau_need_j [N m], i_j the
+    current averaged as tau_need's central difference averages the acceleration (module
+    docstring, "Friction"): the reading's sign from V - K_emf w on its side, rows where
+    that is small left out, as are those below MIN_ROTOR_SPEED."""
     v, sign, amps, alt = _sides(s, r, k, sigma)
-    v_other = np.where(alt, s.v_primary, s.v_alt)
     clear = np.abs(v - k * s.w_point) > max(SIGN_SIGMAS * sigma, SIGN_FLOOR_V)
+    w_t = 0.5 * (rows.w_mean + _shift(rows.w_mean, 1))      # w(t_j): the periods either side
+    current = _current_at_rows(rows, sign * amps, v, s.w_point - w_t, r, k)
     with np.errstate(invalid="ignore"):
-        ok = (clear & (np.abs(s.w_point) > MIN_ROTOR_SPEED) & np.isfinite(amps) &
-              np.isfinite(v_other) & np.isfinite(rows.tau_need))
+        ok = (clear & (np.abs(w_t) > MIN_ROTOR_SPEED) & np.isfinite(current) &
+              np.isfinite(rows.tau_need))
     j = np.flatnonzero(ok)
-    current = sign[j] * amps[j] + (v_other[j] - v[j]) / (2 * r)
-    return j, s.w_point[j], k * current - rows.tau_need[j]
+    return j, w_t[j], k * current[j] - rows.tau_need[j]
+
+
+def _current_at_rows(rows: MotorRows, reading: Array, v: Array, dw: Array, r: float,
+                     k: float) -> Array:
+    """The current that tau_need_j pairs with: tau_need's central difference of the period
+    means is the acceleration weighted by the triangle 1 - |t - t_j| / T over t_j +- T, and
+    the torque K i follows the same weights. With the voltage stepping from V_{j-1} to V_j
+    at t_j + d_j T (drive_delays: when the firmware wrote the compare value) and from
+    V_{j-2} at t_j - T + d_{j-1} T, the weighted current is, to the back-EMF's curvature,
+
+        i(t_j-) + (V_j - V_{j-1}) (1 - d_j)^2 / (2R) - (V_{j-1} - V_{j-2}) d_{j-1}^2 / (2R)
+
+    (d = 0: the half step at t_j). i(t_j-), under V_{j-1}: the reading (signed, under v at
+    t_j + offset T, dw = w there - w(t_j)) plus (V_{j-1} - v) / R for its side and K dw / R
+    for the back-EMF it saw: a reading late by 0.2 T (the simulator's motor 2) is off by
+    K^2 / R x the rotor's acceleration x 0.2 T otherwise."""
+    v_prev, v_prev2 = _shift(rows.volts, -1), _shift(rows.volts, -2)
+    delay = rows.column("drive_delay")
+    d = np.where(np.isfinite(delay), delay, 0.0)
+    d_prev = _shift(d, -1)
+    d_prev = np.where(np.isfinite(d_prev), d_prev, 0.0)
+    before = reading + (v_prev - v) / r + k * dw / r
+    step = (rows.volts - v_prev) * (1 - d) ** 2 / (2 * r)
+    with np.errstate(invalid="ignore"):   # no previous step's share where it is 0
+        earlier = np.where(d_prev > 0, (v_prev - v_prev2) * d_prev ** 2 / (2 * r), 0.0)
+    return before + step - earlier
 
 
 def trimmed(a: Array, y: Array, groups: Optional[IndexArray] = None) -> BoolArray:
