@@ -32,6 +32,7 @@ extern "C" {
 #include "eeprom_file.h"
 #include "elf_info.h"
 #include "faults.h"
+#include "interrupt_delay.h"
 #include "interrupt_latch.h"
 #include "ls7184.h"
 #include "plant.h"
@@ -517,6 +518,7 @@ int main(int argc, char** argv) {
     const avr_flashaddr_t pc = avr->pc;
     const avr_cycle_count_t c0 = avr->cycle;
     state = avr_run(avr);
+    sim::one_instruction_after_sei(avr);
     if (!hist.empty() && (avr->data[reg::kGpior0] & pins::kMarkerStep) && pc < 32768)
       hist[pc / 2] += avr->cycle - c0, hits[pc / 2]++;
     if (state == cpu_Done || state == cpu_Crashed) break;
