@@ -514,12 +514,16 @@ int main(int argc, char** argv) {
   // set (interrupts that nest in the step included), for tools/profile-step.
   std::vector<uint64_t> hist, hits;
   if (!o.profile.empty()) hist.assign(32768 / 2, 0), hits.assign(32768 / 2, 0);
+  // The hot loop: one AVR instruction per pass. avr->run is what avr_run() calls (simavr's
+  // wrapper adds only a call); the profile's bookkeeping is kept out of the plain run.
+  const bool profiling = !hist.empty();
   while (!g_stop) {
     const avr_flashaddr_t pc = avr->pc;
     const avr_cycle_count_t c0 = avr->cycle;
-    state = avr_run(avr);
+    avr->run(avr);
+    state = avr->state;
     sim::one_instruction_after_sei(avr);
-    if (!hist.empty() && (avr->data[reg::kGpior0] & pins::kMarkerStep) && pc < 32768)
+    if (profiling && (avr->data[reg::kGpior0] & pins::kMarkerStep) && pc < 32768)
       hist[pc / 2] += avr->cycle - c0, hits[pc / 2]++;
     if (state == cpu_Done || state == cpu_Crashed) break;
     if (probes.reset_pending) {
