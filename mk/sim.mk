@@ -106,3 +106,9 @@ bench-stages: bench-stages-elf sim
 	$(PYTHON) host/tests_hil/bench_stages.py --out bench/stages.json
 
 BENCH_STEPS += bench-stages
+
+# sim/checks: programs that check a rule of the chip on the simulated one (env sim_checks;
+# test_interrupt_timing.py builds them with this).
+.PHONY: sim-checks-elf
+sim-checks-elf: $(SETUP_STAMP)
+	$(PIO) run -e sim_checks

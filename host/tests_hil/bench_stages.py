@@ -22,12 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import select
 import statistics
-import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Dict, List
 
@@ -37,27 +33,6 @@ import simrobot  # noqa: E402
 ELF = simrobot.REPO / ".pio" / "build" / "bench_stages" / "firmware.elf"
 KINDS = {1: "step", 2: "straight", 3: "rotation", 4: "circle", 5: "parking"}
 MODES = {0: "paper", 1: "feedforward", 2: "computed-torque"}
-
-
-def read_lines(robot: simrobot.SimRobot, wall_timeout: float) -> List[str]:
-    """Lines from the program until `end`. It waits for a byte from us before it starts."""
-    os.write(robot.fd, b"g")
-    buf, lines = b"", []
-    end = time.monotonic() + wall_timeout
-    while time.monotonic() < end:
-        r, _, _ = select.select([robot.fd], [], [], 0.1)
-        if r:
-            try:
-                buf += os.read(robot.fd, 65536)
-            except (BlockingIOError, OSError):
-                pass
-            *done, buf = buf.split(b"\n")
-            lines += [x.decode("ascii").strip() for x in done]
-            if lines and lines[-1] == "end":
-                return lines[:-1]
-        elif robot.proc.poll() is not None:
-            break
-    raise RuntimeError(f"bench-stages: no `end` from the program ({len(lines)} lines)")
 
 
 def parse(lines: List[str]) -> Dict[str, Dict[tuple, List[int]]]:
@@ -83,7 +58,7 @@ def stats(values: List[int]) -> Dict[str, int]:
 def measure(elf: Path = ELF) -> Dict[str, Dict[tuple, List[int]]]:
     """Runs the program in the simulator; parse()'s result."""
     with simrobot.SimRobot(elf, ["--no-usb-chip"], duration=120) as robot:
-        return parse(read_lines(robot, wall_timeout=300))
+        return parse(robot.text_lines(wall_timeout=300))
 
 
 def main() -> int:

@@ -106,6 +106,32 @@ class SimRobot:
             if not data and self.proc.poll() is not None:
                 return
 
+    def text_lines(self, wall_timeout: float = 300.0) -> List[str]:
+        """For the small programs that print text (bench/stages, sim/checks): sends a
+        byte (they wait for one, so that nothing is printed before we listen), then returns
+        the lines they print up to `end`. The byte is sent again until they answer: one
+        that arrives before the program has enabled its receiver is dropped (simavr)."""
+        buf, lines = b"", []
+        end = time.monotonic() + wall_timeout
+        answered = False
+        while time.monotonic() < end:
+            if not answered:
+                os.write(self.fd, b"g")
+            r, _, _ = select.select([self.fd], [], [], 0.1)
+            if r:
+                answered = True
+                try:
+                    buf += os.read(self.fd, 65536)
+                except (BlockingIOError, OSError):
+                    pass
+                *done, buf = buf.split(b"\n")
+                lines += [x.decode("ascii").strip() for x in done]
+                if lines and lines[-1] == "end":
+                    return lines[:-1]
+            elif self.proc.poll() is not None:
+                break
+        raise RuntimeError(f"no `end` from the program ({len(lines)} lines)")
+
     def run_out(self, wall_timeout: float = 300.0) -> Dict:
         """Reads frames until the simulator reaches --duration; returns its summary."""
         for _ in self.frames(wall_timeout):

@@ -1,0 +1,25 @@
+"""The chip's interrupt timing on the simulated chip (sim/interrupt_delay.h): after SEI and
+after RETI the ATmega328P runs exactly one more instruction before it serves a pending
+interrupt (datasheet §7.7; instruction set manual, SEI and RETI). simavr 1.6 alone runs
+two, which delayed every interrupt kept waiting and lost encoder counts in the tick test
+that the chip would not lose. The program is sim/checks/interrupt_timing.cpp."""
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import simrobot
+
+ELF = simrobot.REPO / ".pio" / "build" / "sim_checks" / "firmware.elf"
+
+
+def test_one_instruction_runs_after_sei_and_after_reti(elf: Path) -> None:
+    r = subprocess.run(["make", "--no-print-directory", "sim-checks-elf"], cwd=simrobot.REPO,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, (r.stdout + r.stderr)[-1500:]
+    with simrobot.SimRobot(ELF, ["--no-usb-chip"], duration=5) as robot:
+        lines = robot.text_lines(wall_timeout=60)
+    # `sei; inc r16; inc r17; inc r17` with INT0 pending: the first entry sees r16 = 1 and
+    # r17 = 0 (only the instruction after SEI ran); it makes INT0 pending again, and after
+    # its RETI one instruction (inc r17) runs before the second entry: r16 = 1, r17 = 1.
+    assert lines == ["1 0 1 1"]

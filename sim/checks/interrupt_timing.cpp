@@ -1,0 +1,82 @@
+// The ATmega328P's interrupt timing rule that sim/interrupt_delay.h gives simavr, run on
+// the simulated chip (test_interrupt_timing.py; `pio run -e sim_checks` builds it).
+// Datasheet §7.7 and the instruction set manual: after SEI, and after RETI, the chip runs
+// exactly one more instruction before it serves a pending interrupt.
+//
+// INT0 (rising edge) is made pending with interrupts off, by driving its pin high as an
+// output (the INTn pins trigger as outputs too). Then `sei; inc r16; inc r17; inc r17`:
+// the ISR records r16 and r17 (1 and 0 on the chip: one instruction ran), makes INT0
+// pending again the first time and returns, so that the main program runs one more
+// instruction (inc r17) before the second entry records them again (1 and 1). It prints
+// `a1 b1 a2 b2` at 500000 baud once a byte has come in, then `end`.
+#include <avr/interrupt.h>
+#include <avr/io.h>
+
+extern "C" {
+volatile uint8_t g_rec[4];
+}
+
+// Naked: no prologue may run instructions of its own before the registers are recorded.
+// r24/r25 are the ISR's (the main block declares them clobbered); r25 counts the entries.
+ISR(INT0_vect, ISR_NAKED) {
+  asm volatile(
+      "  tst r25\n"
+      "  brne 1f\n"
+      "  sts g_rec, r16\n"
+      "  sts g_rec+1, r17\n"
+      "  cbi %[port], %[bit]\n"  // low, then high: a new rising edge, INT0 pending again
+      "  sbi %[port], %[bit]\n"
+      "  rjmp 2f\n"
+      "1: sts g_rec+2, r16\n"
+      "  sts g_rec+3, r17\n"
+      "2: inc r25\n"
+      "  reti\n" ::[port] "I"(_SFR_IO_ADDR(PORTD)),
+      [bit] "I"(PD2));
+}
+
+namespace {
+void put(char c) {
+  while (!(UCSR0A & _BV(UDRE0))) {
+  }
+  UDR0 = uint8_t(c);
+}
+void put_number(uint8_t v) {
+  if (v >= 10) put(char('0' + v / 10));
+  put(char('0' + v % 10));
+}
+}  // namespace
+
+int main() {
+  UCSR0A = _BV(U2X0);
+  UBRR0 = uint16_t(F_CPU / (8UL * 500000UL) - 1);
+  UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+  UCSR0B = _BV(RXEN0) | _BV(TXEN0);
+  while (!(UCSR0A & _BV(RXC0))) {  // wait for the host
+  }
+  (void)UDR0;
+
+  cli();
+  EICRA = _BV(ISC01) | _BV(ISC00);  // INT0 on the rising edge
+  EIFR = _BV(INTF0);
+  EIMSK = _BV(INT0);
+  PORTD &= uint8_t(~_BV(PD2));
+  DDRD |= _BV(PD2);
+  PORTD |= _BV(PD2);  // the edge: INT0 pending, interrupts still off
+  asm volatile(
+      "  clr r16\n"
+      "  clr r17\n"
+      "  clr r25\n"
+      "  sei\n"
+      "  inc r16\n"
+      "  inc r17\n"
+      "  inc r17\n"
+      "  cli\n" ::
+          : "r16", "r17", "r24", "r25", "memory");
+  for (uint8_t i = 0; i < 4; ++i) {
+    put_number(g_rec[i]);
+    put(i < 3 ? ' ' : '\n');
+  }
+  for (const char* s = "end\n"; *s; ++s) put(*s);
+  for (;;) {
+  }
+}
