@@ -217,7 +217,8 @@ void use_friction(const uint8_t* record) {
   for (uint8_t at = 1; at <= 3; ++at) g_loop.set_friction(at, f[at - 1]);
 }
 
-uint32_t steps() { return atomic_read(g_steps); }
+// The AVR is little-endian: the low byte is the first. A byte is read in one instruction.
+uint8_t steps_low() { return *reinterpret_cast<volatile uint8_t*>(&g_steps); }
 
 bool idle() { return g_idle; }
 

@@ -11,7 +11,10 @@ namespace control_task {
 bool init(uint16_t period_us, uint16_t boot_faults);
 
 void step();          // from the Timer1 ISR only
-uint32_t steps();     // control steps completed since boot
+// The low byte of the count of control steps completed since boot: one load, so loop()
+// asks whether a step completed without an interrupts-off section (a 32-bit read needs
+// one, and it delays an encoder interrupt; the rest of the count is in the telemetry).
+uint8_t steps_low();
 bool idle();          // the loop is Idle (read by loop() to check a Config command)
 
 // The friction compensation in force, as a link::FrictionRecord's 24 bytes. Read by loop()

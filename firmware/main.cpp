@@ -20,7 +20,7 @@ namespace {
 // Commands only: a longer frame cannot be a command, so it is refused as overlong.
 dwt::link::BasicFrameDecoder<dwt::link::kMaxCommandPayload> g_decoder;
 uint16_t g_decoder_errors = 0;
-uint32_t g_fed_steps = 0;
+uint8_t g_fed_steps = 0;
 }  // namespace
 
 // Replaces the core's init() (wiring.c), which main() calls before setup(): it would set
@@ -69,7 +69,7 @@ void loop() {
   settings::task();   // a new friction record to the EEPROM, a byte at a time
   usb::task(time_base::now_us());  // sets GPIOR0 kMarkerUsb itself (usb_host.cpp)
 
-  const uint32_t n = control_task::steps();
+  const uint8_t n = control_task::steps_low();
   if (n != g_fed_steps) {  // only if a control step completed since the last reset
     g_fed_steps = n;
     watchdog::feed();
