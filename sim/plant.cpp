@@ -2,10 +2,6 @@
 
 #include <cmath>
 
-extern "C" {
-#include <avr_adc.h>
-}
-
 #include "dwt/kinematics.h"
 
 namespace sim {
@@ -16,7 +12,7 @@ Plant::Plant(Board& b, const dwt::Params& p, const PlantOptions& o, Ls7184* enc1
       motor_(p.motor, p.gears.gearhead),
       d1_(b, pins::kMotor1Enable, pins::kMotor1Phase, pins::kMotorSleep, 'A'),
       d2_(b, pins::kMotor2Enable, pins::kMotor2Phase, pins::kMotorSleep, 'B'),
-      bl1_(o.backlash, p.gears.gearhead), bl2_(o.backlash, p.gears.gearhead) {
+      bl1_(o.backlash, p.gears.gearhead), bl2_(o.backlash, p.gears.gearhead), adc_(b) {
   period_cycles_ = uint64_t(std::llround(b.freq() / o.hz));
   if (period_cycles_ < 1) period_cycles_ = 1;
 }
@@ -26,7 +22,7 @@ Plant::~Plant() {
 }
 
 void Plant::start() {
-  adc_irq_ = avr_io_getirq(b_.avr, AVR_IOCTL_ADC_GETIRQ, 0);
+  adc_.start();
   if (!o_.trace_csv.empty()) {
     trace_ = std::fopen(o_.trace_csv.c_str(), "w");
     if (trace_) {
@@ -69,7 +65,7 @@ void Plant::sense(const MotorState& m, double duty, int ch) {
   if (o_.cut_sense == (ch == pins::kMotor1SenseAdc ? 1 : 2)) mv = 0;  // a wiring fault
   if (mv == last_sense_mv_[ch == pins::kMotor1SenseAdc ? 0 : 1]) return;
   last_sense_mv_[ch == pins::kMotor1SenseAdc ? 0 : 1] = mv;
-  avr_raise_irq(adc_irq_ + ADC_IRQ_ADC0 + ch, uint32_t(mv));
+  adc_.set_input(ch, uint32_t(mv));
 }
 
 void Plant::step(uint64_t c0) {

@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <string>
 
+#include "adc_hold.h"
 #include "backlash.h"
 #include "board.h"
 #include "drv8801.h"
@@ -99,7 +100,7 @@ class Plant {
   std::FILE* trace_ = nullptr;
   uint64_t trace_every_ = 0;
   int last_sense_mv_[2] = {-1, -1};
-  avr_irq_t* adc_irq_ = nullptr;
+  AdcHold adc_;  // VPROPI reaches simavr's ADC through the sample-and-hold
   const Stats* fw_steps_ = nullptr;
 };
 
