@@ -421,10 +421,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timing", action="append", default=None,
                    metavar="OFFSET,before|after",
                    help="when a row's current was read: at t + OFFSET periods, OFFSET in "
-                        "[-1, 1), before or after that period's new pwm took effect; once for "
-                        "both motors or twice (motor 1, motor 2); write a negative OFFSET with "
-                        "'=', e.g. --timing=-0.2,before; default: offset 0, side fitted per "
-                        "motor")
+                        "[-1, 1) or -1+d (the previous step's end, from step_cycles), before "
+                        "or after that period's new pwm took effect; once for both motors or "
+                        "twice (motor 1, motor 2); write a negative OFFSET with '=', e.g. "
+                        "--timing=-0.2,before; default: the firmware's ADC polling, motor 1 "
+                        "-1+d,before and motor 2 0,before (offset 0, side fitted, for a log "
+                        "without step_cycles)")
 
     p.add_argument("--no-joint", action="store_true",
                    help="leave out the joint's friction fit (the motors' own fits only)")

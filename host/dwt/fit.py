@@ -271,23 +271,46 @@ class Timing:
     """When row j's current reading was taken: at t_j + offset x period (offset in
     [-1, 1)), and whether the compare value written by the step that started the period
     holding that instant was already in effect ("after") or not yet ("before", the one
-    of the step before it). The default, Timing(0, "before"): at t_j, under row j-1's."""
+    of the step before it). Timing(0, "before"): at t_j, under row j-1's. steps: the
+    offset is -1 + d_{j-1} per row instead (spelt "-1+d"), d_{j-1} the previous row's
+    drive delay (drive_delays): at the instant step j-1 wrote its compare value, which is
+    when the firmware starts motor 1's conversion (firmware_timings)."""
     offset: float
     side: str
+    steps: bool = False
 
     def __str__(self) -> str:
-        return f"{self.offset:+.2f},{self.side}"
+        return f"-1+d,{self.side}" if self.steps else f"{self.offset:+.2f},{self.side}"
 
     @staticmethod
     def parse(spec: str) -> "Timing":
         try:
             off, side = spec.split(",")
-            t = Timing(float(off), side.strip())
+            steps = off.strip() == STEPS_OFFSET
+            t = Timing(-1.0 if steps else float(off), side.strip(), steps)
         except ValueError:
             raise ValueError(f"timing {spec!r}: expected OFFSET,before|after") from None
         if not -1 <= t.offset < 1 or t.side not in ("before", "after"):
-            raise ValueError(f"timing {spec!r}: offset in [-1, 1), side before or after")
+            raise ValueError(f"timing {spec!r}: offset in [-1, 1) or {STEPS_OFFSET}, side "
+                             "before or after")
         return t
+
+
+STEPS_OFFSET = "-1+d"   # Timing.steps spelt in --timing and MotorFit.timing
+
+
+def firmware_timings(rows: MotorRows) -> Optional[Tuple[Timing, Timing]]:
+    """Both motors' Timing from what the firmware does (module docstring, "When the
+    currents are read"), None when the log has no step_cycles to place motor 1's reading
+    by: one ADC alternates between the channels, each poll storing the finished conversion
+    and starting the other (motor_driver.cpp sense_poll), polled at a step's start (t_j)
+    and after motor::drive (t_j + d_j T); the input is held 1.5 ADC clocks (12 us) after a
+    start. So motor 2 is sampled at t_j under row j-1's compare value, motor 1 at t_{j-1} +
+    d_{j-1} T, just after step j-1 wrote its compare value and before that took effect
+    (Timer0's next TOP, then the winding's L/R): under row j-2's."""
+    if not np.isfinite(rows.column("drive_delay")).any():
+        return None
+    return Timing(-1.0, "before", steps=True), Timing(0.0, "before")
 
 
 @dataclass
@@ -434,8 +457,14 @@ def rows_from_run(run: csvlog.Run, battery: float,
     thd = np.column_stack([run["thd1_radps"], run["thd2_radps"]])
     tau = rotor_torques_needed(run["t_s"], run["alpha_rad"], thd, w_ok)
     alpha_rate, joint_gain = joint_rates(run["t_s"], run["alpha_rad"], thd, w_ok)
-    delay = (drive_delays(run["t_s"], step, run["step_cycles"]) if "step_cycles" in run
-             else np.zeros(n))
+    # NaN throughout: no step_cycles, the compare value's instant (and so motor 1's
+    # reading's, firmware_timings) unknown; 0 where it is used.
+    delay = np.full(n, np.nan)
+    if "step_cycles" in run:
+        cycles = run["step_cycles"]
+        with np.errstate(invalid="ignore"):
+            if np.any((cycles > 0) & (cycles < STEP_CYCLES_SATURATED)):
+                delay = drive_delays(run["t_s"], step, cycles)
     out = []
     for m in (1, 2):
         pwm = run[f"pwm{m}"]
@@ -488,11 +517,14 @@ def samples(rows: MotorRows, timing: Timing, filtered_battery: Optional[float] =
     filtered_battery: a filtered sense (SENSE_MODELS), |i| = reading / duty on each side,
     duty = |V| / battery."""
     b = int(math.floor(timing.offset))
-    g = timing.offset - b
+    g: Union[float, Array] = timing.offset - b
+    if timing.steps:   # b = -1, g = d_{j-1} per row (0 where no step_cycles told it)
+        d = _shift(rows.column("drive_delay"), -1)
+        g = np.clip(np.where(np.isfinite(d), d, 0.0), 0.0, 1.0)
     before, after = _shift(rows.volts, b - 1), _shift(rows.volts, b)
     primary, alt = (before, after) if timing.side == "before" else (after, before)
     m1, m2 = _shift(rows.w_mean, b + 1), _shift(rows.w_mean, b + 2)
-    w_pair = m1 if g == 0 else (1 - g) * m1 + g * m2
+    w_pair = m1 if np.isscalar(g) and g == 0 else (1 - g) * m1 + g * m2
     w_hat = 0.5 * (rows.w_mean + _shift(rows.w_mean, 1))          # w(t_r), approx.
     w_point = (1 - g) * _shift(w_hat, b) + g * _shift(w_hat, b + 1)
     w_point = np.where(np.isfinite(w_point), w_point, m1)
@@ -850,6 +882,9 @@ def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
     if len(timings) != 2:
         raise ValueError("timing: one for both motors or one per motor")
     rows = load_rows(paths, volts, current_offset, current_max)
+    derived = firmware_timings(rows[0])
+    if derived is not None:
+        timings = [t if t is not None else d for t, d in zip(timings, derived)]
     motors = [fit_motor(r, m + 1, timings[m], min_samples, sense=sense, battery=volts)
               for m, r in enumerate(rows)]
     fr = [fit_friction(r, m + 1, motors[m], volts) for m, r in enumerate(rows)] if friction \

@@ -189,14 +189,16 @@ SIM_R, SIM_K = 12.0, 0.023
 #   adds the mean truncation back, which leaves a uniform +-2.4 mA (sigma 1.4 mA, x R =
 #   17 mV: the RMS residual seen), but is exact only on average: with one LSB 3-25 % of
 #   a reading, the correction's leftover is worth a few tenths of a percent of R;
-# - the reading instant: the sim reads motor 2 at the second ADC poll, ~2 ms (0.2 period)
-#   after t_j (simavr converts at the ADCL read), and with the default offset 0 that
-#   shift trades off against R (fit.py docstring): +1.5 % seen, +2.5 % at most over
-#   parking/circle at 10 and 20 ms; with --timing 0.2 for motor 2 it is within 0.6 %;
+# - the reading instant: the sim samples the ADC's input 1.5 ADC clocks after each
+#   conversion starts (sim/adc_hold.h), motor 1 at the previous step's second poll, motor
+#   2 at t_j; the default Timing says so (fit.firmware_timings, from step_cycles). A
+#   Timing off by 0.2 period trades off against R (fit.py docstring): 1.5 % on motor 2
+#   with the simulator that converted at the ADCL read and offset 0; here, told the old
+#   simulator's timing (motor 1 at t_j, motor 2 0.2 period late), motor 2 came 1.5 % low;
 # - no inductance in the sim: the current follows the voltage at once, as assumed.
 # K is fixed by the speed range (V up to ~15 V against ~20 mV noise): within 0.15 %.
-# Hence R within 3 % (default timing) and 1 % (the sim's timing), K within 0.5 %.
-R_TOL, R_TOL_TIMED, K_TOL = 0.03, 0.01, 0.005
+# Hence R within 1 % (0.3 % seen), K within 0.5 %.
+R_TOL, K_TOL = 0.01, 0.005
 
 
 @pytest.fixture(scope="module")
@@ -236,14 +238,14 @@ def test_fit_recovers_the_simulated_motor_constants(tmp_path: Path, simulator: N
         assert m["resistance"] == pytest.approx(SIM_R, rel=R_TOL), m
         assert m["k_emf"] == pytest.approx(SIM_K, rel=K_TOL), m
         assert m["samples"] > 1200 and m["rms_residual"] < 0.05   # [V]: ~ R x 1.4 mA
-    # the simulator's reading instants (module docstring of fit.py): motor 2 0.2 period late
-    r = run_dwt(["fit", *map(str, logs), "--timing", "0,before", "--timing", "0.2,before",
+    # the same Timing given (--timing overrides it) fits the same; the default's one
+    timings = [m["timing"] for m in json.loads(out.read_text())["motors"]]
+    assert timings == ["-1+d,before", "+0.00,before"]
+    first = out.read_text()
+    r = run_dwt(["fit", *map(str, logs), "--timing=-1+d,before", "--timing", "0,before",
                  "--json", str(out)])
     assert r.returncode == 0, r.stderr
-    print(r.stdout)
-    for m in json.loads(out.read_text())["motors"]:
-        assert m["resistance"] == pytest.approx(SIM_R, rel=R_TOL_TIMED), m
-        assert m["k_emf"] == pytest.approx(SIM_K, rel=K_TOL), m
+    assert json.loads(out.read_text())["motors"] == json.loads(first)["motors"]
 
 
 # A filtered current sense (sim --sense-model filtered: reading = duty x |i|, fit.py

@@ -69,13 +69,15 @@ class Truth:
 
 def robot_log(path: Path, joint: Tuple[float, float], volts_fn: Optional[VoltsFn] = None,
               n: int = PERIODS, motors: Motors = MOTORS, seed: int = 1, drive: int = 0,
-              late2: int = 0) -> Truth:
+              late2: int = 0, early1: bool = False) -> Truth:
     """Simulates n periods of the motors (MOTORS: R_TRUE, K_TRUE, C_TRUE, B_TRUE) with joint
     friction (c_J, b_J),
     writes a firmware-log CSV, returns the truth at the rows. drive: row j's pwm takes
     effect that many plant steps after t_j (the firmware's step length, logged as the next
     row's step_cycles); late2: motor 2's current is read that many plant steps after t_j
-    (before the pwm changes: late2 < drive), motor 1's at t_j."""
+    (before the pwm changes: late2 < drive), motor 1's at t_j, or with early1 (the
+    firmware's ADC, fit.firmware_timings) at the instant the previous row's pwm took
+    effect, t_{j-1} + drive plant steps, still under the pwm before it."""
     assert drive == 0 or late2 < drive
     g = model.params().gearhead
     rng = np.random.default_rng(seed)
@@ -96,6 +98,8 @@ def robot_log(path: Path, joint: Tuple[float, float], volts_fn: Optional[VoltsFn
         for q in range(SUBSTEPS):
             w = g * model.motor_speeds(state[7], state[2:4])
             amps_q, tau_rotor = _rotor_torques(v if q >= drive else v_old, w, motors)
+            if early1 and q == drive:            # row j's reading of motor 1
+                read[j, 0] = _rotor_torques(v_old, w, motors)[0][0]
             if late2 and q == late2:             # row j-1's reading of motor 2
                 read[j - 1, 1] = amps_q[1]
             tau = model.wheel_torques(g * tau_rotor) + _joint_torque(state[7], state[2:4], joint)
@@ -104,10 +108,13 @@ def robot_log(path: Path, joint: Tuple[float, float], volts_fn: Optional[VoltsFn
         truth.alpha[j], truth.thd[j] = state[7], state[2:4]
         w = g * model.motor_speeds(state[7], state[2:4])
         truth.amps[j] = _rotor_torques(v, w, motors)[0]   # at t_j, before the new pwm
-        read[j, 0] = truth.amps[j, 0]
+        if not early1:
+            read[j, 0] = truth.amps[j, 0]
         if not late2:
             read[j, 1] = truth.amps[j, 1]
-    read[n - 1] = truth.amps[n - 1]              # no later period to read motor 2 in
+    read[n - 1, 1] = truth.amps[n - 1, 1]        # no later period to read motor 2 in
+    if not early1:
+        read[n - 1, 0] = truth.amps[n - 1, 0]
     amps = np.maximum(np.abs(read) + rng.normal(0.0, NOISE_A, (n, 2)), 0.0)
     cols: Dict[str, np.ndarray] = {k: np.zeros(n) for k in
                                    (*csvlog.COLUMNS, *csvlog.FIRMWARE_COLUMNS)}

@@ -35,17 +35,15 @@ JOINT = ["--joint-viscous", f"{BJ_SIM:g}", "--joint-coulomb", f"{CJ_SIM:g}"]
 # own. Without the joint's friction both within SE_BAND standard errors of 0, the errors
 # again below a quarter of the simulator's values.
 SE_MAX = 0.25
-# When the simulated firmware reads the currents (fit.py's docstring): motor 1 at t_j,
-# motor 2 at the step's second ADC poll, after its ~2.2 ms of work (0.22 of 10 ms; it
-# varies 1.6-2.9 ms with the encoder interrupts). Told to the fit: the friction balance
-# moves that reading back to t_j. Without it b_J came 10 % high on average over the
-# quantizers' phases (2.2e-2, 1-2.8 standard errors in the runs), which the band used to
-# be widened for; with it 2.02e-2 +- 0.04e-2.
-TIMING = ["--timing", "0,before", "--timing", "0.22,before"]
+# When the simulated firmware's currents are sampled (sim/adc_hold.h, fit.py's docstring:
+# motor 1 at the previous step's second ADC poll, motor 2 at t_j) is what `dwt fit` now
+# derives from the log's step_cycles by default (fit.firmware_timings): no --timing.
+# (When the simulator converted at the ADCL read, motor 2 ~0.22 period late, this test had
+# to tell the fit so: without it b_J came 10 % high on average.)
 
 
 def _fit(logs: List[Path], out: Path) -> None:
-    r = _dwt(["fit", *map(str, logs), *TIMING, "--json", str(out)])
+    r = _dwt(["fit", *map(str, logs), "--json", str(out)])
     assert r.returncode == 0, r.stderr
     print(r.stdout)
 
