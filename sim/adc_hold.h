@@ -4,7 +4,9 @@
 // one after ADEN, which takes 25 clocks) and converts that held value (datasheet, ADC
 // chapter, "Prescaling and Conversion Timing"). The firmware starts one channel at a
 // control step's poll and reads it at the next one, milliseconds later: without the hold
-// the simulated reading is the current at the read, not at the sample.
+// the simulated reading is the current at the read, not at the sample. Not modelled:
+// the conversion begins at the ADC clock's next rising edge after the ADSC write (the
+// prescaler runs freely while ADEN is set), up to one ADC clock (8 us) later.
 //
 // How: the models give every analog input here (set_input) instead of to simavr.
 // simavr's ADC_IRQ_OUT_TRIGGER, raised when ADSC starts a conversion, schedules the

@@ -14,12 +14,12 @@ What a firmware log row j holds (docs/design.md, firmware/control_task.cpp, cont
   period [t_{j-1}, t_j] at the alpha the period started with (alpha of row j-1). The
   period's mean rotor speed is therefore m_j = gearhead x model.motor_speeds(alpha_{j-1},
   thd_j): what the encoders counted, with the kinematics of the library.
-- i1/i2_A: the current MAGNITUDE (VPROPI, no sign), read by the ADC near t_j. Default
-  Timing: at t_j (offset 0), and either just before step j's compare value took effect
-  (under row j-1's voltage, side "before") or just after it (row j's, "after"); the side
-  is fitted per motor, and a sample that misses clearly on its motor's side but fits
-  better on the other takes the other (in the simulator motor 2's reading falls either
-  side, see below). The firmware truncates twice (10-bit ADC, ~4.88 mA per LSB, then
+- i1/i2_A: the current MAGNITUDE (VPROPI, no sign), sampled by the ADC near t_j: its
+  Timing, the instant and the side of the nearest voltage step it was sampled on, is by
+  default the firmware's (firmware_timings; "When the currents are read" below), and a
+  sample that misses clearly on its motor's side but fits better on the other takes the
+  other (the simulator's motor 1 falls on the other side in ~12 % of the steps). The
+  firmware truncates twice (10-bit ADC, ~4.88 mA per LSB, then
   whole mA), so a reading is on average half an LSB plus half a mA low: `current_offset`
   adds that back. A reading at ADC full scale (clipped) is left out.
 
@@ -41,20 +41,29 @@ the equations beyond TRIM_SIGMAS x 1.4826 MAD of the residuals left out, until t
 assignment and the kept set stop changing. The reported standard errors come from the
 residual, with the correlation of neighbouring equations (they share a sample) included.
 
-The reading offset is not fitted: shifting the sampling instant changes the speed by
-about acceleration x shift, the acceleration follows the current, so a shift trades off
-against R and the residual cannot tell them apart; it has to come from what the firmware
-and the ADC do (--timing). In the simulated robot (simavr converts at the ADCL read),
-motor 1 is read at the start of step j (offset 0, before) and motor 2 at the second
-poll, ~2 ms later, after the new compare value was written but usually before the
-simulator's next 100 us plant step took it up: offset ~2 ms / period, mostly before.
-With offset 0 for both motors R of motor 2 then reads ~1-2 % high at a 10-20 ms period.
-(Matched against the simulator's trace through its ADC chain, motor 2's readings are
-those of t_j + the step's length - 0.2..0.3 ms, all before the plant took up the new
-value.) A real ATmega328P holds its input 1.5 ADC clocks after a conversion starts, i.e.
-at the poll before the one that reads it (datasheet; not measured here): motor 2 at
-~t_j, motor 1 at the end of step j-1, under V_{j-1} (offset about -(1 - that step's
-length / T), after).
+When the currents are read (firmware_timings). The reading offset is not fitted:
+shifting the sampling instant changes the speed by about acceleration x shift, the
+acceleration follows the current, so a shift trades off against R and the residual cannot
+tell them apart; it has to come from what the firmware and the ADC do. One ADC serves
+both channels: each sense_poll (motor_driver.cpp) stores the finished conversion and
+starts the other channel's, polled at the start of step j (t_j) and again right after
+motor::drive wrote the step's compare value (t_j + d_j T, d_j from the next row's
+step_cycles, drive_delays; ~0.22 at 10 ms, ~0.044 at 50 ms). An ATmega328P samples and
+holds the input 1.5 ADC clocks (12 us at the firmware's 125 kHz) after a conversion
+starts (datasheet, ADC chapter; the simulator models it, sim/adc_hold.h), so the value
+read at a poll is that of the poll before: motor 2's of t_j, under row j-1's compare
+value (Timing 0, before), motor 1's of t_{j-1} + d_{j-1} T, the instant step j-1 wrote
+its compare value (Timing "-1+d", per row, before). Before, not after: OCR0A/B are
+double-buffered (phase-correct PWM takes them at the next TOP, every 32 us) and the
+winding current then follows with L/R, so ~15-20 us after the write the current is
+still mostly that of row j-2's value; the simulator, without the buffering and the
+inductance, takes the new one up at its next 100 us plant step, before the sample in
+~18 % of the steps (those samples fit the other side). A log without step_cycles gives no
+d: offset 0 with the side fitted, as before. --timing overrides either motor's. d comes
+from the step's whole length, ~0.1 ms beyond the write (the telemetry frame): the sample
+is placed ~1 % of a 10 ms period late. With the old default (offset 0 for both) on the
+simulator's logs (10 ms, circle and parking), motor 1's RMS residual doubled (0.0380 V
+against 0.0194 V) and R came 16.0737 +- 0.0266 ohm against 15.9624 +- 0.0102 (16).
 
 Friction (fit_friction; the report's §5, "modeling friction and dissipative forces"). With
 K_tau, R, the timing and the sense of the electrical fit (params.h's, offset 0, before,
@@ -97,11 +106,12 @@ What it assumes, and where it is biased:
 - the current is sampled at an instant, the speed averaged over a period: the rate and
   acceleration at t_j are off by O(T^2) of the speed's curvature, the motor friction
   torque is taken at one speed per row;
-- the reading's instant is the Timing's (--timing): a reading late by f periods that the
-  fit is not told of (the simulator's motor 2, f ~ 0.22 at 10 ms; see above) is off by
-  K^2 / R x the rotor's acceleration x f T, a torque in step with the acceleration,
-  which the joint fit took partly as b_J (below). The voltage step's instant comes from
-  step_cycles, a few % of the period late (the frame the firmware sends after the write);
+- the reading's instant is the Timing's (default the firmware's, above): a reading f
+  periods off the instant the fit assumes is off by K^2 / R x the rotor's acceleration x
+  f T, a torque in step with the acceleration, which the joint fit takes partly as b_J
+  (below). Motor 1's reading, 1 - d periods before t_j, is moved to t_j by the back-EMF
+  of the interpolated speeds. The voltage step's instant comes from step_cycles, ~1 % of
+  a 10 ms period late (the frame the firmware sends after the write);
 - the friction is c sign(phid) + b phid exactly: the simulator's tanh differs from
   sign by < 4e-9 above 10 rad/s; a real motor's friction curve (Stribeck, the brushes)
   is fitted by the line that is nearest above the threshold;
@@ -157,18 +167,16 @@ What the joint fit assumes, and where it is biased (besides fit_friction's):
   motors': on the simulator's logs with joint friction alone (b_J = 0.02 N m s/rad, c_J =
   0.005 N m) it found b of -2e-7 and +1.4e-7 N m s/rad, 4 standard errors from 0.
 On the simulator's logs (circle and parking, b_J = 0.02, c_J = 0.005, motors c = 0.002,
-b = 2e-6), with motor 2's timing given (--timing 0,before --timing 0.22,before at 10 ms,
-0.044 at 50 ms), c_J came 4.53e-3 +- 6.0e-4 at 10 ms, 4.95e-3 +- 4.2e-4 at 50 ms; b_J
-2.27e-2 +- 2.0e-3 and 1.97e-2 +- 1.2e-3. The 10 ms run's +13 % is the quantizers': with
-the simulator's trace (10 kHz), the log's currents and rates replaced by the trace's
-through the same ADC chain and encoder counts from random phases, twelve draws gave b_J
-2.019e-2 +- 0.035e-2 (their mean), spread 0.12e-2; the trace's own balance at t_j
-2.003e-2. Before (the current's mean of both sides at t_j, motor 2 taken at t_j) b_J came
-6-25 % high in every run: 2.20e-2 +- 0.04e-2 over the same draws, most of it motor 2's
-late reading (the back-EMF's drift over 0.22 T, in step with the acceleration). The
-motors' c came within 0.3 %, b within 1 % at 10 ms (2.9 standard errors low at 50 ms,
-the central difference's curvature); without the joint's friction c_J and b_J within 1
-standard error of 0.
+b = 2e-6; the simulator with the ADC's sample-and-hold, the default Timing), c_J came
+5.159e-3 +- 6.20e-4 at 10 ms, 5.168e-3 +- 4.67e-4 at 50 ms; b_J 2.019e-2 +- 2.17e-3 and
+2.086e-2 +- 1.16e-3; the joint-aware motors' c within 0.7 %, b within 3.6 % (50 ms;
+0.8 % at 10 ms). (With the simulator that converted at the ADCL read and motor 2's
+timing given, --timing 0,before --timing 0.22,before: b_J 2.268e-2 +- 2.01e-3 at 10 ms, 1.971e-2 +- 1.2e-3 at 50 ms; with
+the trace's currents and rates through the same ADC chain and encoder counts from random
+phases twelve draws gave 2.019e-2 +- 0.035e-2, the trace's own balance at t_j 2.003e-2.
+Taking motor 2's reading as t_j's, b_J came 6-25 % high in every run: motor 2's
+back-EMF drift over 0.22 T, in step with the acceleration.) Without the joint's
+friction c_J and b_J within 1 standard error of 0.
 """
 from __future__ import annotations
 
