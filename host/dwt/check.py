@@ -171,7 +171,13 @@ def check_motion(reader: link.Reader) -> List[Item]:
         return [Item(FAIL, "motion", "the robot never took the Manual reference "
                      f"({len(driven)} frames in Manual); see the faults above")]
     items = []
-    amps = {i: max(abs(_motor(f, i)[2]) for f in driven) / 1000.0 for i in (1, 2)}
+    # Motor 1's current is sampled when the step before wrote its pwm (the firmware's ADC
+    # alternation, fit.firmware_timings): row j's is under row j-2's pwm. So the currents
+    # of the driven rows are those of the rows from the first Manual one to two after the
+    # last; a runaway stopped after a few frames leaves motor 1 fewer driven readings.
+    idx = [k for k, f in enumerate(frames) if f.state == link.STATE_MANUAL]
+    sensed = frames[idx[0]:idx[-1] + 3]
+    amps = {i: max(abs(_motor(f, i)[2]) for f in sensed) / 1000.0 for i in (1, 2)}
     for i in (1, 2):
         pwm = sum(_motor(f, i)[0] for f in driven) / len(driven)
         counts = _motor(driven[-1], i)[1] - _motor(driven[0], i)[1]

@@ -171,9 +171,10 @@ b = 2e-6; the simulator with the ADC's sample-and-hold, the default Timing), c_J
 5.159e-3 +- 6.20e-4 at 10 ms, 5.168e-3 +- 4.67e-4 at 50 ms; b_J 2.019e-2 +- 2.17e-3 and
 2.086e-2 +- 1.16e-3; the joint-aware motors' c within 0.7 %, b within 3.6 % (50 ms;
 0.8 % at 10 ms). (With the simulator that converted at the ADCL read and motor 2's
-timing given, --timing 0,before --timing 0.22,before: b_J 2.268e-2 +- 2.01e-3 at 10 ms, 1.971e-2 +- 1.2e-3 at 50 ms; with
-the trace's currents and rates through the same ADC chain and encoder counts from random
-phases twelve draws gave 2.019e-2 +- 0.035e-2, the trace's own balance at t_j 2.003e-2.
+timing given, --timing 0,before --timing 0.22,before: b_J 2.268e-2 +- 2.01e-3 at 10 ms,
+1.971e-2 +- 1.2e-3 at 50 ms; with the trace's currents and rates through the same ADC
+chain and encoder counts from random phases twelve draws gave 2.019e-2 +- 0.035e-2, the
+trace's own balance at t_j 2.003e-2.
 Taking motor 2's reading as t_j's, b_J came 6-25 % high in every run: motor 2's
 back-EMF drift over 0.22 T, in step with the acceleration.) Without the joint's
 friction c_J and b_J within 1 standard error of 0.
