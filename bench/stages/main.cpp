@@ -17,40 +17,17 @@
 // ControllerMode numbers.
 #include <avr/io.h>
 #include <dwt/control_loop.h>
+#include <polled_uart.h>
 
 namespace {
 using namespace dwt;
+using polled_uart::put;
 
 constexpr uint16_t kPeriodUs = 50000;
 constexpr real kPeriod = real(kPeriodUs * 1e-6);
 constexpr uint16_t kMaxSteps = 400;  // 20 s: every input ends (Hold phase included) well before
 
 const LoopConstants& k() { return FixedConstants::k(); }
-
-// ---- serial (polled; 500000 baud with U2X, as the firmware's link) ----
-void serial_init() {
-  UCSR0A = _BV(U2X0);
-  UBRR0 = uint16_t(F_CPU / (8UL * 500000UL) - 1);
-  UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
-  UCSR0B = _BV(RXEN0) | _BV(TXEN0);
-}
-void put(char c) {
-  while (!(UCSR0A & _BV(UDRE0))) {
-  }
-  UDR0 = uint8_t(c);
-}
-void put(const char* s) {
-  while (*s) put(*s++);
-}
-void put(uint32_t v) {
-  char buf[11];
-  uint8_t n = 0;
-  do {
-    buf[n++] = char('0' + v % 10);
-    v /= 10;
-  } while (v);
-  while (n) put(buf[--n]);
-}
 
 // ---- timing ----
 // Each stage is a noinline function of the globals below. It starts and ends with a
@@ -210,13 +187,11 @@ void run(TrajectoryKind kind, ControllerMode mode) {
 }  // namespace
 
 int main() {
-  serial_init();
+  polled_uart::init();
   TCCR1A = 0;
   TCCR1B = _BV(CS10);  // the CPU clock, no prescaler: 4.1 ms before TCNT1 wraps
   g_overhead = cycles_of(nothing);
-  while (!(UCSR0A & _BV(RXC0))) {  // wait for the host: nothing is lost before it listens
-  }
-  (void)UDR0;
+  polled_uart::wait_for_host();
   put("stages");
   for (uint8_t s = 0; s < kStages; ++s) {
     put(' ');

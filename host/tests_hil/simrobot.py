@@ -34,6 +34,18 @@ def build() -> Tuple[bool, str]:
     return r.returncode == 0 and find_elf() is not None and SIM.is_file(), tail
 
 
+def make_elf(target: str, elf: Path) -> Path:
+    """Builds one of the small AVR programs that are not firmware (`make TARGET`, e.g.
+    sim-checks-elf) and returns its ELF; fails the calling test with make's output."""
+    import pytest  # here: bench_sim.py imports this module outside pytest
+
+    r = subprocess.run(["make", "--no-print-directory", target], cwd=REPO,
+                       capture_output=True, text=True)
+    if r.returncode != 0 or not elf.is_file():
+        pytest.fail(f"make {target} failed:\n{(r.stdout + r.stderr)[-1500:]}")
+    return elf
+
+
 class SimRobot:
     """One simulator process. Use as a context manager; frames() yields Telemetry."""
 

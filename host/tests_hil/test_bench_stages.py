@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import statistics
-import subprocess
 from pathlib import Path
 from typing import Dict, List
 
@@ -37,11 +36,7 @@ DURATIONS = {
 
 @pytest.fixture(scope="module")
 def stages(elf: Path) -> Dict[str, Dict[tuple, List[int]]]:
-    r = subprocess.run(["make", "--no-print-directory", "bench-stages-elf"],
-                       cwd=simrobot.REPO, capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.fail(f"make bench-stages-elf failed:\n{(r.stdout + r.stderr)[-1500:]}")
-    return bench_stages.measure()
+    return bench_stages.measure(simrobot.make_elf("bench-stages-elf", bench_stages.ELF))
 
 
 def test_every_input_runs_to_its_end_under_every_law(stages) -> None:

@@ -5,7 +5,6 @@ two, which delayed every interrupt kept waiting and lost encoder counts in the t
 that the chip would not lose. The program is sim/checks/interrupt_timing.cpp."""
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import simrobot
@@ -14,10 +13,7 @@ ELF = simrobot.REPO / ".pio" / "build" / "sim_checks" / "firmware.elf"
 
 
 def test_one_instruction_runs_after_sei_and_after_reti(elf: Path) -> None:
-    r = subprocess.run(["make", "--no-print-directory", "sim-checks-elf"], cwd=simrobot.REPO,
-                       capture_output=True, text=True)
-    assert r.returncode == 0, (r.stdout + r.stderr)[-1500:]
-    with simrobot.SimRobot(ELF, ["--no-usb-chip"], duration=5) as robot:
+    with simrobot.SimRobot(simrobot.make_elf("sim-checks-elf", ELF), ["--no-usb-chip"], duration=5) as robot:
         lines = robot.text_lines(wall_timeout=60)
     # `sei; inc r16; inc r17; inc r17` with INT0 pending: the first entry sees r16 = 1 and
     # r17 = 0 (only the instruction after SEI ran); it makes INT0 pending again, and after

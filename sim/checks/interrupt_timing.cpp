@@ -11,6 +11,7 @@
 // `a1 b1 a2 b2` at 500000 baud once a byte has come in, then `end`.
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <polled_uart.h>
 
 extern "C" {
 volatile uint8_t g_rec[4];
@@ -34,26 +35,11 @@ ISR(INT0_vect, ISR_NAKED) {
       [bit] "I"(PD2));
 }
 
-namespace {
-void put(char c) {
-  while (!(UCSR0A & _BV(UDRE0))) {
-  }
-  UDR0 = uint8_t(c);
-}
-void put_number(uint8_t v) {
-  if (v >= 10) put(char('0' + v / 10));
-  put(char('0' + v % 10));
-}
-}  // namespace
+using polled_uart::put;
 
 int main() {
-  UCSR0A = _BV(U2X0);
-  UBRR0 = uint16_t(F_CPU / (8UL * 500000UL) - 1);
-  UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
-  UCSR0B = _BV(RXEN0) | _BV(TXEN0);
-  while (!(UCSR0A & _BV(RXC0))) {  // wait for the host
-  }
-  (void)UDR0;
+  polled_uart::init();
+  polled_uart::wait_for_host();
 
   cli();
   EICRA = _BV(ISC01) | _BV(ISC00);  // INT0 on the rising edge
@@ -73,10 +59,10 @@ int main() {
       "  cli\n" ::
           : "r16", "r17", "r24", "r25", "memory");
   for (uint8_t i = 0; i < 4; ++i) {
-    put_number(g_rec[i]);
+    put(uint32_t(g_rec[i]));
     put(i < 3 ? ' ' : '\n');
   }
-  for (const char* s = "end\n"; *s; ++s) put(*s);
+  put("end\n");
   for (;;) {
   }
 }
