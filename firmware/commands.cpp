@@ -261,6 +261,7 @@ Applied apply(dwt::FixedControlLoop& loop, uint16_t period_us) {
   if (g_stop) {
     g_stop = false;
     g_need_stop = false;
+    loop.trust_alpha();  // the host in charge again: a refused alpha sensor is read again
     take_from_joystick(loop);
   }
   if (g_has_cmd) {

@@ -205,6 +205,7 @@ bool use_alpha(const uint8_t* record) {
   if (!alpha_record_ok(r)) return false;
   g_alpha = r;
   g_alpha_counts.restart();
+  g_loop.trust_alpha();
   as5047::init(r.flags & kAlphaEnabled);
   return true;
 }
@@ -324,6 +325,9 @@ void step() {
   }
   g_idle = !run;
   g_alpha_sensed = g_loop.alpha_sensed();
+  // Read, but refused by the loop (its readings disagreed with the wheels): said so.
+  if (g_loop.alpha_refused() && (alpha_sensor >> 14) == kAlphaOk)
+    alpha_sensor = uint16_t(alpha_sensor | (uint16_t(kAlphaRefused) << 14));
   // A byte lost to the full RX ring counts as a refused frame: it may have been a whole
   // one (the host resends its Stop until it sees Idle).
   if (commands::take_bad_frame() || telemetry::take_rx_lost()) g_pending |= kFaultBadFrame;

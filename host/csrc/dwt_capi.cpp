@@ -571,7 +571,8 @@ DWT_CAPI int dwt_link_friction_pages(void) { return dwt::link::kFrictionPages; }
 // The alpha sensor's record and command (link.h), for the host's layout check: sizeof
 // AlphaSensorRecord, offsetof its zero, flags, reserved; sizeof AlphaSensorCommand, offsetof
 // its flags, zero; kAlphaSensor, kAlphaEnabled, kAlphaReversed, kAlphaCountsPerTurn,
-// kAlphaOff, kAlphaOk, kAlphaError; sizeof FrictionRecord; kMaxCommandPayload. Returns the
+// kAlphaOff, kAlphaOk, kAlphaError, kAlphaRefused; sizeof FrictionRecord; kMaxCommandPayload.
+// Returns the
 // count written (at most n).
 DWT_CAPI int dwt_link_alpha_layout(size_t* out, int n) {
   using namespace dwt::link;
@@ -580,7 +581,7 @@ DWT_CAPI int dwt_link_alpha_layout(size_t* out, int n) {
                       sizeof(AlphaSensorCommand), offsetof(AlphaSensorCommand, flags),
                       offsetof(AlphaSensorCommand, zero), kAlphaSensor, kAlphaEnabled,
                       kAlphaReversed, kAlphaCountsPerTurn, kAlphaOff, kAlphaOk, kAlphaError,
-                      sizeof(FrictionRecord), kMaxCommandPayload};
+                      kAlphaRefused, sizeof(FrictionRecord), kMaxCommandPayload};
   const int m = (int)(sizeof v / sizeof v[0]);
   for (int i = 0; i < m && i < n; ++i) out[i] = v[i];
   return m < n ? m : n;

@@ -37,6 +37,11 @@ HOLD_SPREAD = 20        # counts (0.44 deg): a reading further from the mean: th
 ZERO_TOLERANCE = 2      # counts: |alpha| the robot may show at its new zero
 COUNT_RAD = 2 * math.pi / link.ALPHA_COUNTS
 
+# A sensor whose readings the firmware refused (link.ALPHA_REFUSED): they disagreed with
+# the wheels' dead reckoning while the robot drove.
+DIRECTION_HINT = ("a sensor counting alpha the wrong way, or a magnet slipped on its shaft: "
+                  "turn the carrier to the left by hand, `dwt alpha` must show alpha growing; "
+                  "else zero it again (`dwt alpha --zero`, with --reversed if it fell)")
 WIRING_HINT = ("check its wiring (CSn on D8, SCK, MISO, MOSI, supply) and that the USB host "
                "shield's GPX trace to D8 is cut (firmware/pins.h: with the trace in place "
                "the MAX3421E drives D8 too)")
@@ -69,7 +74,8 @@ def format_record(r: link.AlphaSensorRecord) -> str:
 
 
 def format_reading(t: link.Telemetry) -> str:
-    """What the frame says of the sensor: off, reading (the angle, alpha) or error."""
+    """What the frame says of the sensor: off, reading (the angle, alpha), error or
+    refused."""
     if t.alpha_status == link.ALPHA_OK:
         return (f"reading: angle {t.alpha_angle} of {link.ALPHA_COUNTS}, alpha "
                 f"{math.degrees(t.alpha):+.2f} deg")
@@ -77,6 +83,10 @@ def format_reading(t: link.Telemetry) -> str:
         return "off: alpha is dead-reckoned (eq. 103)"
     if t.alpha_status == link.ALPHA_ERROR:
         return "error: it is enabled but its readings fail"
+    if t.alpha_status == link.ALPHA_REFUSED:
+        return (f"refused: it reads angle {t.alpha_angle}, but its readings disagreed with "
+                f"the wheels while driving, so alpha is dead-reckoned until a Stop "
+                f"({DIRECTION_HINT})")
     return f"unknown status {t.alpha_status}"
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional, TextIO
 
 from . import friction, link, logger
-from .alpha import WIRING_HINT
+from .alpha import DIRECTION_HINT, WIRING_HINT
 from .drive import KEEPALIVE_S
 from .runner import stop_and_close
 
@@ -109,6 +109,9 @@ def check_alpha(frames: List[link.Telemetry]) -> Item:
             return Item(WARN, "alpha sensor", f"{text}, but {failed} of {len(frames)} "
                         f"readings failed: {WIRING_HINT}")
         return Item(PASS, "alpha sensor", text)
+    if last.alpha_status == link.ALPHA_REFUSED:
+        return Item(FAIL, "alpha sensor", "refused by the firmware: its readings disagreed "
+                    f"with the wheels while driving; {DIRECTION_HINT}")
     return Item(FAIL, "alpha sensor", f"enabled, but {failed} of {len(frames)} readings "
                 f"failed: {WIRING_HINT}; `dwt alpha --off` disables it")
 

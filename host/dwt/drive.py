@@ -26,12 +26,17 @@ from pathlib import Path
 from typing import Callable, List, Optional, TextIO, Tuple
 
 from . import link, logger, model
-from .alpha import WIRING_HINT
+from .alpha import DIRECTION_HINT, WIRING_HINT
 from .path import (END_GRACE_S, END_TOLERANCE_M, PathError, PathFollower, PathLimits,
                    WaypointPath, parse_waypoints)
 from .runner import RESTARTED, SessionDriver, read_script, stop_and_close
 
 KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware waits 200 ms)
+# A script's or a path's clock starts at the first frame that shows the robot running our
+# Manual: frames that came before it are not the drive's (a simulator's pty keeps seconds
+# of them while nobody reads it). None within this many seconds (wall time: stale frames
+# come in a burst): the robot does not take it.
+TAKE_S = 2.0
 V_STEP, W_STEP = 0.1, 0.5   # one key press [m/s], [rad/s]
 
 
@@ -212,11 +217,13 @@ class ManualDriver(SessionDriver):
     _sent: Optional[Setpoint] = None
     _sent_at: float = -math.inf
     _step0: int = 0
+    _driving_since: float = 0.0  # clock() when the set-up was done
     _began: Optional[float] = None
     _moved: bool = False  # a frame has shown our Manual running
     _rejects: Optional[int] = None  # rx_rejects as driving began
     _told_forward: bool = False     # the keys were held at v6 = 0, and the user told why
     alpha_lost: bool = False        # the firmware stopped a reversing chassis: no alpha
+    alpha_refused: bool = False     # ... because it refused the sensor (link.ALPHA_REFUSED)
 
     def may_reverse(self) -> bool:
         """The chassis may reverse: the latest frame shows the alpha sensor reading (the
@@ -235,14 +242,16 @@ class ManualDriver(SessionDriver):
         self.last = t
         if self.setup(t):
             self.enter("driving")
+            self._driving_since = self.clock()
             self._step0 = t.step
             self._rejects = t.rx_rejects
             if (self.chassis and self.script is not None and
                     self.script.reverse_line is not None and not self.may_reverse()):
                 self.phase = "no-reverse"   # before anything moved
         if self.phase == "driving":
-            if t.state in link.MANUAL_STATES:
+            if t.state in link.MANUAL_STATES and not self._moved:
                 self._moved = True
+                self._step0 = t.step  # the script's or path's time 0
             elif self._moved and t.faults & link.FAULT_COMMAND_TIMEOUT:
                 # A Manual came too late (this PC stalled for over 200 ms): the robot
                 # stopped. Sending set-points again would set it going by itself, with
@@ -256,8 +265,14 @@ class ManualDriver(SessionDriver):
             if self.stopped_by:  # the firmware stopped it on a fault: the same, with why
                 self.alpha_lost = bool(self.stopped_by & link.FAULT_ENCODER and
                                        self.reversing() and t.alpha_status != link.ALPHA_OK)
+                self.alpha_refused = self.alpha_lost and t.alpha_status == link.ALPHA_REFUSED
                 self.phase = "faulted"
         if self.phase == "driving" and (self.script is not None or self.path is not None):
+            if not self._moved:  # the clock starts with the robot running our Manual
+                self._step0 = t.step
+                if self.clock() - self._driving_since > TAKE_S:
+                    self.phase = "not-taken"
+                    return
             elapsed = (t.step - self._step0) * t.period_us * 1e-6
             if self.script is not None:
                 sp = self.script.at(elapsed)
@@ -290,7 +305,7 @@ class ManualDriver(SessionDriver):
             self.send(command(self.mode, self.rho, sp.v5, sp.w5), "manual")
             self._sent, self._sent_at = sp, now
         return self.phase in ("done", "refused", "no-robot", "restarted", "timed-out",
-                              "faulted", "no-reverse", "reverse-refused")
+                              "faulted", "no-reverse", "reverse-refused", "not-taken")
 
     def _forward_unless_sensed(self, sp: Setpoint) -> Setpoint:
         """A key's set-point; for the chassis, v6 held at 0 instead of reversing while the
@@ -304,13 +319,15 @@ class ManualDriver(SessionDriver):
         return Setpoint(0.0, sp.w5)
 
     def keep(self, t: link.Telemetry) -> bool:
-        # The frame that ended the drive on a fault, a time-out or a refusal is kept: the
-        # log then shows why (dwt plot marks a stop on a fault).
-        return self.phase in ("driving", "done", "faulted", "timed-out", "reverse-refused")
+        # From the first frame that shows our Manual running (older ones are not the
+        # drive's). The frame that ended the drive on a fault, a time-out or a refusal is
+        # kept: the log then shows why (dwt plot marks a stop on a fault).
+        return (self.phase == "driving" and self._moved) or \
+            self.phase in ("done", "faulted", "timed-out", "reverse-refused")
 
     def until(self, t: link.Telemetry) -> bool:
         return self.phase in ("done", "refused", "restarted", "timed-out", "faulted",
-                              "no-reverse", "reverse-refused")
+                              "no-reverse", "reverse-refused", "not-taken")
 
 
 class DriveStatus:
@@ -492,6 +509,14 @@ def run_cli(args: argparse.Namespace) -> int:
               f"{FORWARD_ONLY}; its alpha sensor: {drv._sensor_state()}; nothing was driven",
               file=sys.stderr)
         return 2
+    if drv.phase == "not-taken":
+        last = drv.last
+        why = (f"its last refusal: {link.status_name(last.last_status)}"
+               if last is not None and last.last_status else "no refusal shown")
+        print(f"dwt drive: error: the robot did not take the Manual set-point within "
+              f"{TAKE_S:g} s (state {link.state_name(last.state) if last else '?'}, "
+              f"{why}); nothing of the script or path was driven", file=sys.stderr)
+        return 1
     if drv.phase == "reverse-refused":
         print(f"dwt drive: error: the firmware refused to reverse the chassis (dwt::Status "
               f"BadReference): its alpha sensor did not read within the last 0.25 s (now: "
@@ -500,7 +525,10 @@ def run_cli(args: argparse.Namespace) -> int:
     if drv.phase == "faulted":
         reasons = link.stop_reasons(drv.stopped_by & ~link.FAULT_ENCODER
                                     if drv.alpha_lost else drv.stopped_by)
-        if drv.alpha_lost:
+        if drv.alpha_refused:
+            reasons.insert(0, "it refused the alpha sensor while the chassis reversed: its "
+                           f"readings disagreed with the wheels; {DIRECTION_HINT}")
+        elif drv.alpha_lost:
             reasons.insert(0, "the alpha sensor stopped reading for 0.25 s while the chassis "
                            f"reversed (now: {drv._sensor_state()}): {WIRING_HINT}")
         for why in reasons:

@@ -112,8 +112,9 @@ def status_name(code: int) -> str:
 
 # Telemetry.alpha_sensor (link.h AlphaStatus, kAlphaCountsPerTurn; AlphaSensorRecord flags).
 ALPHA_COUNTS = 16384        # the AS5047P's angle: 14 bits a turn
-ALPHA_OFF, ALPHA_OK, ALPHA_ERROR = 0, 1, 2
-ALPHA_STATUS_NAMES = {ALPHA_OFF: "off", ALPHA_OK: "reading", ALPHA_ERROR: "error"}
+ALPHA_OFF, ALPHA_OK, ALPHA_ERROR, ALPHA_REFUSED = 0, 1, 2, 3
+ALPHA_STATUS_NAMES = {ALPHA_OFF: "off", ALPHA_OK: "reading", ALPHA_ERROR: "error",
+                      ALPHA_REFUSED: "refused (disagrees with the wheels)"}
 ALPHA_ENABLED = 1 << 0      # read the sensor (D8 becomes its chip select)
 ALPHA_REVERSED = 1 << 1     # its angle grows as alpha decreases
 
@@ -194,13 +195,15 @@ class Telemetry:
     @property
     def alpha_angle(self) -> int:
         """The alpha sensor's angle this step, 0..16383 (ALPHA_COUNTS a turn; 0 unless
-        alpha_status is ALPHA_OK)."""
+        alpha_status is ALPHA_OK or ALPHA_REFUSED)."""
         return self.alpha_sensor & 0x3FFF
 
     @property
     def alpha_status(self) -> int:
         """ALPHA_OFF (no sensor configured: alpha dead-reckoned), ALPHA_OK (this step's
-        alpha is the sensor's) or ALPHA_ERROR (configured, but this step's reading failed)."""
+        alpha is the sensor's), ALPHA_ERROR (configured, but this step's reading failed) or
+        ALPHA_REFUSED (read, but the loop refuses the sensor: its readings disagreed with
+        the wheels' dead reckoning; until a Stop or an AlphaSensor command)."""
         return self.alpha_sensor >> 14
 
     def pack(self) -> bytes:

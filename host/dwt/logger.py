@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Callable, List, Optional, TextIO, Tuple, Type,
 
 import numpy as np
 
-from . import model
+from . import _native, model
 from .csvlog import ALPHA_SENSOR_COLUMNS, COLUMNS, FIRMWARE_COLUMNS, CsvWriter
 from .link import LinkCounters, Reader, Telemetry
 
@@ -36,9 +36,16 @@ class PortError(RuntimeError):
 
 
 def open_port(path: str, baud: int = 500000, timeout: float = 0.1) -> "serial.Serial":
-    """Opens a serial port 8N1, exclusively. Raises PortError with a one-line message."""
+    """Opens a serial port 8N1, exclusively (pyserial drops what it had queued). Raises
+    PortError with a one-line message.
+
+    The native binding is loaded first: built at its first use after a change of lib/
+    (seconds), with the port open the robot's frames would queue meanwhile, and a
+    command's first frames would then be seconds old (`dwt drive --script` ran its
+    script's clock on them and ended, exit 0, before the robot had moved)."""
     import serial  # pyserial
 
+    _native.lib()
     try:
         return serial.Serial(path, baudrate=baud, timeout=timeout, exclusive=True)
     except OverflowError:  # a baud rate beyond what termios takes

@@ -117,6 +117,52 @@ def test_the_set_point_is_sent_on_change_and_kept_alive() -> None:
     assert v5[0] == 0 and v5[-1] == pytest.approx(V_STEP)
 
 
+def test_a_script_runs_from_the_first_frame_of_its_manual_not_on_stale_frames() -> None:
+    """Frames older than the drive (a simulator's pty kept 5 s of them while nobody read
+    it) come in a burst: Idle, the default period. The set-up takes them as done, but the
+    script's clock starts at the first frame that shows the robot in Manual, and only
+    frames from then on are logged. Before, the 2 s script "ran" on 100 stale frames and
+    the drive ended with exit 0, the robot never moved."""
+    now = [0.0]
+    script = Script.parse("0 0.2 0\n2.0 stop\n", 0.5, 2.5)
+    d = ManualDriver(FakeReader(), 50, script=script,  # type: ignore[arg-type]
+                     clock=lambda: now[0])
+    d.on_poll()
+    for step in range(100):                  # the burst: no wall time passes
+        d.on_frame(frame(step))
+        assert d.phase in ("boot", "config", "driving") and not d.keep(frame(step))
+        d.on_poll()
+    assert d.phase == "driving"
+    kept = 0
+    for k in range(100):                     # the robot now: 50 ms a frame, in Manual
+        now[0] += 0.05
+        t = frame(100 + k, link.STATE_MANUAL if k >= 3 else link.STATE_IDLE)
+        d.on_frame(t)
+        kept += d.keep(t)
+        if d.phase != "driving":
+            break
+    # Manual from the 4th fresh frame, its time 0: 2 s of script end 40 frames after it,
+    # and the frames from it to that one are the log.
+    assert d.phase == "done" and k == 3 + 40, (d.phase, k)
+    assert kept == 41
+
+
+def test_a_manual_the_robot_never_takes_ends_the_drive() -> None:
+    now = [0.0]
+    script = Script.parse("0 0.2 0\n2.0 stop\n", 0.5, 2.5)
+    d = ManualDriver(FakeReader(), 50, script=script,  # type: ignore[arg-type]
+                     clock=lambda: now[0])
+    d.on_poll()
+    for step in range(200):                  # Idle on, 50 ms a frame
+        d.on_frame(frame(step))
+        d.on_poll()
+        now[0] += 0.05
+        if d.phase not in ("boot", "config", "driving"):
+            break
+    assert d.phase == "not-taken" and d.until(frame(0))
+    assert 2.0 <= now[0] <= 2.2
+
+
 def test_three_refusals_end_the_drive() -> None:
     d = ManualDriver(FakeReader(), 50, keys=lambda: b"")  # type: ignore[arg-type]
     d.on_frame(frame(0))

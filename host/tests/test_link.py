@@ -179,14 +179,16 @@ def alpha_layout(native: ctypes.CDLL) -> "list[int]":
 
 def test_the_alpha_sensor_structs_match_the_c_ones(native: ctypes.CDLL) -> None:
     (rec_size, rec_zero, rec_flags, rec_reserved, cmd_size, cmd_flags, cmd_zero, cmd_type,
-     enabled, reversed_, turn, off, ok, error, friction_size, max_command) = alpha_layout(native)
+     enabled, reversed_, turn, off, ok, error, refused, friction_size,
+     max_command) = alpha_layout(native)
     assert (rec_size, rec_zero, rec_flags, rec_reserved) == (link.ALPHA_RECORD_BYTES, 0, 2, 3)
     assert friction_size == link.FRICTION_RECORD_BYTES
     assert link.SETTINGS_BYTES == friction_size + rec_size == 28
     assert (cmd_size, cmd_flags, cmd_zero, cmd_type) == (4, 1, 2, link.TYPE_ALPHA_SENSOR)
     assert (enabled, reversed_) == (link.ALPHA_ENABLED, link.ALPHA_REVERSED)
-    assert (turn, off, ok, error) == (link.ALPHA_COUNTS, link.ALPHA_OFF, link.ALPHA_OK,
-                                      link.ALPHA_ERROR)
+    assert (turn, off, ok, error, refused) == (link.ALPHA_COUNTS, link.ALPHA_OFF,
+                                               link.ALPHA_OK, link.ALPHA_ERROR,
+                                               link.ALPHA_REFUSED)
     assert len(link.alpha_sensor_command(True, False, 0)) == cmd_size <= max_command
 
 

@@ -325,6 +325,42 @@ def test_a_huge_baud_rate_is_a_port_error(tmp_path: Path) -> None:
         os.close(master)
 
 
+def test_a_port_opens_without_what_it_had_queued(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Frames the robot sent before the command opened its port are not the command's
+    (pyserial's open drops them), and none may queue while the native binding is built
+    (after a change of lib/: seconds): open_port loads it before it opens the port."""
+    from dwt import _native
+    master, slave_fd = os.openpty()
+    tty.setraw(slave_fd)
+    order: List[str] = []
+    real_lib = _native.lib
+    monkeypatch.setattr(_native, "lib", lambda: (order.append("binding"), real_lib())[1])
+    import serial
+    real_serial = serial.Serial
+
+    def opened(*args, **kwargs):  # type: ignore[no-untyped-def]
+        order.append("port")
+        return real_serial(*args, **kwargs)
+
+    monkeypatch.setattr(serial, "Serial", opened)
+    try:
+        old = b"\x00" + b"".join(frame(s) for s in range(5))
+        os.write(master, old)
+        time.sleep(0.05)
+        port = logger.open_port(os.ttyname(slave_fd))
+        try:
+            assert order == ["binding", "port"]
+            assert port.in_waiting == 0
+            os.write(master, b"\x00" + frame(7))  # what comes after is read, all of it
+            time.sleep(0.05)
+            assert [t.seq for t in link.Reader(port).poll()] == [7]
+        finally:
+            port.close()
+    finally:
+        os.close(slave_fd)
+        os.close(master)
+
+
 def test_robot_restarts_show_only_when_there_are_some() -> None:
     import io
     for restarts, shown in ((0, False), (2, True)):

@@ -168,3 +168,51 @@ def test_a_magnet_lost_while_reversing_stops_the_robot(elf: Path, tmp_path: Path
     # Stopped at the step kAlphaFreshTime after the last good reading (5 steps at 50 ms).
     assert int(stopped[0]) - (first_bad - 1) == round(0.25 / period)
     assert (run["state"][int(stopped[0]):] == link.STATE_IDLE).all()
+
+
+def test_a_sensor_counting_the_wrong_way_is_refused_while_reversing(elf: Path,
+                                                                    tmp_path: Path) -> None:
+    """The sensor mounted the other way round than its configuration says: it reads -alpha.
+    Left in charge, the reversing chassis turned the robot round (alpha -3.09 rad, the
+    chassis then driving forward at +0.31 m/s for -0.30 asked). The loop refuses it once
+    its readings' change and the wheels' (eq. 103) differ by kAlphaDriftLimit (0.1 rad:
+    the true alpha has moved about 0.05), stops the chassis at that step with
+    kFaultEncoder, and says ALPHA_REFUSED; the drive ends with exit 1 naming the cause.
+    The drive's closing Stop has the sensor read again."""
+    eeprom = tmp_path / "e.bin"
+    stored_sensor(eeprom, ZERO)
+    script, out = tmp_path / "s.txt", tmp_path / "d.csv"
+    script.write_text("0 -0.3 0.5\n4.0 stop\n")
+    with SimRobot(elf, ["--realtime", "--eeprom", str(eeprom), "--alpha-sensor", str(ZERO),
+                        "--alpha-sensor-reversed"], duration=600) as robot:
+        robot.release()
+        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(script),
+                 "--chassis"])
+        _, stderr = p.communicate(timeout=60)
+        robot.reopen()
+        after = []
+        for t in robot.frames(wall_timeout=30):
+            after.append(t)
+            if len(after) >= 10:
+                break
+        summ = robot.stop()
+    assert p.returncode == 1, stderr
+    assert "refused the alpha sensor" in stderr and "wrong way" in stderr, stderr
+    run = csvlog.read_run(out)
+    refused = run["alpha_status"] == link.ALPHA_REFUSED
+    assert refused.any()
+    first = int(np.argmax(refused))
+    assert (run["alpha_status"][:first] == link.ALPHA_OK).all()
+    stopped = np.flatnonzero(run["faults"].astype(int) & link.FAULT_ENCODER)
+    assert stopped.size and int(stopped[0]) == first  # stopped at the refusing step
+    assert (run["state"][first:] == link.STATE_IDLE).all()
+    # The refusing frame's angle is the sensor's reading of the true alpha (reversed):
+    # about 0.05 rad when the sum passed 0.1, plus what a period reversing at 0.3 m/s
+    # adds (alpha_dot up to about 1 rad/s: 0.05 rad).
+    moved = abs(run["alpha_angle"][first] - ZERO) * COUNT
+    assert 0.02 < moved < 0.15, moved
+    # Then the motors are off: the robot coasts to rest, not turned round (alpha -3.09
+    # without the check).
+    assert abs(summ["plant"]["alpha"]) < math.pi / 4, summ["plant"]
+    # After the drive's Stop the readings are taken again (at rest they are not checked).
+    assert after and after[-1].alpha_status == link.ALPHA_OK, [t.alpha_status for t in after]

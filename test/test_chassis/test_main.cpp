@@ -26,9 +26,12 @@ struct Outcome {
 
 // The plant's alpha as the AS5047P reads it (14 bits a turn, zero at alpha = 0) and the
 // firmware passes it on (AlphaCounter).
+// reversed: mounted the other way round than configured (it counts alpha backwards).
 struct Sensor {
   AlphaCounter counter;
+  bool reversed = false;
   real operator()(double alpha) {
+    if (reversed) alpha = -alpha;
     const double turn = alpha / (2 * M_PI) - std::floor(alpha / (2 * M_PI));
     return counter.update(uint16_t(int(turn * 16384) & 0x3FFF), 0, false);
   }
@@ -57,6 +60,7 @@ Outcome drive(Vec2 chassis, double seconds, double T = 0.05, double alpha0 = 0,
     if (sensed) loop.measure_alpha(sensor_alpha(rig.plant.alpha));
     const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
     REQUIRE(!o.alpha_lost);
+    REQUIRE(!loop.alpha_refused());  // the robot's own sensor agrees with its wheels
     rig.duty = o.duty;
     c = rig.advance(T);
     out.worst_alpha = std::fmax(out.worst_alpha, std::fabs(rig.plant.alpha));
@@ -182,6 +186,111 @@ TEST_CASE("a reversing chassis stops kAlphaFreshTime after the alpha readings st
     CHECK(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::BadReference);
     CHECK(loop.manual_chassis({0.3, 0.5}, ControllerMode::Paper, 10) == Status::Ok);
   }
+}
+
+// The plausibility check (kAlphaDriftLimit, 0.1 rad): a sensor that counts alpha the
+// wrong way makes the change it reads the opposite of the wheels' (eq. 103), so the sum
+// of their differences is twice alpha's true change; it passes 0.1 rad once the true
+// alpha has moved 0.05 rad (less the leak). Reversing, the loop then stops the chassis
+// at once (alpha_lost), not after kAlphaFreshTime: a reversed sensor left in charge
+// turned the simulated robot round (alpha -3.09 rad, the chassis driving forward).
+TEST_CASE("a sensor counting alpha the wrong way is refused and the reversing chassis stops") {
+  for (const double T : {0.05, 0.005}) {
+    CAPTURE(T);
+    MotorRig rig;
+    ControlLoop loop;
+    REQUIRE(loop.configure(rig.p, T) == Status::Ok);
+    loop.reset_pose({0, 0, kHalfPi, 0});
+    Sensor sensor_alpha;
+    sensor_alpha.reversed = true;
+    loop.measure_alpha(sensor_alpha(0));
+    loop.step(0, 0, rig.p.motor.battery);
+    std::pair<int16_t, int16_t> c = {0, 0};
+    bool lost = false;
+    double moved = 0;  // the plant's |alpha| when the loop stopped
+    for (int i = 0; i < int(3.0 / T) && !lost; ++i) {
+      REQUIRE(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::Ok);
+      loop.measure_alpha(sensor_alpha(rig.plant.alpha));
+      const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
+      if (o.alpha_lost) {
+        lost = true;
+        moved = std::fabs(rig.plant.alpha);
+        CHECK(loop.alpha_refused());
+        CHECK(loop.state() == LoopState::Idle);
+        CHECK(o.duty.a == 0);
+        CHECK(o.duty.b == 0);
+      }
+      rig.duty = o.duty;
+      c = rig.advance(T);
+    }
+    REQUIRE(lost);
+    MESSAGE("stopped with the true alpha at " << moved << " rad");
+    CHECK(moved > 0.01);      // it had to move for the two to disagree
+    CHECK(moved < 0.1);       // 0.05 rad and what one period more adds
+    // Refused from then on: no reversing on it, and a reading changes nothing.
+    CHECK(!loop.alpha_sensed());
+    CHECK(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::BadReference);
+    const real before = loop.step(0, 0, rig.p.motor.battery).pose.alpha;
+    loop.measure_alpha(before + 1);
+    CHECK(loop.step(0, 0, rig.p.motor.battery).pose.alpha == before);
+    // trust_alpha() takes the next reading as it is.
+    loop.trust_alpha();
+    CHECK(!loop.alpha_refused());
+    loop.measure_alpha(before + 1);
+    CHECK(loop.step(0, 0, rig.p.motor.battery).pose.alpha == before + 1);
+    CHECK(loop.alpha_sensed());
+  }
+}
+
+// A magnet that slips on its shaft by 0.2 rad adds 0.2 rad to one reading's change: past
+// the limit at once (the step of the slip is dead-reckoned). By 0.03 rad it stays under
+// it and is taken (the sum leaks away). Driving forward a refusal stops nothing: alpha
+// is then dead-reckoned, which is stable forward (the test below).
+TEST_CASE("a magnet slipped on its shaft is refused at the reading that shows it") {
+  for (const double slip : {0.2, 0.03})
+    for (const double T : {0.05, 0.005}) {
+      CAPTURE(slip);
+      CAPTURE(T);
+      MotorRig rig;
+      ControlLoop loop;
+      REQUIRE(loop.configure(rig.p, T) == Status::Ok);
+      loop.reset_pose({0, 0, kHalfPi, 0});
+      Sensor sensor_alpha;
+      loop.measure_alpha(sensor_alpha(0));
+      loop.step(0, 0, rig.p.motor.battery);
+      std::pair<int16_t, int16_t> c = {0, 0};
+      const int slip_at = int(std::lround(1.0 / T));
+      int refused_at = -1;
+      for (int i = 0; i < int(2.0 / T); ++i) {
+        REQUIRE(loop.manual_chassis({0.3, 0.8}, ControllerMode::Paper, 10) == Status::Ok);
+        loop.measure_alpha(sensor_alpha(rig.plant.alpha + (i >= slip_at ? slip : 0)));
+        const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
+        if (refused_at < 0 && loop.alpha_refused()) {
+          refused_at = i;
+          // The slip's reading is not taken: alpha stays near the robot's.
+          CHECK(std::fabs(o.pose.alpha - rig.plant.alpha) < 0.02);
+        }
+        REQUIRE(loop.state() == LoopState::Manual);
+        rig.duty = o.duty;
+        c = rig.advance(T);
+      }
+      if (slip > 0.1)
+        CHECK(refused_at == slip_at);
+      else
+        CHECK(refused_at == -1);
+    }
+}
+
+// While Idle the motors are off and a hand may turn the carrier (dwt alpha asks for it):
+// readings are taken as they are, however far the wheels say alpha went.
+TEST_CASE("readings are not checked while the loop is idle") {
+  ControlLoop loop;
+  REQUIRE(loop.configure(Params(), 0.05) == Status::Ok);
+  for (int i = 0; i < 20; ++i) {
+    loop.measure_alpha(real(0.1 * i));
+    CHECK(loop.step(0, 0, Params().motor.battery).pose.alpha == real(0.1 * i));
+  }
+  CHECK(!loop.alpha_refused());
 }
 
 TEST_CASE("manual_chassis refuses what the chassis cannot do and what manual refuses") {

@@ -46,6 +46,7 @@ Status BasicControlLoop<C>::set_period(real period_s) {
   volt_k_ = {c.resistance, c.k_emf, c.k_i, c.per_k_tau, c.per_k_i, volt_k_.v_limit, c.i_limit,
              period_s};
   alpha_fresh_steps_ = uint8_t(steps_of(kAlphaFreshTime, period_s));  // <= 250 at 1 ms
+  drift_keep_ = 1 - period_s * (1 / kAlphaDriftTime);
   hs_per_sum_ = k.ratios.half_r * real(0.5) * period_s;
   h_per_diff_ = k.ratios.r_over_l5 * real(0.5) * period_s;
   stop();
@@ -185,9 +186,13 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
   // sin(alpha) over the interval: sin(alpha + dalpha / 2) ~ s + c dalpha / 2, with dalpha
   // predicted by the previous interval's. With the sin(alpha) of the interval's start, a
   // robot whose alpha settles fast (0.1 rad a period) drifts ~0.03 rad of heading a second.
-  // A measured alpha (measure_alpha) gives the interval's change itself.
-  const bool measured = alpha_given_;
+  // A measured alpha (measure_alpha) gives the interval's change itself. While the loop
+  // drives, that change is checked against eq. 103's when the last reading is recent
+  // (alpha_sensed()); the first one after a gap is taken as it is, and so is every one
+  // while Idle (the motors off: a hand may turn the carrier, as dwt alpha's check asks).
+  bool measured = alpha_given_ && !alpha_refused_;
   alpha_given_ = false;
+  const bool checked = measured && alpha_sensed() && state_ != LoopState::Idle;
   if (measured) {
     half_dalpha_ = real(0.5) * (alpha_in_ - pose_.alpha);
     alpha_age_ = 0;
@@ -204,11 +209,21 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
   {
     const real hs = hs_per_sum_ * (o.thd.a + o.thd.b);
     const real h = h_per_diff_ * (o.thd.b - o.thd.a);
-    if (!measured) {  // eq. 103; a measured alpha gave half_dalpha_ above
-      const real hq = k.ratios.inv_l0 * hs;
-      const real g = h - hq * sin_cos_alpha_.s;
-      half_dalpha_ = g * (1 - hq * sin_cos_alpha_.c);
+    // eq. 103's half change, for the dead reckoning or to check a measured one against.
+    const real hq = k.ratios.inv_l0 * hs;
+    const real g = h - hq * sin_cos_alpha_.s;
+    const real reckoned = g * (1 - hq * sin_cos_alpha_.c);
+    if (checked) {
+      alpha_drift_ = drift_keep_ * alpha_drift_ + (half_dalpha_ - reckoned);
+      if (abs_above(alpha_drift_, real(0.5) * kAlphaDriftLimit)) {
+        alpha_refused_ = true;  // this reading too: the step dead-reckons
+        alpha_age_ = 0xFF;
+        measured = false;
+      }
+    } else if (measured) {
+      alpha_drift_ = 0;  // a first reading: the sum starts from it
     }
+    if (!measured) half_dalpha_ = reckoned;  // a measured alpha gave half_dalpha_ above
     pose_.alpha = measured ? alpha_in_ : pose_.alpha + (half_dalpha_ + half_dalpha_);
     sin_cos_alpha_ = sincos_fast(pose_.alpha);
     carrier_step(pose_, heading_, hs, h, true);

@@ -47,6 +47,15 @@ const real kHoldMaxTime = real(2.0);    // [s]
 const real kChassisGain = real(0.2);
 // A measured alpha (measure_alpha) older than this no longer lets the chassis reverse [s].
 const real kAlphaFreshTime = real(0.25);
+// The plausibility of the measured alpha: each reading's change against the one eq. 103
+// gives from the same step's wheel rates, the differences summed with a leak of time
+// constant kAlphaDriftTime [s]. Past kAlphaDriftLimit [rad] the sensor is refused: a
+// sensor counting the wrong way (its direction configured wrong) reaches it once alpha has
+// moved 0.05 rad, a magnet slipped on its shaft by that much at once; the encoders'
+// count (1.3e-4 rad of alpha), the sensor's (3.8e-4) and gear play (5e-3 at a reversal)
+// stay far below it.
+const real kAlphaDriftTime = real(0.5);
+const real kAlphaDriftLimit = real(0.1);
 // set_friction's `at` for the joint between the planet-carrier and the chassis.
 const uint8_t kJointFriction = 3;
 // What set_friction accepts: friction_ok at motor 1 or 2, joint_friction_ok at the joint.
@@ -149,8 +158,18 @@ class BasicControlLoop : protected Constants {
     alpha_in_ = alpha;
     alpha_given_ = true;
   }
-  // A step within the last kAlphaFreshTime had a measured alpha.
+  // A step within the last kAlphaFreshTime had a measured alpha (that was not refused).
   bool alpha_sensed() const { return alpha_age_ < alpha_fresh_steps_; }
+  // The measured alpha disagreed with the wheels (kAlphaDriftLimit): from that step on the
+  // loop ignores measure_alpha and dead-reckons, until trust_alpha(). A reversing chassis
+  // stops at once (alpha_lost), as when the readings stop.
+  bool alpha_refused() const { return alpha_refused_; }
+  // Takes the readings again (the sensor reconfigured, or the host in charge again); the
+  // first one is then taken as it is, unchecked.
+  void trust_alpha() {
+    alpha_refused_ = false;
+    alpha_age_ = 0xFF;
+  }
   // The loop is Manual with the chassis' reference (false in every other state).
   bool chassis() const { return chassis_; }
   // Friction the loop compensates (control.h): at = 1 or 2 the rotor friction of that motor
@@ -208,6 +227,9 @@ class BasicControlLoop : protected Constants {
   bool alpha_given_ = false;
   uint8_t alpha_age_ = 0xFF;        // steps since the last measured alpha (saturates)
   uint8_t alpha_fresh_steps_ = 0;   // kAlphaFreshTime in steps of the period
+  bool alpha_refused_ = false;      // alpha_refused()
+  real alpha_drift_ = 0;            // half the leaky sum of (measured - eq. 103) changes
+  real drift_keep_ = 0;             // 1 - period / kAlphaDriftTime: the leak per step
   InertiaForm gain_;                        // rho I(alpha) (Paper) or I(alpha), per run
   uint16_t hold_steps_ = 0, still_steps_ = 0;  // Hold phase: steps held, steps standing still
   Friction friction_[3] = {{0, 0}, {0, 0}, {0, 0}};  // motor 1, motor 2, the joint

@@ -102,7 +102,8 @@ struct DWT_PACKED Telemetry {
                                  // bits 4-7: nibble seq % 64 of the FrictionRecord, then
                                  // of the AlphaSensorRecord
   uint16_t alpha_sensor;         // bits 0-13: the angle read this step (AS5047P ANGLECOM,
-                                 // 16384 a turn; 0 unless bits 14-15 say kAlphaOk);
+                                 // 16384 a turn; 0 unless bits 14-15 say kAlphaOk or
+                                 // kAlphaRefused);
                                  // bits 14-15: AlphaStatus
 };
 
@@ -114,6 +115,9 @@ enum AlphaStatus : uint8_t {
   kAlphaError = 2,  // configured, but this step's reading failed (a frame's parity or error
                     // flag, or DIAAGC: magnet too weak or strong, CORDIC overflow, offset
                     // loop not finished): alpha dead-reckoned this step
+  kAlphaRefused = 3,  // read, but refused: the readings disagreed with the wheels
+                      // (ControlLoop::alpha_refused, kAlphaDriftLimit); alpha dead-reckoned
+                      // until a Stop or an AlphaSensor command
 };
 const uint16_t kAlphaCountsPerTurn = 16384;
 // AlphaSensorRecord::flags
