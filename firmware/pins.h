@@ -57,7 +57,7 @@ constexpr PortPin kSpiMiso = {12, 'B', 4};
 constexpr PortPin kSpiSck = {13, 'B', 5};
 
 // Serial link to the host through the Uno's USB-serial chip. 500 kbaud is exact at 16 MHz
-// and carries one ~118-byte telemetry frame every 5 ms with room to spare.
+// and carries one 120-byte telemetry frame every 5 ms with room to spare.
 constexpr uint32_t kBaud = 500000;
 
 // Timer0 compare registers hold the duty (0..255) of ENABLE1 (OCR0A) and ENABLE2 (OCR0B).

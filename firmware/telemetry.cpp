@@ -10,7 +10,7 @@ namespace telemetry {
 namespace {
 using dwt::link::Telemetry;
 
-// COBS code byte, 114 payload bytes, 2 CRC bytes, the 0x00 delimiter: 118 bytes.
+// COBS code byte, 116 payload bytes, 2 CRC bytes, the 0x00 delimiter: 120 bytes.
 constexpr uint8_t kPayload = sizeof(Telemetry);
 constexpr uint8_t kFrame = kPayload + 4;
 uint8_t g_tx[kFrame];

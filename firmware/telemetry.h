@@ -1,8 +1,8 @@
 // The UART to the host (USB-serial chip): 500,000 baud, U2X, 8N1, interrupt driven.
 //
 // TX: one frame slot. The control step fills a Telemetry directly into it (no copy, no
-// 114-byte struct on the ISR stack) and commits it; loop() adds the CRC, COBS-encodes it
-// in place and starts sending. The slot is free again when the last byte has gone: 118
+// 116-byte struct on the ISR stack) and commits it; loop() adds the CRC, COBS-encodes it
+// in place and starts sending. The slot is free again when the last byte has gone: 120
 // bytes take 2.4 ms, well within even the 5 ms period. Moving the CRC and COBS work out
 // of the step keeps ~5,000 cycles off the control step.
 // RX: a small ring filled by the RX ISR, drained by loop() into the frame decoder.

@@ -25,7 +25,8 @@ subcommands:
   run    run a reference input on the robot over its serial port, log it and summarize
          it like `sim`
   hil    the same on the simulated robot (build/dwt-robot-sim running the firmware ELF)
-  drive  drive the robot from the keyboard or a script of (v5, w5) set-points, and log it
+  drive  drive the robot from the keyboard, a script of (v5, w5) set-points or a path of
+         waypoints, and log it
   check  bring-up check of a robot: link, firmware status, motors, encoders, current sense
   info   print the model parameters and where the native binding is
   fit    fit each motor's R, K_emf (= K_tau) and friction from firmware logs
