@@ -70,7 +70,8 @@ struct JoystickAction {
 
 class JoystickDriver {
  public:
-  explicit JoystickDriver(const JoystickConfig& c = JoystickConfig()) : cfg_(c) {}
+  // constexpr: the firmware's global driver is constant-initialized (no start-up code).
+  constexpr explicit JoystickDriver(const JoystickConfig& c = JoystickConfig()) : cfg_(c) {}
 
   // report: a decoded report, or nullptr when none arrived; now_us: a free-running clock
   // (wraps every 71 min; only differences are used).

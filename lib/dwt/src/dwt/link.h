@@ -216,7 +216,7 @@ class FrameDecoderBase {
   uint16_t errors() const { return errors_; }
 
  protected:
-  FrameDecoderBase(uint8_t* buf, size_t capacity) : buf_(buf), cap_(capacity) {}
+  constexpr FrameDecoderBase(uint8_t* buf, size_t capacity) : buf_(buf), cap_(capacity) {}
 
  private:
   uint8_t* buf_;
@@ -232,11 +232,12 @@ class FrameDecoderBase {
 template <size_t MaxPayload>
 class BasicFrameDecoder : public FrameDecoderBase {
  public:
-  BasicFrameDecoder() : FrameDecoderBase(storage_, MaxPayload + 2) {}
+  // constexpr: a global decoder is constant-initialized (no start-up code).
+  constexpr BasicFrameDecoder() : FrameDecoderBase(storage_, MaxPayload + 2) {}
   BasicFrameDecoder(const BasicFrameDecoder&) = delete;  // buf_ points into this object
 
  private:
-  uint8_t storage_[MaxPayload + 2];
+  uint8_t storage_[MaxPayload + 2] = {};
 };
 typedef BasicFrameDecoder<kMaxPayload> FrameDecoder;
 const size_t kMaxCommandPayload = sizeof(ManualCommand);  // the longest command
