@@ -66,6 +66,16 @@ Outcome drive(Vec2 chassis, double seconds, double T = 0.05, double alpha0 = 0,
   return out;
 }
 
+// Within 3 % of the speed asked, v6 against the carrier speed the twist needs,
+// v5 = hypot(v6, l0 w6) (chassis_setpoint): v6 itself on a straight, 5 mm/s spinning on the
+// spot (v6 = 0, w6 = 1 rad/s); w6 within 3 % and 0.03 rad/s. (Not doctest's Approx: its
+// epsilon is relative to 1 + |v6|, which made 3 % of 0.2 m/s an 18 % band.)
+void check_twist(const Outcome& o, Vec2 want) {
+  const double l0 = Params().geometry.l0;
+  CHECK(std::fabs(o.chassis.a - want.a) <= 0.03 * std::hypot(want.a, l0 * want.b));
+  CHECK(std::fabs(o.chassis.b - want.b) <= 0.03 * std::fabs(want.b) + 0.03);
+}
+
 }  // namespace
 
 TEST_CASE("chassis set-point: the carrier's v5 and alpha_d give back the chassis twist") {
@@ -111,9 +121,7 @@ TEST_CASE("chassis velocity control drives the chassis: curves, straight, spinni
       const Outcome o = drive(k.chassis, 4.0, T, k.alpha0);
       MESSAGE("v6 " << o.chassis.a << " w6 " << o.chassis.b << " alpha " << o.alpha
                     << " worst |alpha| " << o.worst_alpha);
-      // Within 3 % of the speed asked (and 0.03 rad/s) after 4 s.
-      CHECK(o.chassis.a == doctest::Approx(k.chassis.a).epsilon(0.03));
-      CHECK(std::fabs(o.chassis.b - k.chassis.b) <= 0.03 * std::fabs(k.chassis.b) + 0.03);
+      check_twist(o, k.chassis);  // after 4 s
       CHECK(o.worst_alpha < M_PI / 2 + 0.01);  // at most sideways (spinning the chassis)
     }
 }
@@ -139,8 +147,7 @@ TEST_CASE("with alpha measured the chassis reverses: curves, straight") {
         const Outcome o = drive(k.chassis, 4.0, T, k.alpha0, mode, true);
         MESSAGE("v6 " << o.chassis.a << " w6 " << o.chassis.b << " alpha " << o.alpha
                       << " worst |alpha| " << o.worst_alpha);
-        CHECK(o.chassis.a == doctest::Approx(k.chassis.a).epsilon(0.03));
-        CHECK(std::fabs(o.chassis.b - k.chassis.b) <= 0.03 * std::fabs(k.chassis.b) + 0.03);
+        check_twist(o, k.chassis);
         CHECK(o.worst_alpha < M_PI / 2 + 0.01);  // no jackknife
       }
 }

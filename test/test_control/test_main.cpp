@@ -79,13 +79,17 @@ TEST_CASE("the error decays as exp(-rho t): paper law on the linearized model") 
   const Vec2 xd = output_matrix_inverse(p.geometry) * r.yd;
   for (int i = 1; i <= 500; ++i) {
     const Vec2 x = {s.thd1, s.thd2};
-    // Torque held over dt by the plant: the exact decay is then exp(-rho t) up to O(dt).
+    // Torque held over dt by the plant: I thdd = rho I e_k for the whole step, so the error
+    // follows Euler's recurrence of de/dt = -rho e, e_i = (1 - rho dt)^i e_0 (exp(-rho t)
+    // to O(dt): 2.5 % below it at 0.5 s). What is left is I(alpha)'s change within each
+    // step: rho dt |dI/dalpha| / I |alpha_dot| dt / 2 ~ 0.01 x 0.45 x 1 x 5e-4 = 2e-6 of e
+    // per step, 1e-3 after 500. A 1 % error in rho moves e_500 by 5 %.
     const Vec2 tau = wheel_torque(p, ControllerMode::Paper, rho, s.alpha, x, r).tau;
     plant_step(p.geometry, Dynamics::Linearized, s, tau, dt);
     if (i % 100 == 0) {
-      const double decay = std::exp(-rho * i * dt);
-      CHECK((xd.a - s.thd1) / xd.a == doctest::Approx(decay).epsilon(0.02));
-      CHECK((xd.b - s.thd2) / xd.b == doctest::Approx(decay).epsilon(0.02));
+      const double decay = std::pow(1 - rho * dt, i);
+      CHECK((xd.a - s.thd1) / xd.a == doctest::Approx(decay).epsilon(2e-3).scale(0));
+      CHECK((xd.b - s.thd2) / xd.b == doctest::Approx(decay).epsilon(2e-3).scale(0));
     }
   }
 }

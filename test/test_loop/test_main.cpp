@@ -142,7 +142,10 @@ TEST_CASE("dead reckoning from counts: 1 s straight at 1 m/s from Fig. 22") {
   const Vec2 c = exact_counts(p, 0, {25, 25}, 0.05);
   LoopOutput o;
   for (int i = 0; i < 20; ++i) o = loop.step(int16_t(std::lround(c.a)), int16_t(std::lround(c.b)), 22.2);
-  CHECK(o.pose.y5 == doctest::Approx(1.0).epsilon(2e-3));
+  // Whole counts each period: the wheels turn by lround(c) / c of 25 rad/s, so the run is
+  // that fraction of 1 m (1958 of 1958.23 counts). A count scale off by 0.1 % is 1 mm.
+  REQUIRE(std::lround(c.b) == -std::lround(c.a));
+  CHECK(o.pose.y5 == doctest::Approx(std::lround(c.b) / c.b).epsilon(1e-9).scale(0));
   CHECK(std::fabs(o.pose.x5) < 1e-4);
   CHECK(std::fabs(o.pose.alpha) < 1e-4);
 }
@@ -180,8 +183,14 @@ TEST_CASE("closed loop with the plant model: the straight run tracks") {
   MESSAGE("plant y5 " << plant.y5 << " m, estimated " << o.pose.y5 << " m, worst |v5 - v5_d| "
                       << worst_v_error << " m/s");
   CHECK(o.finished);
-  CHECK(plant.y5 == doctest::Approx(2.0).epsilon(0.05));
-  CHECK(o.pose.y5 == doctest::Approx(plant.y5).epsilon(0.01));
+  // The Paper law makes the speed a lag of unit DC gain: the integral of its error vanishes
+  // once the robot is at rest, so the plant travels the reference's 2 m (B.2), up to the
+  // counts and V_f; 1 mm (a count scale off by 1 % leaves 2 cm). The estimate integrates
+  // the plant's counts less the fraction still carried: under one count of wheel travel.
+  const double count_travel = p.geometry.r * 2 * M_PI /
+                              (p.encoder.counts_per_turn * p.encoder.ls7184_mode * p.gears.gearhead);
+  CHECK(std::fabs(plant.y5 - 2.0) < 1e-3);
+  CHECK(std::fabs(o.pose.y5 - plant.y5) < count_travel);
   // The Paper law makes the speed error a first-order lag of time constant 1/rho: it
   // stays below a / rho for a reference whose acceleration stays below a, the straight
   // run's peak 84 sqrt(5) / 25 x 2 m / T^2 = 0.785 m/s^2 (s''(u) of the 4-5-6-7

@@ -252,6 +252,8 @@ TEST_CASE("I(alpha) stays positive definite") {
   for (int i = 0; i <= 720; ++i) {
     const Mat2 m = inertia(i * M_PI / 360);
     CHECK(m.m11 > 0);
+    // The printed eq. 108's smallest det, at alpha = pi/2 (cos 2a = -1, sin a = 1):
+    // (0.558996 x 0.602170 - 0.405661^2) 1e-6 = 1.7205e-7 [kg^2 m^4].
     CHECK(det(m) > 1.7e-7);
   }
 }

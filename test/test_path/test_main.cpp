@@ -233,12 +233,14 @@ TEST_CASE("the tracking law brings a unicycle onto the path and keeps it there")
   CHECK(fb.end_distance < 0.005);
   // Pure feed-forward keeps the initial error: the robot drives the square turned by 10
   // degrees about its own start, so the first 1 m leg ends sin(10 deg) = 17 cm off to the
-  // side, and the end (the square closes) is the start's 5 cm off.
+  // side, and the end (the square closes) is the start's 5 cm off. The lag leaves that to
+  // 1 mm (2 %; scale(0): Approx's default adds 1 to the scale, a 42 % band here): the
+  // twist and its derivative vanish at each segment's end. A turn rate 0.5 % off leaves 6 cm.
   const Run ff = drive(sq, off, {0, 0, 0}, 4.0);
   MESSAGE("feed-forward: worst error after 4 s " << ff.worst_after << " m, end "
                                                  << ff.end_distance << " m");
   CHECK(ff.worst_after > 0.1);
-  CHECK(ff.end_distance == doctest::Approx(0.05).epsilon(0.02));
+  CHECK(ff.end_distance == doctest::Approx(0.05).epsilon(0.02).scale(0));
 }
 
 TEST_CASE("the heading feedback acts during a turn on the spot") {
