@@ -353,7 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_robot_run_options(p)
     j = p.add_argument_group("simulated joystick (passed to the simulator, docs/usb.md)")
     j.add_argument("--joystick-descriptor", type=Path, default=None, metavar="FILE",
-                   help="its descriptors, hex as in shared/data/hid")
+                   help="its descriptors, hex as in test/data/joystick/*.hex")
     j.add_argument("--joystick-script", type=Path, default=None, metavar="FILE",
                    help="timed axis, hat and button values or raw reports")
     j.add_argument("--joystick-low-speed", action="store_true", help="a low-speed device")

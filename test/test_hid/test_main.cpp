@@ -1,15 +1,16 @@
 // HID report-descriptor parser and report decoder (issue 4). The expected layouts are the
 // hand-checked tables of usb-facts.md §6.2-6.4; the descriptors are read at run time from
-// $DWT_SHARED/data/hid (default ../shared, relative to the repo root = the test's cwd).
+// test/data/joystick (copies of the shared notes' data/hid, with where each comes from).
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <doctest/doctest.h>
 
 #include <dwt/hid_parser.h>
 #include <dwt/hid_report.h>
 
+#include "../hex_file.h"
+
 #include <cstdlib>
 #include <cstring>
-#include <fstream>
 #include <string>
 #include <vector>
 
@@ -17,17 +18,6 @@ using namespace dwt::hid;
 typedef std::vector<uint8_t> Bytes;
 
 namespace {
-
-Bytes load_hex(const char* name) {
-  const char* root = std::getenv("DWT_SHARED");
-  const std::string path = std::string(root ? root : "../shared") + "/data/hid/" + name;
-  std::ifstream in(path.c_str());
-  REQUIRE_MESSAGE(in.good(), "cannot open " << path << " (set DWT_SHARED)");
-  Bytes out;
-  std::string tok;
-  while (in >> tok) out.push_back(uint8_t(std::stoul(tok, nullptr, 16)));
-  return out;
-}
 
 Error parse_all(const Bytes& d, Layout& l) { return parse(d.data(), uint16_t(d.size()), l); }
 

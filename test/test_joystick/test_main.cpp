@@ -8,8 +8,9 @@
 #include <dwt/joystick_driver.h>
 #include <dwt/link.h>
 
+#include "../hex_file.h"
+
 #include <cstdlib>
-#include <fstream>
 #include <string>
 #include <vector>
 
@@ -265,20 +266,6 @@ TEST_CASE("detach stops") {
   CHECK(d.update(nullptr, 10 * 1000000u).type == JoystickAction::None);  // no timeout armed
 }
 
-namespace {
-
-std::vector<uint8_t> load_hex(const char* name) {
-  const char* root = std::getenv("DWT_SHARED");
-  const std::string path = std::string(root ? root : "../shared") + "/data/hid/" + name;
-  std::ifstream in(path.c_str());
-  REQUIRE_MESSAGE(in.good(), "cannot open " << path << " (set DWT_SHARED)");
-  std::vector<uint8_t> out;
-  std::string tok;
-  while (in >> tok) out.push_back(uint8_t(std::stoul(tok, nullptr, 16)));
-  return out;
-}
-
-}  // namespace
 
 TEST_CASE("the sleeping receiver's report is a lost link (synthetic Freedom 2.4 layout)") {
   const std::vector<uint8_t> desc = load_hex("freedom24-synthetic.hex");
