@@ -6,7 +6,8 @@ robot that follows its reference exactly. Runs 10x faster than real time (--spee
 run: a host slow to start cannot miss it); --trip-at S --trip-faults
 N stops a run at run time S with fault bits N latched until the next start, as the
 firmware's feedback monitor does; --alpha-reading A: its alpha sensor reads angle A (status
-ok) in every frame, until --alpha-lost-at S (simulated time: then its readings fail);
+ok) in every frame, until --alpha-lost-at S of run time (then its readings fail, for
+good; run time, as --restart-at, so that a host slow to start cannot miss it);
 without a reading a Chassis that reverses (v6 < 0) is refused as the firmware does
 (BadReference, rx_rejects, kFaultBadFrame); other options (the
 simulator's --joystick-* ...) are recorded as a line `args ...`."""
@@ -49,7 +50,7 @@ def main() -> int:
     ap.add_argument("--alpha-reading", type=int, default=None,
                     help="the angle its alpha sensor reads (default: no sensor)")
     ap.add_argument("--alpha-lost-at", type=float, default=None,
-                    help="simulated time from which its alpha sensor's readings fail")
+                    help="run time from which its alpha sensor's readings fail")
     a, passed = ap.parse_known_args()   # the rest: simulator options it does not model
     signal.signal(signal.SIGTERM, on_term)
     master, slave = os.openpty()
@@ -70,9 +71,12 @@ def main() -> int:
     rx_rejects, last_status, bad_frame = 0, 0, False
     buf = bytearray()
     sim_t = 0.0
+    alpha_lost = False
+    next_at = time.monotonic()
     while not stop and sim_t < a.duration:
-        alpha_status = 0 if a.alpha_reading is None else \
-            2 if a.alpha_lost_at is not None and sim_t >= a.alpha_lost_at else 1
+        alpha_lost = alpha_lost or (a.alpha_lost_at is not None and state in (1, 2) and
+                                    t_run >= a.alpha_lost_at)
+        alpha_status = 0 if a.alpha_reading is None else 2 if alpha_lost else 1
         try:
             buf += os.read(master, 4096)
         except (BlockingIOError, OSError):
@@ -153,7 +157,15 @@ def main() -> int:
         seq += 1
         step += 1
         sim_t += dt
-        time.sleep(dt / a.speed)
+        # Paced by deadlines, not by a sleep after each frame's work: the frame rate stays
+        # the nominal one on a loaded machine (dwt check judges it); after a stall of over
+        # 0.1 s it starts again rather than send a burst.
+        next_at += dt / a.speed
+        delay = next_at - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -0.1:
+            next_at = time.monotonic()
     print('{"fake": true}', flush=True)
     return 0
 

@@ -347,8 +347,8 @@ def test_a_reversing_chassis_script_on_the_stand_in(tmp_path: Path, reading: "in
 
 
 def test_a_sensor_that_stops_reading_ends_a_reversing_drive(tmp_path: Path) -> None:
-    """The stand-in's sensor fails from 1 s on: the next reversing Chassis is refused
-    (BadReference), and the drive ends with exit 1 and a Stop."""
+    """The stand-in's sensor fails 1 s into the drive: the next reversing Chassis is
+    refused (BadReference), and the drive ends with exit 1 and a Stop."""
     robot = StandIn(tmp_path, 1.0, "--alpha-reading", "100", "--alpha-lost-at", "1.0")
     try:
         script = tmp_path / "s.txt"

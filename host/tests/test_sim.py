@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -12,7 +12,26 @@ from dwt import csvlog, sim
 
 TAU_LIMIT = 0.1165   # §3.6
 RATE_LIMIT = 25.0    # §3.6: 1.0 m/s / 0.040 m
+R = 0.040            # §3.6: wheel radius [m]
+PERIOD = 0.05        # the default control period [s] (SimOptions.period_ms)
 KINDS = ["step", "straight", "rotation", "circle", "parking"]
+
+
+def paper_law_distance(v5_ref: Callable[[float], float], rho: float, end: float) -> float:
+    """y5 - y5(0) at `end` of the discrete paper law on a straight run, written out by hand.
+    Both wheels turn alike, so alpha stays 0 (eq. 103) and C thd = 0 (eq. 109 at alpha = 0):
+    tau = rho I(0) (x_d - thd_k) held over each period and I(0) thdd = tau give a constant
+    thdd = rho (x_d - thd_k) within it, x_d = v5_d(k T) / r; y5 is r times the integral of
+    thd (eq. 114), exact for a rate linear within each period."""
+    thd = y = 0.0
+    k = 0
+    while k * PERIOD < end - 1e-12:
+        h = min(PERIOD, end - k * PERIOD)
+        acc = rho * (v5_ref(k * PERIOD) / R - thd)
+        y += R * (thd * h + acc * h * h / 2)
+        thd += acc * h
+        k += 1
+    return y
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +70,11 @@ def test_limits_and_columns(runs: dict, kind: str, tmp_path: Path) -> None:
 def test_step_ends_two_metres_along_y(runs: dict) -> None:
     r = runs["step"]
     assert end(r, "y5_ref_m") == pytest.approx(2.0, abs=1e-6)   # 1.0 m/s for 2 s
-    assert end(r, "y5_m") == pytest.approx(2.0, abs=0.1)
+    # B.1: v5_d = 1.0 m/s while t < 2 s, then 0; the run ends 1 s later. The torque stays
+    # within the limit (the peak is checked below): the loop is paper_law_distance's.
+    distance = paper_law_distance(lambda t: 1.0 if t < 2.0 else 0.0, 2.78, end(r, "t_s"))
+    assert end(r, "y5_m") == pytest.approx(distance, rel=1e-9)
+    assert 1.9 < distance < 2.0   # the lag the 1 s of rest has not made up yet
     assert abs(end(r, "x5_m")) < 1e-3
     # rho = 2.78 uses the torque budget: tau(0) = rho (I11 + I12)(0) x 25 rad/s (eq. 108)
     want = 2.78 * (0.751213 + 0.170970 + 0.576631 + 0.170970) * 1e-3 * 25.0
@@ -61,7 +84,17 @@ def test_step_ends_two_metres_along_y(runs: dict) -> None:
 
 def test_straight_ends_two_metres_along_y(runs: dict) -> None:
     r = runs["straight"]
-    assert end(r, "y5_m") == pytest.approx(2.0, abs=0.01)
+    # B.2: 2.0 m on the 4-5-6-7 polynomial s(u) = 35u^4 - 84u^5 + 70u^6 - 20u^7, its
+    # duration set by the 1.0 m/s and 3.0 m/s^2 limits (max s' = 35/16, max s'' = 84 sqrt 5
+    # / 25); rho = 10
+    span = max(35 / 16 * 2.0 / 1.0, math.sqrt(84 * math.sqrt(5) / 25 * 2.0 / 3.0))
+
+    def v5_ref(t: float) -> float:
+        u = t / span
+        return 2.0 * 140 * (u * (1 - u)) ** 3 / span if 0 <= t <= span else 0.0
+    want = paper_law_distance(v5_ref, 10.0, end(r, "t_s"))
+    assert end(r, "y5_m") == pytest.approx(want, rel=1e-9)
+    assert want == pytest.approx(2.0, abs=1e-6)   # a DC gain of 1: the whole 2 m
     assert abs(end(r, "x5_m")) < 1e-3
     assert end(r, "th5_rad") == pytest.approx(math.pi / 2, abs=1e-3)
     assert np.max(r.column("v5_ref_mps")) == pytest.approx(1.0, rel=1e-3)
@@ -117,12 +150,17 @@ def test_continuous_and_finer_steps_agree_with_discrete_trend() -> None:
     assert lin.summary.max_path_error < full.summary.max_path_error
 
 
-def test_ten_second_run_is_fast() -> None:
-    t0 = time.perf_counter()
+def test_a_ten_second_continuous_run_is_sampled_to_its_end() -> None:
+    # (How fast it runs is for a benchmark, not a test.) 10 s every 10 ms from t = 0: 1001
+    # rows; the circle (8.59 s by B.4's limits) is over and the continuous loop's pole at
+    # -rho = -10/s has had 1.4 s: the wheels stand still, the carrier back at the start
+    # having turned once.
     res = sim.simulate(sim.SimOptions("circle", duration=10.0, period_ms=None))
-    wall = time.perf_counter() - t0
     assert res.duration == 10.0
-    assert wall < 1.0
+    np.testing.assert_allclose(res.column("t_s"), np.arange(1001) * 0.01, atol=1e-9)
+    assert np.abs([end(res, "thd1_radps"), end(res, "thd2_radps")]).max() < 1e-3
+    assert math.hypot(end(res, "x5_m"), end(res, "y5_m")) < 0.02
+    assert end(res, "th5_rad") == pytest.approx(math.pi / 2 + 2 * math.pi, abs=0.02)
 
 
 def test_refused_options() -> None:
