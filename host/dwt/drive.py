@@ -36,7 +36,7 @@ KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware w
 # Manual: frames that came before it are not the drive's (a simulator's pty keeps seconds
 # of them while nobody reads it). None within this many seconds (wall time: stale frames
 # come in a burst): the robot does not take it.
-TAKE_S = 2.0
+TAKE_S = 5.0
 V_STEP, W_STEP = 0.1, 0.5   # one key press [m/s], [rad/s]
 
 

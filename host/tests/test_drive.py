@@ -16,7 +16,7 @@ import pytest
 from conftest import HOST, StandIn, run_dwt
 from procwait import reap
 from dwt import csvlog, link
-from dwt.drive import (KEEPALIVE_S, V_STEP, W_STEP, Keys, ManualDriver, Script, ScriptError,
+from dwt.drive import (KEEPALIVE_S, TAKE_S, V_STEP, W_STEP, Keys, ManualDriver, Script, ScriptError,
                        Setpoint, apply_key)
 
 
@@ -153,14 +153,14 @@ def test_a_manual_the_robot_never_takes_ends_the_drive() -> None:
     d = ManualDriver(FakeReader(), 50, script=script,  # type: ignore[arg-type]
                      clock=lambda: now[0])
     d.on_poll()
-    for step in range(200):                  # Idle on, 50 ms a frame
+    for step in range(400):                  # Idle on, 50 ms a frame
         d.on_frame(frame(step))
         d.on_poll()
         now[0] += 0.05
         if d.phase not in ("boot", "config", "driving"):
             break
     assert d.phase == "not-taken" and d.until(frame(0))
-    assert 2.0 <= now[0] <= 2.2
+    assert TAKE_S <= now[0] <= TAKE_S + 0.2
 
 
 def test_three_refusals_end_the_drive() -> None:
