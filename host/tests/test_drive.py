@@ -16,8 +16,8 @@ import pytest
 from conftest import HOST, StandIn, run_dwt
 from procwait import reap
 from dwt import csvlog, link
-from dwt.drive import (KEEPALIVE_S, TAKE_S, V_STEP, W_STEP, Keys, ManualDriver, Script, ScriptError,
-                       Setpoint, apply_key)
+from dwt.drive import (KEEPALIVE_S, TAKE_S, V_STEP, W_STEP, Keys, ManualDriver, Script,
+                       ScriptError, Setpoint, apply_key)
 
 
 def test_script_holds_each_line_until_the_next_and_ends_at_stop() -> None:
