@@ -144,7 +144,13 @@ def test_watchdog_reset_stops_within_one_period(elf: Path) -> None:
     assert _moving(frames)
     assert summ["watchdog_resets"] == 1, summ["reset_times"]
     t_reset = summ["reset_times"][0]
-    assert T_CUT < t_reset < T_CUT + 0.25, "the watchdog took too long (120 ms expected)"
+    # Interrupts off for good: the first time-out's WDT_vect cannot run, the second one
+    # resets (interrupt-and-system-reset mode, datasheet §10.9.2), so the reset comes at
+    # most two time-outs (2 x 64 ms, WDTO_60MS: Table 10-3) after the last WDR, which was
+    # before the hang. (The 0.25 s here was 2 x 125 ms of the former 120 ms setting.)
+    wdt_reset_max = 2 * WDT_TIMEOUT_US * 1e-6
+    assert T_CUT < t_reset <= T_CUT + wdt_reset_max, \
+        f"the watchdog took {(t_reset - T_CUT) * 1e3:.1f} ms (at most 128 ms expected)"
     period = frames[-1].period_us * 1e-6
     assert _volts_zero_after(trace, t_reset + period)
     # After the reboot: motors off and the first frames say why.

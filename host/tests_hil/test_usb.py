@@ -279,7 +279,8 @@ def test_chipres_clears_pinctl_side(elf: Path) -> None:
     frames, summ = _run(elf, _joy("freedom24-synthetic", "forward_button1",
                                   ["--joystick-chipres-clears-pinctl"]), 1.4)
     assert summ["usb"]["enumerated"]
-    assert all(f.usb_state == USB_RUNNING for f in _between(frames, 1.0, 9.9))
+    late = _between(frames, 1.0, 9.9)  # not empty: all() of no frame would pass
+    assert late and all(f.usb_state == USB_RUNNING for f in late)
 
 
 def test_sleeping_receiver_is_a_lost_link(elf: Path) -> None:
@@ -295,9 +296,14 @@ def test_sleeping_receiver_is_a_lost_link(elf: Path) -> None:
 
 def test_raw_script_lines(elf: Path) -> None:
     frames, _ = _run(elf, _joy("freedom24-synthetic", "raw_freedom"), 1.8)
-    assert all(f.joy_buttons == 1 and f.joy_y == 0 for f in _between(frames, ENUM_BY_S, 0.78))
-    assert all(f.joy_y == 127 for f in _between(frames, 0.85, 1.38))
-    assert all(f.faults & F_LOST for f in _between(frames, 1.45, 9.9))
+    # Each window must hold frames: all() of none passes, as it did for a firmware that
+    # hung on its first report (watchdog resets, no frame past 0.5 s).
+    centred = _between(frames, ENUM_BY_S, 0.78)
+    assert centred and all(f.joy_buttons == 1 and f.joy_y == 0 for f in centred)
+    forward = _between(frames, 0.85, 1.38)
+    assert forward and all(f.joy_y == 127 for f in forward)
+    asleep = _between(frames, 1.45, 9.9)
+    assert asleep and all(f.faults & F_LOST for f in asleep)
 
 
 def test_not_a_joystick_is_refused(elf: Path) -> None:
@@ -331,7 +337,7 @@ def test_usb_task_is_short(elf: Path) -> None:
     assert cyc["max"] < summ["step_cycles"]["max"] + 16000, (cyc, summ["step_cycles"])
 
 
-def test_dwt_hil_runs_a_scripted_joystick_drive(tmp_path: Path) -> None:
+def test_dwt_hil_runs_a_scripted_joystick_drive(elf: Path, tmp_path: Path) -> None:
     """Issue 4: `dwt hil` passes the joystick options through, so a joystick-driven run is
     scripted end to end. forward_button1: button 1 at 0.6 s, full forward from 0.8 s
     (v5 = +1.0 m/s, the stick's full scale), half from 1.8 s, centred at 2.4 s, released at
@@ -341,6 +347,7 @@ def test_dwt_hil_runs_a_scripted_joystick_drive(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "dwt", "hil", "--joystick-descriptor",
                         str(DATA / "freedom24-synthetic.hex"), "--joystick-script",
                         str(DATA / "forward_button1.txt"), "--out", str(out),
+                        "--elf", str(elf),  # the ELF under test (DWT_HIL_ELF too)
                         "--simulator", str(simrobot.SIM)], capture_output=True, text=True,
                        cwd=simrobot.REPO, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
