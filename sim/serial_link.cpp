@@ -3,6 +3,8 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <pty.h>
+#include <sys/inotify.h>
+#include <sys/ioctl.h>
 #include <sys/stat.h>
 #include <termios.h>
 #include <unistd.h>
@@ -20,6 +22,11 @@ namespace sim {
 // FIFO, and cheap (one non-blocking read per poll).
 static constexpr double kPollSeconds = 100e-6;
 static constexpr size_t kMaxPending = 1 << 16;  // to-host backlog kept while the pty is full
+// Kept while no host has the port open: a few frames, so that a host that opens it just
+// after the simulator started (the tests, dwt hil) still sees the boot's first frames.
+static constexpr size_t kUnheardBytes = 1024;
+// The opens and closes are read every this many polls (1 ms of simulated time).
+static constexpr uint16_t kWatchPolls = 10;
 
 bool link_path_ok(const std::string& link, std::string* why) {
   struct stat st;
@@ -34,6 +41,7 @@ bool link_path_ok(const std::string& link, std::string* why) {
 SerialLink::~SerialLink() {
   if (!link_.empty()) ::unlink(link_.c_str());
   if (master_ >= 0) ::close(master_);
+  if (notify_ >= 0) ::close(notify_);
   if (slave_keep_ >= 0) ::close(slave_keep_);
 }
 
@@ -57,6 +65,14 @@ bool SerialLink::open(const std::string& link) {
   // host sessions; we never read from it, so every byte goes to whoever opens the pty.
   slave_keep_ = s;
   name_ = name;
+  // Our own slave descriptor was opened before the watch: only the hosts' count.
+  notify_ = inotify_init1(IN_NONBLOCK | IN_CLOEXEC);
+  if (notify_ >= 0 && inotify_add_watch(notify_, name, IN_OPEN | IN_CLOSE) >= 0) {
+    hosts_ = 0;
+  } else {
+    std::fprintf(stderr, "dwt-robot-sim: cannot watch %s (%s): the serial link keeps what "
+                         "it sends while no host has it open\n", name, std::strerror(errno));
+  }
   if (!link.empty()) {
     std::string why;
     if (!link_path_ok(link, &why)) {  // main checked it too; unlink only a symlink
@@ -102,6 +118,10 @@ void SerialLink::inject(const std::vector<uint8_t>& bytes) {
 void SerialLink::on_output(avr_irq_t*, uint32_t value, void* param) {
   SerialLink& s = *static_cast<SerialLink*>(param);
   s.tx_++;
+  if (s.hosts_ == 0 && s.to_host_.size() >= kUnheardBytes) {
+    s.unheard_++;  // nobody has the port open: the USB-serial chip drops it
+    return;
+  }
   if (s.to_host_.size() >= kMaxPending) {
     s.dropped_++;  // the host is not reading; like a USB-serial chip, drop
     return;
@@ -128,7 +148,28 @@ void SerialLink::feed() {
   }
 }
 
+void SerialLink::watch_hosts() {
+  alignas(inotify_event) char buf[512];
+  for (;;) {
+    const ssize_t n = ::read(notify_, buf, sizeof buf);
+    if (n <= 0) return;  // EAGAIN: nothing new
+    for (ssize_t at = 0; at < n;) {
+      const inotify_event* e = reinterpret_cast<const inotify_event*>(buf + at);
+      if (e->mask & IN_OPEN) ++hosts_;
+      if ((e->mask & IN_CLOSE) && hosts_ > 0) --hosts_;
+      at += ssize_t(sizeof(inotify_event) + e->len);
+    }
+  }
+}
+
 void SerialLink::flush_out() {
+  // Nobody there: what the kernel's buffer took would go to the next host (a pyserial
+  // open flushes it; a plain open does not), so it gets only kUnheardBytes of it too.
+  if (hosts_ == 0) {
+    int queued = 0;
+    if (::ioctl(slave_keep_, FIONREAD, &queued) == 0 && size_t(queued) >= kUnheardBytes)
+      return;
+  }
   size_t done = 0;
   while (done < to_host_.size()) {
     const ssize_t n = ::write(master_, to_host_.data() + done, to_host_.size() - done);
@@ -140,6 +181,10 @@ void SerialLink::flush_out() {
 
 avr_cycle_count_t SerialLink::on_poll(avr_t*, avr_cycle_count_t when, void* param) {
   SerialLink& s = *static_cast<SerialLink*>(param);
+  if (s.hosts_ >= 0 && ++s.polls_ >= kWatchPolls) {
+    s.polls_ = 0;
+    s.watch_hosts();
+  }
   if (!s.to_host_.empty()) s.flush_out();
   uint8_t buf[256];
   // Read only while the UART can take bytes: what stays in the pty is the host's backlog,

@@ -6,7 +6,15 @@
 // buffer bytes into the AVR's receiver, and (3) prints to stdout, which here carries the
 // `pty:` line and the JSON summary. This bridge does the same job from simavr's own thread:
 // a non-blocking master polled by a cycle timer, bytes handed to the UART only while it
-// signals XON, so no byte is ever lost or invented by the simulator.
+// signals XON, so no byte is ever lost or invented by the simulator while a host has the
+// port open.
+//
+// While none has it open, the Uno's USB-serial chip drops what the Uno sends: the host's
+// driver stops reading a closed port. The bridge watches the pty's opens and closes
+// (inotify) and keeps at most kUnheardBytes for a host that is not there; with one there
+// it keeps up to 64 KiB behind the kernel's own buffer while that host is slow to read.
+// Else a host opening the port after the simulator had run on alone got seconds of stale
+// frames, and gaps where the backlog had overflowed.
 #pragma once
 #include <stdint.h>
 
@@ -37,6 +45,8 @@ class SerialLink {
   uint64_t bytes_to_host() const { return tx_; }
   uint64_t bytes_from_host() const { return rx_; }
   uint64_t bytes_dropped() const { return dropped_; }  // host not reading, pty full
+  uint64_t bytes_unheard() const { return unheard_; }  // dropped while no host had it open
+  int hosts() const { return hosts_; }  // open descriptions of the pty now (-1: unknown)
   uint64_t bytes_injected() const { return injected_; }
 
  private:
@@ -46,15 +56,19 @@ class SerialLink {
   static avr_cycle_count_t on_poll(avr_t* avr, avr_cycle_count_t when, void* param);
   void feed();
   void flush_out();
+  void watch_hosts();
 
   Board& b_;
   int master_ = -1, slave_keep_ = -1;
+  int notify_ = -1;  // inotify on the pty's slave: a host's opens and closes
+  int hosts_ = -1;   // open by hosts now; -1 without inotify (then always kept, as before)
+  uint16_t polls_ = 0;
   std::string name_, link_;
   avr_irq_t* uart_in_ = nullptr;
   bool xoff_ = false;
   std::deque<uint8_t> to_avr_;
   std::vector<uint8_t> to_host_;
-  uint64_t tx_ = 0, rx_ = 0, dropped_ = 0, injected_ = 0;
+  uint64_t tx_ = 0, rx_ = 0, dropped_ = 0, unheard_ = 0, injected_ = 0;
   uint64_t poll_cycles_ = 0;
 };
 

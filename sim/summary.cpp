@@ -239,6 +239,7 @@ std::string make_summary(const RunInfo& r) {
     Json s;
     s.num("to_host", r.link->bytes_to_host()).num("from_host", r.link->bytes_from_host());
     s.num("dropped", r.link->bytes_dropped()).num("injected", r.link->bytes_injected());
+    s.num("unheard", r.link->bytes_unheard());
     s.str("pty", r.link->name());
     j.raw("serial", s.done());
   }

@@ -38,3 +38,36 @@ def test_every_step_arrives(elf: Path, period_ms: int, tmp_path: Path) -> None:
     # Issue 3: the time base "must also run at 5 ms without overrun" (the heaviest step).
     assert not np.any(run["overruns"].astype(int)), "a control step overran its period"
     assert not np.any(run["faults"].astype(int) & OVERRUN), "the overrun fault was raised"
+
+
+def test_a_port_nobody_has_open_keeps_only_a_few_frames(elf: Path) -> None:
+    """The Uno's USB-serial chip drops what the Uno sends while no host has its port open
+    (the host's driver reads only an open port). The simulator does the same beyond
+    kUnheardBytes (1 KiB, sim/serial_link.cpp), plus at most that much in the pty's kernel
+    buffer: a host that opens the port after the robot ran alone for seconds gets at most
+    2 KiB of old frames (17 of 120 bytes), then a gap, then the frames of now. It used to
+    get all of them, up to the kernel's buffer and 64 KiB more, with gaps where those
+    had overflowed."""
+    import time
+    with simrobot.SimRobot(elf, ["--no-usb-chip"], duration=600) as robot:
+        first = next(robot.frames(wall_timeout=30))
+        robot.release()
+        time.sleep(3.0)  # ~10 s of robot time at 3-4x real time: ~200 frames unheard
+        robot.reopen()
+        got = []
+        for t in robot.frames(wall_timeout=30):
+            got.append(t)
+            if len(got) >= 60:
+                break
+        summary = robot.stop()
+    frame_bytes = link.TELEMETRY_SIZE + 4  # COBS code byte, CRC-16, the 0x00 delimiter
+    seqs = [t.seq for t in got]
+    gaps = [i for i in range(1, len(seqs)) if (seqs[i] - seqs[i - 1]) & 0xFFFF != 1]
+    assert gaps, seqs  # the frames sent while nobody listened are gone
+    old = gaps[0]
+    # 2 KiB of them, and the one or two that came while we read the first.
+    assert old <= 2048 // frame_bytes + 2, seqs[:old + 3]
+    assert seqs[old] - first.seq > 100, (first.seq, seqs[:old + 3])
+    # From the gap on, every frame: a host that has the port open loses nothing.
+    assert all((seqs[i] - seqs[i - 1]) & 0xFFFF == 1 for i in range(old + 1, len(seqs)))
+    assert summary["serial"]["unheard"] > 100 * frame_bytes
