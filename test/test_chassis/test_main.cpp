@@ -156,6 +156,39 @@ TEST_CASE("with alpha measured the chassis reverses: curves, straight") {
       }
 }
 
+// Reverses the chassis at (-0.3, 0.5) m/s, rad/s from Fig. 22 at period T for up to 3 s,
+// with alpha read by `sensor` on the steps where reading(step) says so, until the loop
+// stops it (alpha_lost: then Idle, duty 0). Returns that step (-1: never) and the plant's
+// |alpha| then; `loop` and `rig` are left as they were at the stop.
+struct Stopped {
+  int at;
+  double plant_alpha;
+};
+template <class Reading>
+Stopped reverse_until_lost(ControlLoop& loop, MotorRig& rig, Sensor& sensor, double T,
+                           Reading reading) {
+  REQUIRE(loop.configure(rig.p, T) == Status::Ok);
+  loop.reset_pose({0, 0, kHalfPi, 0});
+  loop.measure_alpha(sensor(0));
+  loop.step(0, 0, rig.p.motor.battery);
+  std::pair<int16_t, int16_t> c = {0, 0};
+  for (int i = 0; i < int(3.0 / T); ++i) {
+    if (loop.state() != LoopState::Idle || i == 0)
+      REQUIRE(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::Ok);
+    if (reading(i)) loop.measure_alpha(sensor(rig.plant.alpha));
+    const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
+    if (o.alpha_lost) {
+      CHECK(loop.state() == LoopState::Idle);
+      CHECK(o.duty.a == 0);
+      CHECK(o.duty.b == 0);
+      return {i, std::fabs(rig.plant.alpha)};
+    }
+    rig.duty = o.duty;
+    c = rig.advance(T);
+  }
+  return {-1, std::fabs(rig.plant.alpha)};
+}
+
 // Reversing needs the readings to go on: kAlphaFreshTime (0.25 s) after the last one the
 // loop stops the chassis (alpha_lost) rather than reverse on a dead-reckoned alpha.
 TEST_CASE("a reversing chassis stops kAlphaFreshTime after the alpha readings stop") {
@@ -163,32 +196,14 @@ TEST_CASE("a reversing chassis stops kAlphaFreshTime after the alpha readings st
     CAPTURE(T);
     MotorRig rig;
     ControlLoop loop;
-    REQUIRE(loop.configure(rig.p, T) == Status::Ok);
-    loop.reset_pose({0, 0, kHalfPi, 0});
     Sensor sensor_alpha;
-    loop.measure_alpha(0);
-    loop.step(0, 0, rig.p.motor.battery);
-    std::pair<int16_t, int16_t> c = {0, 0};
-    const int fresh = int(std::lround(0.25 / T));
-    int lost_at = -1;
-    for (int i = 0; i < int(3.0 / T) && lost_at < 0; ++i) {
-      if (loop.state() != LoopState::Idle || i == 0)
-        REQUIRE(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::Ok);
-      const bool reading = i * T < 1.0;  // the sensor fails at 1 s
-      if (reading) loop.measure_alpha(sensor_alpha(rig.plant.alpha));
-      const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
-      if (o.alpha_lost) {
-        lost_at = i;
-        CHECK(loop.state() == LoopState::Idle);
-        CHECK(o.duty.a == 0);
-        CHECK(o.duty.b == 0);
-      }
-      rig.duty = o.duty;
-      c = rig.advance(T);
-    }
+    const Stopped stop = reverse_until_lost(loop, rig, sensor_alpha, T,
+                                            [T](int i) { return i * T < 1.0; });  // fails at 1 s
     // The last reading came at step 1.0 / T - 1; the step `fresh` after it is no longer
     // sensed.
-    CHECK(lost_at == int(std::lround(1.0 / T)) - 1 + fresh);
+    const int fresh = int(std::lround(0.25 / T));
+    CHECK(stop.at == int(std::lround(1.0 / T)) - 1 + fresh);
+    CHECK(!loop.alpha_refused());  // not refused: it stopped reading
     // Refused again while nothing reads; forward still drives on the dead-reckoned alpha.
     CHECK(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::BadReference);
     CHECK(loop.manual_chassis({0.3, 0.5}, ControllerMode::Paper, 10) == Status::Ok);
@@ -206,34 +221,14 @@ TEST_CASE("a sensor counting alpha the wrong way is refused and the reversing ch
     CAPTURE(T);
     MotorRig rig;
     ControlLoop loop;
-    REQUIRE(loop.configure(rig.p, T) == Status::Ok);
-    loop.reset_pose({0, 0, kHalfPi, 0});
     Sensor sensor_alpha;
     sensor_alpha.reversed = true;
-    loop.measure_alpha(sensor_alpha(0));
-    loop.step(0, 0, rig.p.motor.battery);
-    std::pair<int16_t, int16_t> c = {0, 0};
-    bool lost = false;
-    double moved = 0;  // the plant's |alpha| when the loop stopped
-    for (int i = 0; i < int(3.0 / T) && !lost; ++i) {
-      REQUIRE(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::Ok);
-      loop.measure_alpha(sensor_alpha(rig.plant.alpha));
-      const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
-      if (o.alpha_lost) {
-        lost = true;
-        moved = std::fabs(rig.plant.alpha);
-        CHECK(loop.alpha_refused());
-        CHECK(loop.state() == LoopState::Idle);
-        CHECK(o.duty.a == 0);
-        CHECK(o.duty.b == 0);
-      }
-      rig.duty = o.duty;
-      c = rig.advance(T);
-    }
-    REQUIRE(lost);
-    MESSAGE("stopped with the true alpha at " << moved << " rad");
-    CHECK(moved > 0.01);      // it had to move for the two to disagree
-    CHECK(moved < 0.1);       // 0.05 rad and what one period more adds
+    const Stopped stop = reverse_until_lost(loop, rig, sensor_alpha, T, [](int) { return true; });
+    REQUIRE(stop.at >= 0);
+    CHECK(loop.alpha_refused());
+    MESSAGE("stopped with the true alpha at " << stop.plant_alpha << " rad");
+    CHECK(stop.plant_alpha > 0.01);  // it had to move for the two to disagree
+    CHECK(stop.plant_alpha < 0.1);   // 0.05 rad and what one period more adds
     // Refused from then on: no reversing on it, and a reading changes nothing.
     CHECK(!loop.alpha_sensed());
     CHECK(loop.manual_chassis({-0.3, 0.5}, ControllerMode::Paper, 10) == Status::BadReference);
