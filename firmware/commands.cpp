@@ -216,6 +216,9 @@ void apply_joystick(dwt::FixedControlLoop& loop, Applied& r) {
   if (!(t & joystick::kTakeAction) || g_source == Source::Host ||
       g_source == Source::HostManual)
     return;
+  // Taking over (a fresh press of button 1 after a stop): a refused alpha sensor is read
+  // again, as after the host's Stop.
+  if (g_source != Source::Joystick) loop.trust_alpha();
   const uint8_t mode = uint8_t(a.mode);
   const dwt::Status s = a.type == dwt::JoystickAction::Start
                             ? run_start(loop, uint8_t(a.kind), mode, kJoyRho)

@@ -85,8 +85,8 @@ def format_reading(t: link.Telemetry) -> str:
         return "error: it is enabled but its readings fail"
     if t.alpha_status == link.ALPHA_REFUSED:
         return (f"refused: it reads angle {t.alpha_angle}, but its readings disagreed with "
-                f"the wheels while driving, so alpha is dead-reckoned until a Stop "
-                f"({DIRECTION_HINT})")
+                "the wheels while driving, so alpha is dead-reckoned until a Stop or a "
+                f"fresh press of button 1 ({DIRECTION_HINT})")
     return f"unknown status {t.alpha_status}"
 
 

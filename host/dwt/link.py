@@ -203,7 +203,8 @@ class Telemetry:
         """ALPHA_OFF (no sensor configured: alpha dead-reckoned), ALPHA_OK (this step's
         alpha is the sensor's), ALPHA_ERROR (configured, but this step's reading failed) or
         ALPHA_REFUSED (read, but the loop refuses the sensor: its readings disagreed with
-        the wheels' dead reckoning; until a Stop or an AlphaSensor command)."""
+        the wheels' dead reckoning; until a Stop, a joystick taking over or an AlphaSensor
+        command)."""
         return self.alpha_sensor >> 14
 
     def pack(self) -> bytes:

@@ -293,6 +293,8 @@ TEST_CASE("readings are not checked while the loop is idle") {
     CHECK(loop.step(0, 0, Params().motor.battery).pose.alpha == real(0.1 * i));
   }
   CHECK(!loop.alpha_refused());
+  loop.trust_alpha();  // nothing to take again: the readings stay fresh
+  CHECK(loop.alpha_sensed());
 }
 
 TEST_CASE("manual_chassis refuses what the chassis cannot do and what manual refuses") {

@@ -164,9 +164,10 @@ class BasicControlLoop : protected Constants {
   // loop ignores measure_alpha and dead-reckons, until trust_alpha(). A reversing chassis
   // stops at once (alpha_lost), as when the readings stop.
   bool alpha_refused() const { return alpha_refused_; }
-  // Takes the readings again (the sensor reconfigured, or the host in charge again); the
-  // first one is then taken as it is, unchecked.
+  // Takes a refused sensor's readings again (someone in charge again: the host's Stop, a
+  // joystick taking over, the sensor reconfigured); the first one is taken as it is.
   void trust_alpha() {
+    if (!alpha_refused_) return;
     alpha_refused_ = false;
     alpha_age_ = 0xFF;
   }

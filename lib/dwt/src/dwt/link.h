@@ -117,7 +117,7 @@ enum AlphaStatus : uint8_t {
                     // loop not finished): alpha dead-reckoned this step
   kAlphaRefused = 3,  // read, but refused: the readings disagreed with the wheels
                       // (ControlLoop::alpha_refused, kAlphaDriftLimit); alpha dead-reckoned
-                      // until a Stop or an AlphaSensor command
+                      // until a Stop, a joystick taking over or an AlphaSensor command
 };
 const uint16_t kAlphaCountsPerTurn = 16384;
 // AlphaSensorRecord::flags
