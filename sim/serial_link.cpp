@@ -62,7 +62,8 @@ bool SerialLink::open(const std::string& link) {
   fcntl(m, F_SETFL, fcntl(m, F_GETFL) | O_NONBLOCK);
   master_ = m;
   // Keeping one slave descriptor open means the master never sees EIO/hang-up between two
-  // host sessions; we never read from it, so every byte goes to whoever opens the pty.
+  // host sessions; we never read from it, so what the pty holds goes to whoever opens it
+  // next (no more than kUnheardBytes of what came while nobody had it open: watch_hosts).
   slave_keep_ = s;
   name_ = name;
   // Our own slave descriptor was opened before the watch: only the hosts' count.

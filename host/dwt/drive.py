@@ -216,7 +216,7 @@ class ManualDriver(SessionDriver):
     _decoder: Keys = field(default_factory=Keys)
     _sent: Optional[Setpoint] = None
     _sent_at: float = -math.inf
-    _step0: int = 0
+    _step0: int = 0               # the step of the first frame running our Manual
     _driving_since: float = 0.0  # clock() when the set-up was done
     _began: Optional[float] = None
     _moved: bool = False  # a frame has shown our Manual running
@@ -243,7 +243,6 @@ class ManualDriver(SessionDriver):
         if self.setup(t):
             self.enter("driving")
             self._driving_since = self.clock()
-            self._step0 = t.step
             self._rejects = t.rx_rejects
             if (self.chassis and self.script is not None and
                     self.script.reverse_line is not None and not self.may_reverse()):
@@ -268,12 +267,11 @@ class ManualDriver(SessionDriver):
                 self.alpha_refused = self.alpha_lost and t.alpha_status == link.ALPHA_REFUSED
                 self.phase = "faulted"
         if self.phase == "driving" and (self.script is not None or self.path is not None):
-            if not self._moved:  # the clock starts with the robot running our Manual
-                self._step0 = t.step
-                if self.clock() - self._driving_since > TAKE_S:
-                    self.phase = "not-taken"
-                    return
-            elapsed = (t.step - self._step0) * t.period_us * 1e-6
+            if not self._moved and self.clock() - self._driving_since > TAKE_S:
+                self.phase = "not-taken"
+                return
+            # The clock starts with the robot running our Manual (its first line till then).
+            elapsed = (t.step - self._step0) * t.period_us * 1e-6 if self._moved else 0.0
             if self.script is not None:
                 sp = self.script.at(elapsed)
             else:
