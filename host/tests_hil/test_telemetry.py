@@ -44,15 +44,16 @@ def test_a_port_nobody_has_open_keeps_only_a_few_frames(elf: Path) -> None:
     """The Uno's USB-serial chip drops what the Uno sends while no host has its port open
     (the host's driver reads only an open port). The simulator does the same beyond
     kUnheardBytes (1 KiB, sim/serial_link.cpp), plus at most that much in the pty's kernel
-    buffer: a host that opens the port after the robot ran alone for seconds gets at most
-    2 KiB of old frames (17 of 120 bytes), then a gap, then the frames of now. It used to
-    get all of them, up to the kernel's buffer and 64 KiB more, with gaps where those
-    had overflowed."""
+    buffer: a host that opens the port after the robot ran alone gets at most 2 KiB of old
+    frames (17 of 120 bytes), then a gap, then the frames of now. It used to get all of
+    them, up to the kernel's buffer and 64 KiB more, with gaps where those had
+    overflowed. Nothing here depends on how fast the simulator runs: 3 s of wall time
+    make more than 2 KiB of frames at any speed above 0.3x real time."""
     import time
     with simrobot.SimRobot(elf, ["--no-usb-chip"], duration=600) as robot:
-        first = next(robot.frames(wall_timeout=30))
+        next(robot.frames(wall_timeout=30))
         robot.release()
-        time.sleep(3.0)  # ~10 s of robot time at 3-4x real time: ~200 frames unheard
+        time.sleep(3.0)
         robot.reopen()
         got = []
         for t in robot.frames(wall_timeout=30):
@@ -67,7 +68,10 @@ def test_a_port_nobody_has_open_keeps_only_a_few_frames(elf: Path) -> None:
     old = gaps[0]
     # 2 KiB of them, and the one or two that came while we read the first.
     assert old <= 2048 // frame_bytes + 2, seqs[:old + 3]
-    assert seqs[old] - first.seq > 100, (first.seq, seqs[:old + 3])
+    # The gap is what the simulator dropped: its count of those bytes, to the two frames
+    # cut at its ends.
+    missing = ((seqs[old] - seqs[old - 1]) & 0xFFFF) - 1
+    assert abs(summary["serial"]["unheard"] - missing * frame_bytes) <= 2 * frame_bytes, \
+        (summary["serial"], missing)
     # From the gap on, every frame: a host that has the port open loses nothing.
     assert all((seqs[i] - seqs[i - 1]) & 0xFFFF == 1 for i in range(old + 1, len(seqs)))
-    assert summary["serial"]["unheard"] > 100 * frame_bytes
