@@ -3,6 +3,7 @@ for the HIL tests and bench_sim.py. Frames are decoded with the host package (dw
 exactly as `dwt log` reads the real robot."""
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import select
@@ -117,6 +118,10 @@ class SimRobot:
                     yield t
             if not data and self.proc.poll() is not None:
                 return
+
+    def next_frames(self, n: int, wall_timeout: float = 30.0) -> List[link.Telemetry]:
+        """The next n frames (fewer if the simulator ends or the timeout passes first)."""
+        return list(itertools.islice(self.frames(wall_timeout), n))
 
     def text_lines(self, wall_timeout: float = 300.0) -> List[str]:
         """For the small programs that print text (bench/stages, sim/checks): sends a

@@ -190,11 +190,7 @@ def test_a_sensor_counting_the_wrong_way_is_refused_while_reversing(elf: Path,
                  "--chassis"])
         _, stderr = p.communicate(timeout=60)
         robot.reopen()
-        after = []
-        for t in robot.frames(wall_timeout=30):
-            after.append(t)
-            if len(after) >= 10:
-                break
+        after = robot.next_frames(10)
         summ = robot.stop()
     assert p.returncode == 1, stderr
     assert "refused the alpha sensor" in stderr and "wrong way" in stderr, stderr

@@ -5,7 +5,6 @@ before the joint still loads), refuses them while running or out of range, and w
 rotors' or the joint's friction compensated a run comes back to the frictionless robot's."""
 from __future__ import annotations
 
-import itertools
 import struct
 from pathlib import Path
 from typing import List, Tuple
@@ -103,7 +102,7 @@ def _boot_and_read(elf: Path, eeprom: Path) -> Tuple[link.FrictionRecord, List[l
             got = friction.read(p.reader)
         finally:
             p.close()
-        return got, _frames(sim, 5)
+        return got, sim.next_frames(5)
 
 
 def test_a_record_of_the_firmware_before_the_joint_still_loads(elf: Path, eeprom: Path) -> None:
@@ -147,15 +146,11 @@ def test_a_damaged_or_foreign_record_boots_uncompensated(elf: Path, eeprom: Path
             p.close()
 
 
-def _frames(sim: simrobot.SimRobot, n: int) -> List[link.Telemetry]:
-    """The next n frames (fewer if the simulator ends within 30 s)."""
-    return list(itertools.islice(sim.frames(wall_timeout=30), n))
-
 
 def test_refused_while_running_and_out_of_range_counted_and_nothing_changes(
         elf: Path, eeprom: Path) -> None:
     with robot(elf, eeprom) as sim:
-        first = _frames(sim, 1)[0]
+        first = sim.next_frames(1)[0]
         # Out of range (c = 5 mN m is the excluded bound; the joint's is 0.1 N m), a
         # negative b, a wrong length, a "motor" 4: refused by the robot's frame checks,
         # counted.
@@ -165,7 +160,7 @@ def test_refused_while_running_and_out_of_range_counted_and_nothing_changes(
                         link.friction_command(4, 0.001, 0.0),
                         link.friction_command(link.JOINT_FRICTION, 0.1, 0.0)):
             sim.send(payload)
-        frames = _frames(sim, 200)
+        frames = sim.next_frames(200)
         assert (frames[-1].rx_rejects - first.rx_rejects) & 0xFF == 5
         pages = link.FrictionPages()
         for t in frames:
@@ -183,7 +178,7 @@ def test_refused_while_running_and_out_of_range_counted_and_nothing_changes(
             p.close()
         # Sent raw while running: refused by the robot's frame checks (not idle), counted.
         sim.send(link.friction_command(1, 0.001, 0.0))
-        after = _frames(sim, 200)
+        after = sim.next_frames(200)
         assert after[-1].rx_rejects != running.rx_rejects
         pages = link.FrictionPages()
         for t in after:

@@ -55,11 +55,7 @@ def test_a_port_nobody_has_open_keeps_only_a_few_frames(elf: Path) -> None:
         robot.release()
         time.sleep(3.0)
         robot.reopen()
-        got = []
-        for t in robot.frames(wall_timeout=30):
-            got.append(t)
-            if len(got) >= 60:
-                break
+        got = robot.next_frames(60)
         summary = robot.stop()
     frame_bytes = link.TELEMETRY_SIZE + 4  # COBS code byte, CRC-16, the 0x00 delimiter
     seqs = [t.seq for t in got]
