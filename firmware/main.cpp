@@ -1,9 +1,11 @@
 // The firmware of the DWT robot (report §4): the Arduino core's main() calls setup() and
 // loop(). Everything time-critical runs in interrupts (encoders, the control step from
-// Timer1, UART); loop() decodes host commands, runs the USB host and feeds the watchdog.
+// Timer1, UART); loop() decodes host commands, runs the USB host, feeds the watchdog and
+// sleeps until the next interrupt.
 // Not used, on purpose: millis()/delay() (Timer0 is the PWM), Serial (own UART driver),
 // analogWrite/attachInterrupt (they would take the timers and add code and RAM).
 #include <Arduino.h>
+#include <avr/sleep.h>
 #include <dwt/link.h>
 
 #include "commands.h"
@@ -74,4 +76,21 @@ void loop() {
     g_fed_steps = n;
     watchdog::feed();
   }
+
+  // Idle sleep (SMCR's reset value: the timers, UART, SPI and ADC run on) until the next
+  // interrupt: an encoder tick, a UART byte, the control tick or time_base's wake-up, at
+  // most 1 ms away. Not while a received byte, a committed frame or a USB transaction
+  // waits: those are polled. The check runs with interrupts off, and the chip runs the
+  // SLEEP after SEI before any interrupt, so one that comes after the check ends the sleep
+  // at once rather than waiting in it. Why sleep: loop() has nothing to do for most of each
+  // period, and the simulator skips a sleeping CPU's cycles (`dwt hil` runs faster).
+  cli();
+  if (telemetry::idle() && !usb::busy()) {
+    time_base::arm_wake();
+    sleep_enable();
+    sei();
+    sleep_cpu();
+    sleep_disable();
+  }
+  sei();
 }

@@ -59,6 +59,8 @@ void task() {
 
 bool take_rx_lost() { return atomic_take(g_rx_lost); }
 
+bool idle() { return g_slot != kCommitted && g_rx_tail == g_rx_head; }
+
 bool receive(uint8_t& byte) {
   const uint8_t tail = g_rx_tail;
   if (tail == g_rx_head) return false;

@@ -28,4 +28,8 @@ bool receive(uint8_t& byte);
 // that way (a Stop behind a burst) without any refusal to show for it.
 bool take_rx_lost();
 
+// Nothing for loop() to do here: no received byte waiting, no committed frame to encode.
+// Interrupts off (loop() checks it before sleeping).
+bool idle();
+
 }  // namespace telemetry

@@ -40,7 +40,16 @@ void init(uint16_t period_us) {
   TIFR1 = _BV(OCF1A) | _BV(OCF1B) | _BV(TOV1) | _BV(ICF1);
   TCCR1B = _BV(WGM12) | _BV(CS11) | _BV(CS10);  // CTC (mode 4), clk/64
   TIMSK1 = _BV(OCIE1A);
+
+  TIMSK2 = 0;  // the wake-up: 16 MHz / 128 / 125 = 1 kHz, armed by arm_wake()
+  TCCR2A = _BV(WGM21);  // CTC (mode 2), no output pins
+  OCR2A = uint8_t(F_CPU / 128 / (1000000UL / kWakeUs) - 1);
+  TCNT2 = 0;
+  TCCR2B = _BV(CS22) | _BV(CS20);  // clk/128
 }
+static_assert(F_CPU / 128 % (1000000UL / time_base::kWakeUs) == 0 &&
+                  F_CPU / 128 / (1000000UL / time_base::kWakeUs) <= 256,
+              "the wake-up period in whole Timer2 counts");
 
 void set_period(uint16_t period_us) {
   const uint8_t sreg = SREG;
@@ -92,6 +101,7 @@ __attribute__((noinline)) void run_step() { control_task::step(); }
 ISR(TIMER1_COMPA_vect, ISR_NOBLOCK) {
   using namespace time_base;
   const uint16_t entry = TCNT1;
+  TIMSK2 = 0;  // disarms the wake-up (arm_wake)
   g_base_us += g_period_us;
   if (g_busy) {  // the previous step is still running below us
     count_overrun();
@@ -103,4 +113,15 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK) {
   run_step();
   cli();
   g_busy = false;
+}
+
+// The wake-up's only work is to end loop()'s sleep; it disarms itself. Naked: LDI, STS,
+// PUSH and POP leave SREG alone, so only r24 needs saving (r1 may not be zero here).
+ISR(TIMER2_COMPA_vect, ISR_NAKED) {
+  asm volatile(
+      "  push r24\n"
+      "  ldi r24, 0\n"
+      "  sts %[timsk], r24\n"
+      "  pop r24\n"
+      "  reti\n" ::[timsk] "i"(_SFR_MEM_ADDR(TIMSK2)));
 }

@@ -35,6 +35,22 @@ bool take_overrun();
 __attribute__((always_inline)) inline void hold_tick() { TIMSK1 = 0; }
 __attribute__((always_inline)) inline void release_tick() { TIMSK1 = _BV(OCIE1A); }
 
+// loop() sleeps between interrupts (main.cpp). Before it does, it arms the wake-up, which
+// ends the sleep within kWakeUs however quiet the robot is: the USB host's waits, the
+// joystick's time-out and the EEPROM writes are polled in loop() and counted in
+// milliseconds. Timer2 (free: its pins D3 and D11 are INT1 and MOSI here) counts the
+// milliseconds from init() on, compare A in CTC mode, and is never written again: simavr
+// reconfigures a timer whose compare value is written in CTC mode, and a wake-up from
+// Timer1's compare B, moved on each time, lost control ticks there (a watchdog reset in
+// test_usb.py's low-speed NAK run). One-shot: its ISR disarms it, and so does the
+// control step (loop() does not run then; a wake-up inside the step would only cost it
+// cycles). Interrupts off.
+const uint16_t kWakeUs = 1000;
+__attribute__((always_inline)) inline void arm_wake() {
+  TIFR2 = _BV(OCF2A);  // a match while disarmed would end the sleep at once
+  TIMSK2 = _BV(OCIE2A);
+}
+
 }  // namespace time_base
 
 namespace control_task {

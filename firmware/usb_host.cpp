@@ -529,4 +529,6 @@ void task(uint32_t now_us) {
   GPIOR0 &= ~pins::kMarkerUsb;
 }
 
+bool busy() { return h.phase != kIdle; }
+
 }  // namespace usb

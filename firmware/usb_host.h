@@ -24,6 +24,9 @@ enum UsbState : uint8_t {
 
 void init();                   // pins, SPI, chip reset; never blocks for long
 void task(uint32_t now_us);    // call from the main loop as often as possible
+// A transaction is in flight (or its data waits in the FIFO): task() polls for its end,
+// so loop() must not sleep. Between transactions the host only waits for deadlines.
+bool busy();
 
 }  // namespace usb
 

@@ -1,4 +1,4 @@
-// Another interrupt rule simavr 1.6 gets wrong: after SEI, RETI or an OUT to SREG that
+// Interrupt rules simavr 1.6 gets wrong. The first: after SEI, RETI or an OUT to SREG that
 // sets I, the ATmega328P runs exactly one more instruction before a pending interrupt
 // (datasheet §7.7, instruction set manual: SEI, RETI). simavr sets interrupt_state to -2
 // and counts it up once per instruction, so two instructions run: every interrupt that
@@ -19,6 +19,16 @@ namespace sim {
 inline void one_instruction_after_sei(avr_t* avr) {
   if (avr->interrupt_state == -1 && avr->sreg[S_I])
     avr->interrupt_state = avr_has_pending_interrupts(avr) ? 1 : 0;
+}
+
+// A third: an interrupt that wakes the chip from sleep takes four cycles more to respond
+// (datasheet §7.7.1; idle mode, whose clocks run on, adds no start-up time). simavr's
+// sleep ends one cycle after the waking event (it advances 1 + the cycles to the next
+// timer), so three more make the chip's four (test_interrupt_timing.py measures the
+// sum). Called after each avr_run() with the state from before it: a run that began
+// asleep and ended awake is where the wake-up happened.
+inline void wake_up_response(avr_t* avr, int state_before) {
+  if (state_before == cpu_Sleeping && avr->state == cpu_Running) avr->cycle += 3;
 }
 
 }  // namespace sim

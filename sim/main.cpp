@@ -520,9 +520,11 @@ int main(int argc, char** argv) {
   while (!g_stop) {
     const avr_flashaddr_t pc = avr->pc;
     const avr_cycle_count_t c0 = avr->cycle;
+    const int before = avr->state;
     avr->run(avr);
     state = avr->state;
     sim::one_instruction_after_sei(avr);
+    sim::wake_up_response(avr, before);
     if (profiling && (avr->data[reg::kGpior0] & pins::kMarkerStep) && pc < 32768)
       hist[pc / 2] += avr->cycle - c0, hits[pc / 2]++;
     if (state == cpu_Done || state == cpu_Crashed) break;
