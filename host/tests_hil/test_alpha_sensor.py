@@ -2,7 +2,8 @@
 alpha --zero` finds the sensor's zero and the EEPROM keeps it over a power-off; alpha then
 is the robot's true one within the sensor's count where the dead reckoning drifts (gear
 backlash); the chassis reverses with it (`dwt drive --chassis`) and is refused without;
-a magnet lost while reversing stops the robot. The frames themselves:
+a magnet lost while reversing stops the robot; a sensor refused for counting the wrong way
+is read again when the joystick takes over. The frames themselves:
 test_alpha_sensor_bus.py."""
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ from simrobot import SIM, SimRobot
 from test_chassis import chassis_twist
 from test_reference_inputs import _dwt
 from test_run_real import dwt
+from test_usb import DATA, POLL_S, _t
 
 ZERO = 5000                    # the simulated sensor's reading at alpha = 0 (its mounting)
 COUNT = 2 * math.pi / 16384    # one count of the sensor [rad]
@@ -212,3 +214,45 @@ def test_a_sensor_counting_the_wrong_way_is_refused_while_reversing(elf: Path,
     assert abs(summ["plant"]["alpha"]) < math.pi / 4, summ["plant"]
     # After the drive's Stop the readings are taken again (at rest they are not checked).
     assert after and after[-1].alpha_status == link.ALPHA_OK, [t.alpha_status for t in after]
+
+
+def test_a_refused_sensor_is_read_again_when_the_joystick_takes_over(elf: Path,
+                                                                     tmp_path: Path) -> None:
+    """The reversed sensor again, the joystick driving forward and turning right (w5 < 0,
+    so alpha goes negative and the sensor reads it positive): the loop refuses it and
+    dead-reckons, and neither the dead man's stop nor standing still takes it back (only
+    someone taking charge: commands.cpp). A fresh press of button 1 is the joystick taking
+    over: from that step the sensor is read again (ALPHA_OK, the loop's alpha its reading),
+    and it is still checked, so driving on refuses it once more."""
+    eeprom, script = tmp_path / "e.bin", tmp_path / "j.txt"
+    stored_sensor(eeprom, ZERO)
+    press, release, again, drive = 0.8, 1.6, 2.6, 3.2  # [s] simulated
+    script.write_text(f"0.6 0 0 0 0 c 1\n{press} 0.2 -0.5 0 0 c 1\n{release} 0 0 0 0 c 0\n"
+                      f"{again} 0 0 0 0 c 1\n{drive} 0.2 -0.5 0 0 c 1\n")
+    with SimRobot(elf, ["--eeprom", str(eeprom), "--alpha-sensor", str(ZERO),
+                        "--alpha-sensor-reversed", "--joystick-descriptor",
+                        str(DATA / "freedom24-synthetic.hex"), "--joystick-script",
+                        str(script)], duration=drive + 0.8) as robot:
+        frames = list(robot.frames())
+    lag = POLL_S + frames[-1].period_us * 1e-6  # a report reaches the loop's next step
+
+    def status(t0: float, t1: float) -> list:
+        return [f.alpha_status for f in frames if t0 + lag <= _t(f) < t1]
+
+    def reading(f: link.Telemetry) -> float:  # the sensor's alpha as configured [rad]
+        return link.alpha_counts(f.alpha_angle, ZERO, False) * COUNT
+
+    driven = status(press, again)  # driving, then stopped by the dead man and standing
+    assert driven[0] == link.ALPHA_OK and driven[-1] == link.ALPHA_REFUSED, driven
+    first = driven.index(link.ALPHA_REFUSED)
+    assert all(s == link.ALPHA_REFUSED for s in driven[first:]), driven
+    idle = [f for f in frames if release + lag <= _t(f) < again]
+    assert idle and all(f.state == link.STATE_IDLE for f in idle)
+    assert all(f.alpha < 0 < reading(f) for f in idle)  # dead-reckoned, not the reading
+    taken = [f for f in frames if again + lag <= _t(f) < drive]
+    assert taken
+    assert all(f.alpha_status == link.ALPHA_OK and f.state == link.STATE_MANUAL
+               for f in taken), [(f.alpha_status, f.state) for f in taken]
+    assert all(abs(f.alpha - reading(f)) <= COUNT for f in taken)
+    redriven = status(drive, drive + 0.8)
+    assert redriven[-1] == link.ALPHA_REFUSED, redriven
