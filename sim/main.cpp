@@ -10,6 +10,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
@@ -35,6 +36,7 @@ extern "C" {
 #include "interrupt_delay.h"
 #include "interrupt_latch.h"
 #include "ls7184.h"
+#include "open_reset.h"
 #include "plant.h"
 #include "probes.h"
 #include "serial_link.h"
@@ -78,6 +80,8 @@ struct Options {
   // --alpha-sensor ZERO: an AS5047P on alpha (as5047p.h); its zero, reversal, magnet loss.
   bool alpha_sensor = false;
   sim::As5047p::Options alpha;
+  // --reset-on-open [S]: an open of the pty resets the AVR, held S s (open_reset.h); < 0 off.
+  double reset_on_open = -1;
 };
 
 void usage() {
@@ -100,7 +104,10 @@ void usage() {
       "  [--joystick-low-speed] [--joystick-plug S] [--joystick-unplug S]\n"
       "  [--joystick-replug S] [--joystick-nak-rate F] [--joystick-stall-set-idle]\n"
       "  [--joystick-chipres-clears-pinctl] [--profile FILE]\n"
-      "  [--alpha-sensor ZERO [--alpha-sensor-reversed] [--alpha-sensor-fail-at S]]\n");
+      "  [--alpha-sensor ZERO [--alpha-sensor-reversed] [--alpha-sensor-fail-at S]]\n"
+      "  [--reset-on-open [S]]  an open of the pty resets the AVR, as the Uno's DTR does;\n"
+      "                         S: the bootloader's silence before the firmware runs\n"
+      "                         (default %g s, Optiboot's)\n", sim::kOptibootSeconds);
 }
 
 // Simulated times: finite and at most ~32 years (1.6e16 cycles, far from uint64's end).
@@ -225,6 +232,11 @@ bool parse(int argc, char** argv, Options& o) {
     }
     else if (a == "--alpha-sensor-reversed") o.alpha.reversed = true;
     else if (a == "--alpha-sensor-fail-at") o.alpha.fail_at = seconds();
+    // Its value is optional: the next argument, unless that is an option.
+    else if (a == "--reset-on-open") {
+      o.reset_on_open = sim::kOptibootSeconds;
+      if (i + 1 < argc && std::strncmp(argv[i + 1], "--", 2) != 0) o.reset_on_open = seconds();
+    }
     else if (a == "-h" || a == "--help") {
       usage();
       std::exit(0);
@@ -445,6 +457,8 @@ int main(int argc, char** argv) {
 
   sim::SerialLink link(b);
   if (!link.open(o.pty_link)) return 1;
+  sim::OpenReset open_reset(b, link, o.reset_on_open);
+  if (o.reset_on_open >= 0 && !open_reset.start()) return 1;
 
   sim::Ls7184 enc1(b, pins::kEnc1Clock, pins::kEnc1UpDn, params.encoder.counts_per_turn,
                    params.encoder.ls7184_mode);
@@ -517,6 +531,11 @@ int main(int argc, char** argv) {
   // The hot loop: one AVR instruction per pass. avr->run is what avr_run() calls (simavr's
   // wrapper adds only a call); the profile's bookkeeping is kept out of the plain run.
   const bool profiling = !hist.empty();
+  auto after_reset = [&] {
+    if (avr->cycle < probes.cycle_at_reset) b.base += probes.cycle_at_reset;
+    probes.after_reset();
+    for (auto& f : b.rearm) f();
+  };
   while (!g_stop) {
     const avr_flashaddr_t pc = avr->pc;
     const avr_cycle_count_t c0 = avr->cycle;
@@ -526,12 +545,16 @@ int main(int argc, char** argv) {
     if (profiling && (avr->data[reg::kGpior0] & pins::kMarkerStep) && pc < 32768)
       hist[pc / 2] += avr->cycle - c0, hits[pc / 2]++;
     if (state == cpu_Done || state == cpu_Crashed) break;
-    if (probes.reset_pending) {
-      if (avr->cycle < probes.cycle_at_reset) b.base += probes.cycle_at_reset;
-      probes.after_reset();
-      for (auto& f : b.rearm) f();
-    }
+    if (probes.reset_pending) after_reset();
     if (faults.hang_pending) faults.apply_hang();
+    // A host opened the pty (--reset-on-open): reset, then held with only the timers
+    // running; an open meanwhile starts it again.
+    while (open_reset.pending && !g_stop) {
+      open_reset.reset();
+      after_reset();
+      const uint64_t until = std::min(b.cycle() + open_reset.hold_cycles(), end);
+      while (!open_reset.pending && !g_stop && b.cycle() < until) open_reset.idle(until);
+    }
     if (b.cycle() >= end) break;
   }
   const double wall = wall_now() - wall0;
@@ -576,6 +599,8 @@ int main(int argc, char** argv) {
   r.alpha_sensor = alpha_sensor ? &alpha_sensor->chip() : nullptr;
   r.spi_conflicts = bus.conflicts();
   r.watchdog_forced = wdt_fix.forced();
+  r.open_resets = open_reset.resets();
+  r.reset_on_open_s = o.reset_on_open;
   r.watchdog_feed_max_us = double(wdt_fix.feed_max_cycles()) * 1e6 / b.freq();
   r.watchdog_timeout_us = double(wdt_fix.timeout_cycles()) * 1e6 / b.freq();
   const std::string json = sim::make_summary(r);

@@ -11,6 +11,7 @@
 
 #include <cstdio>
 #include <cstring>
+#include <utility>
 
 extern "C" {
 #include <avr_uart.h>
@@ -156,17 +157,32 @@ void SerialLink::watch_hosts() {
     if (n <= 0) return;  // EAGAIN: nothing new
     for (ssize_t at = 0; at < n;) {
       const inotify_event* e = reinterpret_cast<const inotify_event*>(buf + at);
-      if (e->mask & IN_OPEN) ++hosts_;
-      if ((e->mask & IN_CLOSE) && hosts_ > 0) --hosts_;
+      if ((e->mask & IN_OPEN) && hosts_++ == 0) {
+        first_opens_++;
+        // Now, before this poll writes its backlog: a waiting host reads it at once.
+        if (on_open_) discard_unheard(), on_open_();
+      }
+      if ((e->mask & IN_CLOSE) && hosts_ > 0 && --hosts_ == 0 && on_open_) discard_unheard();
       at += ssize_t(sizeof(inotify_event) + e->len);
     }
   }
+}
+
+void SerialLink::reset_on_open(std::function<void()> f) { on_open_ = std::move(f); }
+
+void SerialLink::discard_unheard() {
+  int queued = 0;
+  if (::ioctl(slave_keep_, FIONREAD, &queued) == 0 && queued > 0) discarded_ += uint64_t(queued);
+  tcflush(slave_keep_, TCIFLUSH);  // the tty's input queue, whoever reads it
+  discarded_ += to_host_.size();
+  to_host_.clear();
 }
 
 void SerialLink::flush_out() {
   // Nobody there: what the kernel's buffer took would go to the next host (a pyserial
   // open flushes it; a plain open does not), so it gets only kUnheardBytes of it too.
   if (hosts_ == 0) {
+    if (on_open_) return;  // --reset-on-open: kept here until the open discards it
     int queued = 0;
     if (::ioctl(slave_keep_, FIONREAD, &queued) == 0 && size_t(queued) >= kUnheardBytes)
       return;

@@ -14,11 +14,13 @@
 // (inotify) and keeps at most kUnheardBytes for a host that is not there; with one there
 // it keeps up to 64 KiB behind the kernel's own buffer while that host is slow to read.
 // Else a host opening the port after the simulator had run on alone got seconds of stale
-// frames, and gaps where the backlog had overflowed.
+// frames, and gaps where the backlog had overflowed. With --reset-on-open (open_reset.h)
+// the open resets the AVR instead, and none of that reaches the host.
 #pragma once
 #include <stdint.h>
 
 #include <deque>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -42,11 +44,22 @@ class SerialLink {
   // Fault injection: bytes that reach the AVR's RX as if the host had sent them.
   void inject(const std::vector<uint8_t>& bytes);
 
+  // --reset-on-open (open_reset.h): `f` is called (from a cycle timer) when a host opens
+  // the pty that no host had open, and what was kept for a host is dropped then: the
+  // firmware sent it before the reset. While none has it, nothing goes into the pty's
+  // kernel buffer, and what it held is dropped at the last close: a real port's buffer goes
+  // with its last close, and a plain open would read it before the bridge saw the open.
+  void reset_on_open(std::function<void()> f);
+  // Drops what is kept for a host, here and in the pty's kernel buffer.
+  void discard_unheard();
+
   uint64_t bytes_to_host() const { return tx_; }
   uint64_t bytes_from_host() const { return rx_; }
   uint64_t bytes_dropped() const { return dropped_; }  // host not reading, pty full
   uint64_t bytes_unheard() const { return unheard_; }  // dropped while no host had it open
   int hosts() const { return hosts_; }  // open descriptions of the pty now (-1: unknown)
+  uint32_t first_opens() const { return first_opens_; }  // opens by a host when none had it
+  uint64_t bytes_discarded() const { return discarded_; }  // by discard_unheard()
   uint64_t bytes_injected() const { return injected_; }
 
  private:
@@ -62,13 +75,15 @@ class SerialLink {
   int master_ = -1, slave_keep_ = -1;
   int notify_ = -1;  // inotify on the pty's slave: a host's opens and closes
   int hosts_ = -1;   // open by hosts now; -1 without inotify (then always kept, as before)
+  std::function<void()> on_open_;  // set by reset_on_open()
   uint16_t polls_ = 0;
   std::string name_, link_;
   avr_irq_t* uart_in_ = nullptr;
   bool xoff_ = false;
   std::deque<uint8_t> to_avr_;
   std::vector<uint8_t> to_host_;
-  uint64_t tx_ = 0, rx_ = 0, dropped_ = 0, unheard_ = 0, injected_ = 0;
+  uint64_t tx_ = 0, rx_ = 0, dropped_ = 0, unheard_ = 0, injected_ = 0, discarded_ = 0;
+  uint32_t first_opens_ = 0;
   uint64_t poll_cycles_ = 0;
 };
 

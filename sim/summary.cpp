@@ -191,6 +191,9 @@ std::string make_summary(const RunInfo& r) {
   }
   j.num("watchdog_resets", p.watchdog_resets());
   j.num("resets", p.resets());
+  j.num("open_resets", r.open_resets);
+  if (r.reset_on_open_s >= 0) j.num("reset_on_open_s", r.reset_on_open_s);
+  else j.raw("reset_on_open_s", "null");
   j.num("watchdog_second_timeouts", r.watchdog_forced);
   // The longest interval between two WDRs, against the time-out set at the end (us).
   j.num("watchdog_feed_max_us", r.watchdog_feed_max_us);
@@ -240,6 +243,8 @@ std::string make_summary(const RunInfo& r) {
     s.num("to_host", r.link->bytes_to_host()).num("from_host", r.link->bytes_from_host());
     s.num("dropped", r.link->bytes_dropped()).num("injected", r.link->bytes_injected());
     s.num("unheard", r.link->bytes_unheard());
+    s.num("first_opens", uint64_t(r.link->first_opens()));
+    s.num("discarded", r.link->bytes_discarded());
     s.str("pty", r.link->name());
     j.raw("serial", s.done());
   }

@@ -79,12 +79,33 @@ BAD = [
     ("--alpha-sensor-reversed", []), ("--alpha-sensor-fail-at", ["1.0"]),  # without it
     ("--alpha-sensor-fail-at", ["inf", "--alpha-sensor", "0"]),
     ("--alpha-sensor-fail-at", ["-1", "--alpha-sensor", "0"]),
+    # Its value is optional, but a value given must be a time.
+    ("--reset-on-open", ["abc"]), ("--reset-on-open", ["-1"]), ("--reset-on-open", ["nan"]),
+    ("--reset-on-open", ["1e30"]),
 ]
 
 
 @pytest.mark.parametrize("option,rest", BAD, ids=[f"{o} {' '.join(r)}" for o, r in BAD])
 def test_bad_value_is_refused(elf: Path, option: str, rest: List[str]) -> None:
     _refused(_sim(elf, [option, *rest]), option)
+
+
+@pytest.mark.parametrize("args,hold", [(["--reset-on-open"], 1.5),
+                                       (["--reset-on-open", "--no-usb-chip"], 1.5),
+                                       (["--reset-on-open", "0.25"], 0.25),
+                                       (["--reset-on-open", "0"], 0.0), ([], None)])
+def test_reset_on_open_value_is_optional(elf: Path, args: List[str], hold: object) -> None:
+    """Without a value (the next argument an option, or none), Optiboot's 1.5 s; nobody
+    opened the pty, so no reset; the option is in --help."""
+    import json
+    r = _sim(elf, args)
+    assert r.returncode == 0, r.stderr[-1000:]
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["reset_on_open_s"] == hold and s["open_resets"] == 0 and s["resets"] == 0
+    assert s["serial"]["first_opens"] == 0
+    if not args:
+        h = subprocess.run([str(simrobot.SIM), "--help"], capture_output=True, text=True)
+        assert h.returncode == 0 and "--reset-on-open [S]" in h.stderr and "1.5 s" in h.stderr
 
 
 def _cut(src: Path, dst: Path, n: int) -> Path:
