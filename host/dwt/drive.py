@@ -225,6 +225,12 @@ class ManualDriver(SessionDriver):
     alpha_lost: bool = False        # the firmware stopped a reversing chassis: no alpha
     alpha_refused: bool = False     # ... because it refused the sensor (link.ALPHA_REFUSED)
 
+    def began(self) -> bool:
+        # Driving, but no frame has shown our Manual running: nothing is logged and the
+        # script's clock has not started; a robot that restarted is set up again.
+        return self.phase not in ("boot", "config") and (self.phase != "driving" or
+                                                         self._moved)
+
     def may_reverse(self) -> bool:
         """The chassis may reverse: the latest frame shows the alpha sensor reading (the
         firmware's own rule is a reading within the last 0.25 s)."""

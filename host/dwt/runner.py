@@ -34,9 +34,13 @@ class SessionDriver:
     (the period) until the telemetry shows that period. `setup()` returns True at the frame
     where that is done (phase "ready"); subclasses go on from there. Three refusals
     (kFaultBadFrame) while a command of theirs is awaited (`acked_phases`) end the session
-    (phase "refused"), and so does a robot that restarts once it has been configured (its
-    step count goes back: a watchdog or power reset; phase "restarted"): a session must
-    not carry on, or call a run finished, on a robot that came back Idle by itself."""
+    (phase "refused"), and so does a robot that restarts once the session's own part has
+    begun (`began`; its step count goes back: a watchdog or power reset; phase
+    "restarted"): a session must not carry on, or call a run finished, on a robot that
+    came back Idle by itself. A restart before that only means configuring it again: the
+    set-up may have gone through on frames from before the reset that opening the port
+    made (a USB-serial chip hands over what it held; they show Idle at the period asked
+    for), and the robot only shows its reset after the bootloader's silence."""
     reader: link.Reader
     period_ms: int
     phase: str = "boot"
@@ -73,6 +77,12 @@ class SessionDriver:
         self._fault_base &= t.faults
         self.stopped_by |= t.faults & mask & ~self._fault_base
 
+    def began(self) -> bool:
+        """The session's own part has begun, so that a restart ends it: here, once the
+        robot is configured. Subclasses whose part begins with a command of their own say
+        so from the first frame that shows the robot has taken it."""
+        return self.phase not in ("boot", "config")
+
     def enter(self, phase: str) -> None:
         self.phase, self.frames_in_phase = phase, 0
 
@@ -81,10 +91,10 @@ class SessionDriver:
         restarted = self.last_step is not None and t.step < self.last_step
         self.last_step = t.step
         if restarted:
-            if self.phase not in ("boot", "config"):
+            if self.began():
                 self.phase = "restarted"
                 return False
-            self.enter("boot")  # before the Config took: configure it again
+            self.enter("boot")  # before the session's part: configure it again
         if self.phase in ("refused", "restarted"):
             return False
         if self.phase in self.acked_phases and t.faults & link.FAULT_BAD_FRAME:
@@ -134,6 +144,11 @@ class RunDriver(SessionDriver):
             self.note_faults(t, fresh=True)
             if t.state == link.STATE_IDLE:
                 self.phase, self.end_step = "linger", t.step
+
+    def began(self) -> bool:
+        # A Start not yet seen taken (no Trajectory frame): nothing has run, nothing is
+        # logged; the robot that restarted takes the set-up and the Start again.
+        return self.phase not in ("boot", "config", "start")
 
     def keep(self, t: link.Telemetry) -> bool:
         return self.phase in ("running", "linger")

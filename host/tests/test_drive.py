@@ -147,6 +147,35 @@ def test_a_script_runs_from_the_first_frame_of_its_manual_not_on_stale_frames() 
     assert kept == 41
 
 
+def test_a_restart_before_the_manual_shows_only_sets_the_robot_up_again() -> None:
+    """Frames a USB-serial chip kept from before the reset that opening the port made
+    (Idle, the default period) carry the set-up to driving; after the bootloader's silence
+    the new boot's frames (the step from 0) mean: set it up again, not "restarted" (as
+    before). Once a frame has shown our Manual running, a restart ends the drive."""
+    now = [0.0]
+    script = Script.parse("0 0.2 0\n2.0 stop\n", 0.5, 2.5)
+    r = FakeReader()
+    d = ManualDriver(r, 50, script=script,  # type: ignore[arg-type]
+                     clock=lambda: now[0])
+    d.on_poll()
+    for step in (500, 501, 502):             # the stale frames: driving on them
+        d.on_frame(frame(step))
+        d.on_poll()
+    assert d.phase == "driving" and r.sent[-1][0] == link.TYPE_MANUAL
+    now[0] += 1.5                            # Optiboot's silence
+    n = len(r.sent)
+    d.on_frame(frame(0))                     # the new boot: Stop, Config again
+    assert d.phase == "config" and not d.on_poll()
+    assert [p[0] for p in r.sent[n:]] == [link.TYPE_STOP, link.TYPE_CONFIG]
+    d.on_frame(frame(1))
+    d.on_poll()
+    assert d.phase == "driving" and r.sent[-1][0] == link.TYPE_MANUAL
+    d.on_frame(frame(2, link.STATE_MANUAL))  # taken: the script's time 0
+    assert d.keep(frame(2, link.STATE_MANUAL))
+    d.on_frame(frame(0))                     # a reset while driving ends it
+    assert d.phase == "restarted" and d.until(frame(0))
+
+
 def test_a_manual_the_robot_never_takes_ends_the_drive() -> None:
     now = [0.0]
     script = Script.parse("0 0.2 0\n2.0 stop\n", 0.5, 2.5)

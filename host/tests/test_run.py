@@ -113,6 +113,33 @@ def test_a_robot_that_restarts_mid_run_is_not_a_finished_run(tmp_path: Path) -> 
     assert (run["state"] == 1).all() and run["t_s"][-1] < 2.0
 
 
+def test_a_restart_before_the_start_shows_only_sets_the_robot_up_again() -> None:
+    """Opening an Uno's port resets it, and frames its USB-serial chip kept from before
+    (Idle at the default period) can carry the set-up through Config to the Start before
+    the reset shows, after the bootloader's silence. The new boot's frames (the step from
+    0) then mean: set it up again; it was "restarted" (exit 1) before
+    (tests_hil/test_reset_on_open.py's sim with the kept frames). Once a frame has shown
+    the run, a restart ends it as before."""
+    from dwt import link
+    from dwt.runner import RunDriver
+    from test_drive import FakeReader, frame
+    r = FakeReader()
+    d = RunDriver(r, 50)  # type: ignore[arg-type]
+    d.on_frame(frame(500))                    # stale: Stop, Config
+    d.on_frame(frame(501))                    # stale, the period as asked: Start
+    assert d.phase == "start"
+    d.on_frame(frame(0))                      # the new boot: Stop and Config again
+    assert d.phase == "config" and not d.until(frame(0))
+    assert [p[0] for p in r.sent] == [link.TYPE_STOP, link.TYPE_CONFIG, link.TYPE_START,
+                                      link.TYPE_STOP, link.TYPE_CONFIG]
+    d.on_frame(frame(1))
+    assert d.phase == "start" and r.sent[-1][0] == link.TYPE_START
+    d.on_frame(frame(2, link.STATE_TRAJECTORY))
+    assert d.phase == "running" and d.keep(frame(2, link.STATE_TRAJECTORY))
+    d.on_frame(frame(0))                      # a reset during the run ends it
+    assert d.phase == "restarted" and d.until(frame(0))
+
+
 def test_a_lost_stop_is_sent_again_until_the_robot_is_idle(tmp_path: Path) -> None:
     # The stand-in loses the first two Stops (as the firmware's full receive ring could):
     # the session's end sends Stop every 0.1 s until a frame shows Idle, then no more. Sent
