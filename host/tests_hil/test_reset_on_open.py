@@ -58,10 +58,11 @@ def test_hil_runs_on_the_boot_after_the_reset(elf: Path, tmp_path: Path) -> None
     # it then comes at least HOLD_S after the reset (plus the firmware's own 50 ms to its
     # first tick), and the CSV's steps are all of that boot.
     rows = _trace(trace)
-    at_reset = [x for x in rows if x["t_s"] <= reset_t][-1]["fw_steps"] if \
-        rows[0]["t_s"] <= reset_t else 0.0
     held = [x for x in rows if reset_t < x["t_s"] < reset_t + HOLD_S]
     assert len(held) >= 0.9 * HOLD_S * 100, len(held)  # the trace's 100 Hz
+    # The count where the reset left it (a step may have ended between the trace's last
+    # row before the reset and the reset itself): it stays there, motors off.
+    at_reset = held[0]["fw_steps"]
     assert all(x["fw_steps"] == at_reset and x["v1_V"] == 0 and x["v2_V"] == 0 for x in held)
     first = next(x for x in rows if x["fw_steps"] > at_reset)
     assert first["t_s"] >= reset_t + HOLD_S + 0.05, (first, reset_t)
