@@ -5,6 +5,7 @@
 namespace usb {
 __attribute__((weak)) void init() {}
 __attribute__((weak)) void task(uint32_t) {}
+__attribute__((weak)) bool busy() { return false; }
 }  // namespace usb
 
 namespace joystick {

@@ -26,9 +26,13 @@ inline void one_instruction_after_sei(avr_t* avr) {
 // sleep ends one cycle after the waking event (it advances 1 + the cycles to the next
 // timer), so three more make the chip's four (test_interrupt_timing.py measures the
 // sum). Called after each avr_run() with the state from before it: a run that began
-// asleep and ended awake is where the wake-up happened.
-inline void wake_up_response(avr_t* avr, int state_before) {
-  if (state_before == cpu_Sleeping && avr->state == cpu_Running) avr->cycle += 3;
+// asleep and ended awake is where the wake-up happened. simavr has taken the vector in
+// that same run, so the cycles come after it here; returns them, so that the probes can
+// move the vector's start behind them (Probes::vector_delayed), where the chip has it.
+inline uint8_t wake_up_response(avr_t* avr, int state_before) {
+  if (state_before != cpu_Sleeping || avr->state != cpu_Running) return 0;
+  avr->cycle += 3;
+  return 3;
 }
 
 }  // namespace sim

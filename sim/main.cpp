@@ -543,7 +543,8 @@ int main(int argc, char** argv) {
     avr->run(avr);
     state = avr->state;
     sim::one_instruction_after_sei(avr);
-    sim::wake_up_response(avr, before);
+    if (const uint8_t late = sim::wake_up_response(avr, before))
+      probes.vector_delayed(b.abs(c0), late);
     if (profiling && (avr->data[reg::kGpior0] & pins::kMarkerStep) && pc < 32768)
       hist[pc / 2] += avr->cycle - c0, hits[pc / 2]++;
     if (state == cpu_Done || state == cpu_Crashed) break;

@@ -121,6 +121,12 @@ void Probes::on_any_isr(avr_irq_t*, uint32_t value, void* param) {
   }
 }
 
+void Probes::vector_delayed(uint64_t since, uint32_t cycles) {
+  for (uint64_t& start : isr_start_)
+    if (start && start >= since) start += cycles;
+  if (nested_depth_ > 0 && nested_start_ >= since) nested_start_ += cycles;
+}
+
 void Probes::on_tick(avr_irq_t*, uint32_t value, void* param) {
   Probes& p = *static_cast<Probes*>(param);
   if (value) p.tick_ = p.b_.cycle();  // a skipped (overrun) tick is replaced by the next

@@ -38,6 +38,9 @@ class Probes {
   // static_end: first RAM byte above .data + .bss (the stack may grow down to it).
   void start(uint16_t static_end);
   void after_reset();  // called from the main loop once a reset has happened
+  // `cycles` were added after a vector taken at `since` or later (interrupt_delay.h's
+  // wake-up): on the chip they come before it, so that interrupt starts that much later.
+  void vector_delayed(uint64_t since, uint32_t cycles);
   void sample_sp();
 
   const Stats& step_cycles() const { return step_; }
