@@ -23,7 +23,7 @@ enum UsbState : uint8_t {
 };
 
 void init();                   // pins, SPI, chip reset; never blocks for long
-void task(uint32_t now_us);    // call from the main loop as often as possible
+void task(uint32_t now_us);    // call from every pass of the main loop
 // A transaction is in flight (or its data waits in the FIFO): task() polls for its end,
 // so loop() must not sleep. Between transactions the host only waits for deadlines.
 bool busy();
