@@ -82,6 +82,8 @@ struct Options {
   sim::As5047p::Options alpha;
   // --reset-on-open [S]: an open of the pty resets the AVR, held S s (open_reset.h); < 0 off.
   double reset_on_open = -1;
+  // --open-stale-bytes N: what the USB-serial chip held that still reaches the host.
+  int open_stale_bytes = 0;
 };
 
 void usage() {
@@ -107,7 +109,10 @@ void usage() {
       "  [--alpha-sensor ZERO [--alpha-sensor-reversed] [--alpha-sensor-fail-at S]]\n"
       "  [--reset-on-open [S]]  an open of the pty resets the AVR, as the Uno's DTR does;\n"
       "                         S: the bootloader's silence before the firmware runs\n"
-      "                         (default %g s, Optiboot's)\n", sim::kOptibootSeconds);
+      "                         (default %g s, Optiboot's)\n"
+      "  [--open-stale-bytes N]   with it: the first N bytes sent after the last close\n"
+      "                         still reach the host (a USB-serial chip's buffer)\n",
+      sim::kOptibootSeconds);
 }
 
 // Simulated times: finite and at most ~32 years (1.6e16 cycles, far from uint64's end).
@@ -237,6 +242,8 @@ bool parse(int argc, char** argv, Options& o) {
       o.reset_on_open = sim::kOptibootSeconds;
       if (i + 1 < argc && std::strncmp(argv[i + 1], "--", 2) != 0) o.reset_on_open = seconds();
     }
+    // At most what the link keeps while no host has the port (serial_link.cpp).
+    else if (a == "--open-stale-bytes") o.open_stale_bytes = int(num(0, 1024, kInteger));
     else if (a == "-h" || a == "--help") {
       usage();
       std::exit(0);
@@ -267,6 +274,7 @@ bool parse(int argc, char** argv, Options& o) {
       {"--joystick-replug", "--joystick-unplug"},
       {"--alpha-sensor-reversed", "--alpha-sensor"},
       {"--alpha-sensor-fail-at", "--alpha-sensor"},
+      {"--open-stale-bytes", "--reset-on-open"},
   };
   for (const auto& n : needs) {
     if (seen.count(n[0]) && !seen.count(n[1])) {
@@ -459,6 +467,7 @@ int main(int argc, char** argv) {
   if (!link.open(o.pty_link)) return 1;
   sim::OpenReset open_reset(b, link, o.reset_on_open);
   if (o.reset_on_open >= 0 && !open_reset.start()) return 1;
+  link.stale_on_open(size_t(o.open_stale_bytes));
 
   sim::Ls7184 enc1(b, pins::kEnc1Clock, pins::kEnc1UpDn, params.encoder.counts_per_turn,
                    params.encoder.ls7184_mode);

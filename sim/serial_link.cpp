@@ -160,7 +160,7 @@ void SerialLink::watch_hosts() {
       if ((e->mask & IN_OPEN) && hosts_++ == 0) {
         first_opens_++;
         // Now, before this poll writes its backlog: a waiting host reads it at once.
-        if (on_open_) discard_unheard(), on_open_();
+        if (on_open_) discard_unheard(stale_), on_open_();
       }
       if ((e->mask & IN_CLOSE) && hosts_ > 0 && --hosts_ == 0 && on_open_) discard_unheard();
       at += ssize_t(sizeof(inotify_event) + e->len);
@@ -170,12 +170,16 @@ void SerialLink::watch_hosts() {
 
 void SerialLink::reset_on_open(std::function<void()> f) { on_open_ = std::move(f); }
 
-void SerialLink::discard_unheard() {
+void SerialLink::discard_unheard(size_t keep) {
   int queued = 0;
   if (::ioctl(slave_keep_, FIONREAD, &queued) == 0 && queued > 0) discarded_ += uint64_t(queued);
   tcflush(slave_keep_, TCIFLUSH);  // the tty's input queue, whoever reads it
-  discarded_ += to_host_.size();
-  to_host_.clear();
+  // While no host had the port, nothing went past to_host_ (flush_out), so its first bytes
+  // are the oldest since the last close.
+  if (keep > to_host_.size()) keep = to_host_.size();
+  stale_sent_ += keep;
+  discarded_ += to_host_.size() - keep;
+  to_host_.resize(keep);
 }
 
 void SerialLink::flush_out() {

@@ -50,8 +50,14 @@ class SerialLink {
   // kernel buffer, and what it held is dropped at the last close: a real port's buffer goes
   // with its last close, and a plain open would read it before the bridge saw the open.
   void reset_on_open(std::function<void()> f);
-  // Drops what is kept for a host, here and in the pty's kernel buffer.
-  void discard_unheard();
+  // --open-stale-bytes N: at such an open, the first N bytes kept (what the firmware sent
+  // first after the last close, or since the start) still reach the host, ahead of the
+  // reset's silence: what a USB-serial chip held for a host that was not there (the
+  // 16U2: its 128-byte ring and 64-byte endpoint) and hands over once one is.
+  void stale_on_open(size_t n) { stale_ = n; }
+  // Drops what is kept for a host, here and in the pty's kernel buffer, but its first
+  // `keep` bytes.
+  void discard_unheard(size_t keep = 0);
 
   uint64_t bytes_to_host() const { return tx_; }
   uint64_t bytes_from_host() const { return rx_; }
@@ -60,6 +66,7 @@ class SerialLink {
   int hosts() const { return hosts_; }  // open descriptions of the pty now (-1: unknown)
   uint32_t first_opens() const { return first_opens_; }  // opens by a host when none had it
   uint64_t bytes_discarded() const { return discarded_; }  // by discard_unheard()
+  uint64_t bytes_stale() const { return stale_sent_; }  // kept at opens (--open-stale-bytes)
   uint64_t bytes_injected() const { return injected_; }
 
  private:
@@ -84,6 +91,8 @@ class SerialLink {
   std::vector<uint8_t> to_host_;
   uint64_t tx_ = 0, rx_ = 0, dropped_ = 0, unheard_ = 0, injected_ = 0, discarded_ = 0;
   uint32_t first_opens_ = 0;
+  size_t stale_ = 0;
+  uint64_t stale_sent_ = 0;
   uint64_t poll_cycles_ = 0;
 };
 

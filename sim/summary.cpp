@@ -244,7 +244,7 @@ std::string make_summary(const RunInfo& r) {
     s.num("dropped", r.link->bytes_dropped()).num("injected", r.link->bytes_injected());
     s.num("unheard", r.link->bytes_unheard());
     s.num("first_opens", uint64_t(r.link->first_opens()));
-    s.num("discarded", r.link->bytes_discarded());
+    s.num("discarded", r.link->bytes_discarded()).num("stale", r.link->bytes_stale());
     s.str("pty", r.link->name());
     j.raw("serial", s.done());
   }

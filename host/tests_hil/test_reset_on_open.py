@@ -3,7 +3,9 @@ USB-serial chip pulses DTR into RESET; Optiboot is silent ~1.5 s): the simulator
 --reset-on-open (sim/open_reset.h). `dwt hil` and `dwt drive` wait out the silence and run
 on the new boot, whose step count starts again at 0; nothing the firmware sent before the
 open reaches them; the EEPROM outlives the reset, the robot's motion does not stop for it
-(only the MCU resets), and the MCU is held: no step, no motor voltage, for the whole hold."""
+(only the MCU resets), and the MCU is held: no step, no motor voltage, for the whole hold.
+Frames from before the reset that a USB-serial chip still hands over (--open-stale-bytes)
+only make a session set the robot up again."""
 from __future__ import annotations
 
 import json
@@ -18,7 +20,7 @@ import pytest
 from dwt import csvlog, link
 
 import simrobot
-from test_run_real import start_drive
+from test_run_real import dwt, start_drive
 
 HOLD_S = 1.5  # the default: Optiboot's silence (sim/open_reset.h)
 WATCHDOG_RESET = 1 << 2  # kFaultWatchdogReset: this boot is not one
@@ -149,3 +151,33 @@ def test_a_reset_keeps_the_eeprom_and_the_moving_robot(elf: Path, tmp_path: Path
     coast = [x for x in rows if t < x["t_s"] < t + 0.1]
     assert coast and all(x["v1_V"] == 0 and x["v2_V"] == 0 for x in coast)
     assert min(abs(x["thd1_radps"]) for x in coast) > 1.0, coast[:3]  # driven at ~8 rad/s
+
+
+@pytest.mark.parametrize("session", ["run", "drive"])
+def test_a_set_up_on_frames_from_before_the_reset_is_done_again(elf: Path, tmp_path: Path,
+                                                                 session: str) -> None:
+    """A USB-serial chip that buffers more than the 16U2 hands over 480 B (four frames) the
+    firmware sent after the last close, ahead of the reset's silence (--open-stale-bytes).
+    On them the session's set-up goes through: its Config, then a frame at that period,
+    Idle. The new boot's step count then goes back: a restart before the session's own
+    part began, so it sets the robot up again and runs (runner.py, `began`), rather than
+    ending "restarted" with nothing done."""
+    args = ["--realtime", "--reset-on-open", "--open-stale-bytes", "480", "--no-usb-chip"]
+    with simrobot.SimRobot(elf, args, duration=600) as robot:
+        assert len(robot.next_frames(20)) == 20  # the first open's boot, then the close
+        if session == "drive":
+            p, out = start_drive(robot, tmp_path, "0 0.3 0\n1.0 stop\n")
+        else:
+            out = tmp_path / "r.csv"
+            robot.release()
+            p = dwt(["run", "--port", robot.pty, "--trajectory", "straight", "--out", str(out),
+                     "--timeout", "60"])
+        _, stderr = p.communicate(timeout=90)
+        summ = robot.stop()
+    assert p.returncode == 0, stderr
+    assert summ["open_resets"] == 2 and summ["serial"]["stale"] == 480, summ["serial"]
+    run = csvlog.read_run(out)
+    step = run["step"].astype(int)
+    assert step[0] < 40 and np.all(np.diff(step) == 1)  # all of the new boot
+    moving = run["state"] == (link.STATE_MANUAL if session == "drive" else link.STATE_TRAJECTORY)
+    assert moving.any()

@@ -82,6 +82,10 @@ BAD = [
     # Its value is optional, but a value given must be a time.
     ("--reset-on-open", ["abc"]), ("--reset-on-open", ["-1"]), ("--reset-on-open", ["nan"]),
     ("--reset-on-open", ["1e30"]),
+    ("--open-stale-bytes", ["100"]),  # without --reset-on-open
+    ("--open-stale-bytes", ["1025", "--reset-on-open"]),  # beyond the 1 KiB the link keeps
+    ("--open-stale-bytes", ["-1", "--reset-on-open"]),
+    ("--open-stale-bytes", ["1.5", "--reset-on-open"]),
 ]
 
 
