@@ -15,7 +15,8 @@
 // it keeps up to 64 KiB behind the kernel's own buffer while that host is slow to read.
 // Else a host opening the port after the simulator had run on alone got seconds of stale
 // frames, and gaps where the backlog had overflowed. With --reset-on-open (open_reset.h)
-// the open resets the AVR instead, and none of that reaches the host.
+// the open resets the AVR instead, and none of that reaches the host (but the first
+// --open-stale-bytes of it).
 #pragma once
 #include <stdint.h>
 
