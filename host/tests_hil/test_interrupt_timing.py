@@ -8,6 +8,7 @@ charge; the firmware sleeps between interrupts (firmware/main.cpp). The program 
 sim/checks/interrupt_timing.cpp."""
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import simrobot
@@ -15,9 +16,10 @@ import simrobot
 ELF = simrobot.REPO / ".pio" / "build" / "sim_checks" / "firmware.elf"
 
 
-def _lines() -> list:
+@functools.lru_cache(maxsize=None)  # one run of the program answers both tests
+def _lines() -> tuple:
     with simrobot.SimRobot(simrobot.make_elf("sim-checks-elf", ELF), ["--no-usb-chip"], duration=5) as robot:
-        return robot.text_lines(wall_timeout=60)
+        return tuple(robot.text_lines(wall_timeout=60))
 
 
 def test_one_instruction_runs_after_sei_and_after_reti(elf: Path) -> None:
