@@ -21,8 +21,9 @@ inline void one_instruction_after_sei(avr_t* avr) {
     avr->interrupt_state = avr_has_pending_interrupts(avr) ? 1 : 0;
 }
 
-// A third: an interrupt that wakes the chip from sleep takes four cycles more to respond
-// (datasheet §7.7.1; idle mode, whose clocks run on, adds no start-up time). simavr's
+// The second here (interrupt_latch.h has a third): an interrupt that wakes the chip from
+// sleep takes four cycles more to respond (datasheet §7.7.1; idle mode, whose clocks run
+// on, adds no start-up time). simavr's
 // sleep ends one cycle after the waking event (it advances 1 + the cycles to the next
 // timer), so three more make the chip's four (test_interrupt_timing.py measures the
 // sum). Called after each avr_run() with the state from before it: a run that began
