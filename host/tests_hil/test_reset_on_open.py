@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Dict, List
 
@@ -76,7 +77,6 @@ def test_nothing_sent_before_the_open_reaches_the_host(elf: Path) -> None:
     flushes nothing) gets the new boot from its first frame on: none of the frames the
     firmware sent before, which would otherwise come first (up to 2 KiB of them, test_telemetry)
     and look like a robot that restarts under the host's eyes."""
-    import time
     with simrobot.SimRobot(elf, ["--reset-on-open", "0.2", "--no-usb-chip"],
                            duration=600) as robot:
         before = robot.next_frames(10)
@@ -165,11 +165,12 @@ def test_a_set_up_on_frames_from_before_the_reset_is_done_again(elf: Path, tmp_p
     args = ["--realtime", "--reset-on-open", "--open-stale-bytes", "480", "--no-usb-chip"]
     with simrobot.SimRobot(elf, args, duration=600) as robot:
         assert len(robot.next_frames(20)) == 20  # the first open's boot, then the close
+        robot.release()
+        time.sleep(0.5)  # in real time: ten frames, 1,200 B, sent to nobody before the open
         if session == "drive":
             p, out = start_drive(robot, tmp_path, "0 0.3 0\n1.0 stop\n")
         else:
             out = tmp_path / "r.csv"
-            robot.release()
             p = dwt(["run", "--port", robot.pty, "--trajectory", "straight", "--out", str(out),
                      "--timeout", "60"])
         _, stderr = p.communicate(timeout=90)
