@@ -25,7 +25,7 @@ void start() {
   // §10.9.2), so the mode is as safe as plain reset mode.
   // 64 ms (8K cycles of the ~128 kHz oscillator, WDTO_60MS = WDP1): the shortest
   // setting above the longest feeding interval, one 50 ms period plus the spread of the
-  // step's duration and of loop()'s latency: 51.9 ms measured in simavr
+  // step's duration and of loop()'s latency: 51.6 ms measured in simavr
   // (watchdog_feed_max_us, bench/results.json), which test_safety.py holds under 90 % of
   // 64 ms, as the datasheet's time-out is only typical. From a hang to
   // motors off: <= 64 ms with interrupts on (WDT_vect brakes), <= 128 ms with
