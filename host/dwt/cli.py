@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import signal
 import sys
 from pathlib import Path
@@ -684,12 +685,21 @@ def _is_number(token: str) -> bool:
     return True
 
 
+# Every number float() reads with a leading '-' (argparse's own test knows -1 and -0.5 only).
+_SIGNED_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
+
+
 def _join_signed_values(ap: argparse.ArgumentParser, argv: List[str]) -> List[str]:
     """`--rho -inf`, `--current-offset -1e-3`: argparse takes a value that starts with '-'
     for an option unless it looks like a plain negative number, and then says "expected one
-    argument". Written as `--rho=-inf` it reaches the option's own range check."""
-    takes_value = {o for p in [ap, *_subparsers(ap).choices.values()] for a in p._actions
-                   if a.nargs != 0 for o in a.option_strings}
+    argument". Written as `--rho=-inf` it reaches the option's own range check. An option
+    of several values (`--set -1e-3 0 0 0`) cannot be written so: each parser is told that
+    such a token is a number instead (none has an option that looks like one)."""
+    parsers = [ap, *_subparsers(ap).choices.values()]
+    for p in parsers:
+        p._negative_number_matcher = _SIGNED_NUMBER  # noqa: SLF001 (argparse's own test)
+    takes_value = {o for p in parsers for a in p._actions
+                   if a.nargs is None for o in a.option_strings}
     out: List[str] = []
     for token in argv:
         if out and out[-1] in takes_value and token.startswith("-") and _is_number(token):

@@ -79,6 +79,12 @@ def test_an_unknown_option_shows_the_subcommands_usage() -> None:
     # dwt::kRhoMin (0.1 1/s, control_loop.h): what the firmware's Start/Manual refuse
     (["run", "--port", "p", "--trajectory", "circle", "--rho", "0.09", "--out", "o.csv"],
      "rho must be >= 0.1 1/s"),
+    # A signed first value of an option that takes several: its own range check, not
+    # "expected 4 arguments" (argparse takes -1 there, and -1e-3 once told it is a number).
+    (["friction", "--port", "p", "--set", "-1", "0", "0", "0"], "motor 1: c = -1 N m"),
+    (["friction", "--port", "p", "--joint", "-0.5", "0"], "the joint: c = -0.5 N m"),
+    (["sim", "--trajectory", "step", "--out", "o.csv", "--loop", "firmware",
+      "--compensate-friction", "-1e-3", "0"], "the compensation c = -0.001 N m"),
 ])
 def test_values_out_of_range_are_usage_errors(tmp_path: Path, args: List[str],
                                               message: str) -> None:
