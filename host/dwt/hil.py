@@ -87,8 +87,11 @@ class Simulator:
         self.errors: List[str] = []  # its stderr, which is also passed on as it comes
         # In the caller's directory, like every other command: relative paths among the
         # --sim-arg options (--summary, --trace-csv, ...) mean what the caller meant.
+        # errors="replace": it quotes a bad token of a file it was given as it is, which
+        # need not be UTF-8 (a drain thread that died on it would hide the reason).
         self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     stdin=subprocess.DEVNULL, text=True, bufsize=1)
+                                     stdin=subprocess.DEVNULL, text=True, errors="replace",
+                                     bufsize=1)
         self._t = threading.Thread(target=self._drain, daemon=True)
         self._t.start()
         self._te = threading.Thread(target=self._drain_errors, daemon=True)

@@ -156,6 +156,23 @@ def test_hil_says_why_the_simulator_died(tmp_path: Path) -> None:
     assert "the simulator exited (code 2): dwt-robot-sim: not an AVR ELF file" in r.stderr
 
 
+def test_hil_shows_a_simulator_error_that_is_not_utf8(tmp_path: Path) -> None:
+    # The simulator quotes a bad token of a joystick file as it is (`bad hex \x84R`): its
+    # stderr is not UTF-8. That was a traceback in the thread reading it, and no reason.
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    sim = silent_sim(tmp_path)
+    sim.write_text(f"#!{sys.executable}\n"
+                   "import sys\n"
+                   "sys.stderr.buffer.write(b'usb: d.hex: bad hex \\x84R\\n')\n"
+                   "sys.exit(2)\n")
+    r = run_dwt(["hil", "--trajectory", "step", "--out", str(tmp_path / "x.csv"),
+                 "--simulator", str(sim), "--elf", str(elf)], cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "the simulator exited (code 2) before its pty was ready: usb: d.hex: bad hex" \
+        in r.stderr, r.stderr
+
+
 @pytest.mark.parametrize("which", ["--elf", "--simulator"])
 def test_hil_explicit_paths_must_exist(tmp_path: Path, which: str) -> None:
     # Given explicitly and missing: a usage error, and no `make` is started for it.
