@@ -7,6 +7,7 @@ starts and stops the simulator around them."""
 from __future__ import annotations
 
 import argparse
+import math
 import queue
 import subprocess
 import sys
@@ -20,6 +21,7 @@ from . import logger, runner
 from .logger import PortError
 
 SIM_BINARY = Path("build/dwt-robot-sim")
+SIM_MAX_S = 1e9  # the longest --duration the simulator takes (sim/main.cpp, kMaxSeconds)
 FIRMWARE_ELF = Path(".pio/build/uno/firmware.elf")
 
 
@@ -212,22 +214,32 @@ def script_end(path: Path) -> float:
         text = runner.read_script(path)
     except ValueError as e:
         raise ScriptError(str(e)) from None
-    for raw in text.splitlines():
+    for n, raw in enumerate(text.splitlines(), 1):
         words = raw.split("#", 1)[0].split()
         if words:
             try:
-                end = max(end, float(words[0]))
+                t = float(words[0])
             except ValueError:
                 raise ScriptError(f"{path}: not a joystick script line: {raw.strip()!r}") \
                     from None
+            if not math.isfinite(t):
+                raise ScriptError(f"{path}: line {n}: not a finite time: {raw.strip()!r}")
+            end = max(end, t)
     return end
 
 
 def joystick_seconds(args: argparse.Namespace) -> float:
-    """How long a joystick run is logged: --duration, else the script's end + 2 s."""
+    """How long a joystick run is logged: --duration, else the script's end + 2 s; at most
+    what the simulator runs (ScriptError beyond)."""
     if args.duration is not None:
-        return float(args.duration)
-    return script_end(Path(args.joystick_script)) + 2.0
+        seconds, what = float(args.duration), "--duration"
+    else:
+        seconds = script_end(Path(args.joystick_script)) + 2.0
+        what = f"{args.joystick_script}: its last line + 2 s"
+    if seconds > SIM_MAX_S:
+        raise ScriptError(f"{what}: {seconds:g} s, more than the simulator runs "
+                          f"({SIM_MAX_S:g} s)")
+    return seconds
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -246,8 +258,10 @@ def run_cli(args: argparse.Namespace) -> int:
     ensure_built(repo, simulator, elf)  # the CLI has checked the paths given explicitly
     with tempfile.TemporaryDirectory(prefix="dwt-hil-") as tmp:
         # simulated time budget: generous, the run is stopped by us (SIGTERM) when done;
-        # the simulator may run faster than real time. --sim-arg --duration S overrides.
-        sim = Simulator(repo, simulator, elf, Path(tmp) / "pty", max(3600.0, 10 * timeout),
+        # the simulator may run faster than real time, but no longer than it can (a long
+        # --timeout). --sim-arg --duration S overrides.
+        sim = Simulator(repo, simulator, elf, Path(tmp) / "pty",
+                        min(max(3600.0, 10 * timeout), SIM_MAX_S),
                         joystick_sim_args(args) + alpha_sensor_sim_args(args) +
                         list(args.sim_arg))
         try:

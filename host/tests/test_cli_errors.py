@@ -173,6 +173,52 @@ def test_hil_shows_a_simulator_error_that_is_not_utf8(tmp_path: Path) -> None:
         in r.stderr, r.stderr
 
 
+def duration_checking_sim(tmp_path: Path) -> Path:
+    """A stand-in simulator that refuses a --duration over 1e9 s as the real one does, and
+    otherwise exits at once (code 3) before its pty."""
+    exe = tmp_path / "duration-sim"
+    exe.write_text(f"#!{sys.executable}\n"
+                   "import sys\n"
+                   "d = float(sys.argv[sys.argv.index('--duration') + 1])\n"
+                   "if not 0 < d <= 1e9:\n"
+                   "    print(f'dwt-robot-sim: --duration: must be in (0, 1000000000]: {d:g}',\n"
+                   "          file=sys.stderr)\n"
+                   "    sys.exit(2)\n"
+                   "print('dwt-robot-sim: duration ok', file=sys.stderr)\n"
+                   "sys.exit(3)\n")
+    exe.chmod(0o755)
+    return exe
+
+
+def test_hil_keeps_the_simulators_time_within_what_it_runs(tmp_path: Path) -> None:
+    # A long --timeout asked the simulator for 10 x as much simulated time, past its 1e9 s:
+    # its refusal of a --duration the user never gave was the error.
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    r = run_dwt(["hil", "--trajectory", "step", "--out", str(tmp_path / "x.csv"),
+                 "--simulator", str(duration_checking_sim(tmp_path)), "--elf", str(elf),
+                 "--timeout", "1e9"], cwd=tmp_path)
+    assert "duration ok" in r.stderr and "must be in" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("script, duration, message", [
+    ("0 0 0 0 0 c 0\ninf 0 0 0 0 c 1\n", None, "line 2: not a finite time"),
+    ("0 0 0 0 0 c 0\n1e308 0 0 0 0 c 1\n", None, "more than the simulator runs"),
+    ("0 0 0 0 0 c 0\n", "2e9", "--duration: 2e+09 s, more than the simulator runs"),
+])
+def test_hil_joystick_time_the_simulator_cannot_run_is_a_usage_error(
+        tmp_path: Path, script: str, duration: str, message: str) -> None:
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    files = joystick_files(tmp_path)
+    Path(files[3]).write_text(script)
+    r = run_dwt(["hil", "--out", str(tmp_path / "j.csv"), *files,
+                 "--simulator", str(duration_checking_sim(tmp_path)), "--elf", str(elf),
+                 *(["--duration", duration] if duration else [])], cwd=tmp_path)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and "duration ok" not in r.stderr
+
+
 @pytest.mark.parametrize("which", ["--elf", "--simulator"])
 def test_hil_explicit_paths_must_exist(tmp_path: Path, which: str) -> None:
     # Given explicitly and missing: a usage error, and no `make` is started for it.
