@@ -429,12 +429,13 @@ arguments."""
 
 
 def add_parser(sub: "argparse._SubParsersAction", counts: Callable[[str], float],
-               positive: Callable[[str], float]) -> None:
+               positive: Callable[[str], float], baud: Callable[[str], float]) -> None:
     p = sub.add_parser("alpha", help="show, zero or switch off the alpha sensor (kept in the "
                        "robot's EEPROM)", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
-    p.add_argument("--baud", type=int, default=500000, help="baud rate (default 500000)")
+    p.add_argument("--baud", type=baud, default=500000,
+                   help="baud rate, 50..4000000 (default 500000, the firmware's rate)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--zero", action="store_true",
                    help="alpha = 0 where the chassis is now (held straight behind the "

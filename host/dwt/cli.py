@@ -90,6 +90,9 @@ def _within(lo: float, hi: float, kind: type = float,
     return conv
 
 
+_baud = _within(50, 4_000_000, int)  # every command with a --port
+
+
 def _add_controller_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", choices=CONTROLLER_NAMES, default="paper",
                    help="paper: tau = rho I (H^-1 y_d - x) (eq. 132); feedforward: "
@@ -113,7 +116,7 @@ def _add_port_option(p: argparse.ArgumentParser) -> None:
 
 
 def _add_baud_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--baud", type=_within(50, 4_000_000, int), default=500000,
+    p.add_argument("--baud", type=_baud, default=500000,
                    help="baud rate, 50..4000000 (default 500000, the firmware's rate)")
 
 
@@ -434,11 +437,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="leave out the joint's friction fit (the motors' own fits only)")
 
     from .friction import add_parser as add_friction_parser
-    add_friction_parser(sub, _finite, _positive(float))
+    add_friction_parser(sub, _finite, _positive(float), _baud)
 
     from .alpha import add_parser as add_alpha_parser
     from .link import ALPHA_COUNTS
-    add_alpha_parser(sub, _within(0, ALPHA_COUNTS - 1, int), _positive(float))
+    add_alpha_parser(sub, _within(0, ALPHA_COUNTS - 1, int), _positive(float), _baud)
 
     sub.add_parser("info", help="model parameters and the native binding",
                    description="Print the library's parameters and the binding's path.")

@@ -223,7 +223,7 @@ def run_cli(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: "argparse._SubParsersAction", number: Callable[[str], float],
-               positive: Callable[[str], float]) -> None:
+               positive: Callable[[str], float], baud: Callable[[str], float]) -> None:
     p = sub.add_parser(
         "friction", help="show or set the friction compensation the robot applies",
         description="The firmware adds c sat(phid_d / 5 rad/s) + b phid_d to each motor's "
@@ -236,7 +236,8 @@ def add_parser(sub: "argparse._SubParsersAction", number: Callable[[str], float]
                     "Exit 0 ok, 1 when the robot does not answer, refuses, runs, or the fit "
                     "file is unusable, 2 on bad arguments (values out of range).")
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
-    p.add_argument("--baud", type=int, default=500000, help="baud rate (default 500000)")
+    p.add_argument("--baud", type=baud, default=500000,
+                   help="baud rate, 50..4000000 (default 500000, the firmware's rate)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--set", type=number, nargs=4, metavar=("C1", "B1", "C2", "B2"),
                    help="Coulomb c [N m] and viscous b [N m s/rad] at the rotor of motor 1, "

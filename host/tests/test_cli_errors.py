@@ -68,6 +68,9 @@ def test_an_unknown_option_shows_the_subcommands_usage() -> None:
     (["fit", "x.csv", "--battery", "1e300"], "--battery: must be in [1, 60]"),
     (["fit", "x.csv", "--current-offset", "1"], "--current-offset: must be in [-0.1, 0.1]"),
     (["log", "--port", "p", "--out", "o.csv", "--baud", "9.6"], "--baud: not an integer"),
+    # ... for every command with a port (friction and alpha took any int, -5 a failed open)
+    (["friction", "--port", "p", "--baud", "-5"], "--baud: must be in [50, 4000000]"),
+    (["alpha", "--port", "p", "--baud", "0"], "--baud: must be in [50, 4000000]"),
     (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-nak-rate", "5"],
      "--joystick-nak-rate: must be in [0, 1)"),
     (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-plug=-5"],
