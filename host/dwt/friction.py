@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import struct
 import sys
 import time
@@ -130,11 +131,15 @@ def write(reader: link.Reader, r: link.FrictionRecord, timeout: float = 15.0
 
 
 def _c_b(f: Dict[str, Any], what: str, path: Path) -> List[float]:
-    """[c, b] of one fit entry, a value below zero (within its errors of none) as 0."""
+    """[c, b] of one fit entry, a value below zero (within its errors of none) as 0; NaN
+    (which max() would make 0) is no value."""
     try:
-        return [max(0.0, float(f["coulomb"])), max(0.0, float(f["viscous"]))]
+        c, b = float(f["coulomb"]), float(f["viscous"])
     except (KeyError, TypeError, ValueError):
-        raise FitFileError(f"{path}: {what}: no numeric coulomb/viscous") from None
+        c = b = math.nan
+    if math.isnan(c) or math.isnan(b):
+        raise FitFileError(f"{path}: {what}: no numeric coulomb/viscous")
+    return [max(0.0, c), max(0.0, b)]
 
 
 def from_fit_json(path: Path) -> link.FrictionRecord:

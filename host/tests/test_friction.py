@@ -159,6 +159,13 @@ def test_values_from_a_fit_with_the_joint(tmp_path: Path) -> None:
     ([{"motor": 1, "coulomb": 0.002, "viscous": 2e-6, "refused": None}], "no friction fit of motor 2"),
     ([{"motor": 1, "coulomb": None, "viscous": None, "refused": "too few rows"},
       {"motor": 2, "coulomb": 0.002, "viscous": 2e-6, "refused": None}], "refused: too few rows"),
+    # NaN (json.dumps writes it) is not "below 0": max(0, nan) made it no compensation
+    ([{"motor": 1, "coulomb": float("nan"), "viscous": 2e-6, "refused": None},
+      {"motor": 2, "coulomb": 0.002, "viscous": 2e-6, "refused": None}],
+     "motor 1: no numeric coulomb/viscous"),
+    ([{"motor": 1, "coulomb": 0.002, "viscous": 2e-6, "refused": None},
+      {"motor": 2, "coulomb": 0.002, "viscous": float("nan"), "refused": None}],
+     "motor 2: no numeric coulomb/viscous"),
 ])
 def test_an_unusable_fit_file_is_an_error(tmp_path: Path, rows: List[dict], why: str) -> None:
     f = _fit_json(tmp_path / "fit.json", rows)
