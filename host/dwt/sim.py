@@ -272,6 +272,12 @@ def simulate(opts: SimOptions) -> SimResult:
         why = model.status_name(rc) if opts.loop == "firmware" and rc > 0 else f"code {rc}"
         raise SimError(f"the library refused the simulation ({why})")
     data = out if stats.rows == rows else out[: stats.rows].copy()
+    bad = ~np.isfinite(data).all(axis=1)
+    if bad.any():  # stiff friction makes the explicit step unstable: no run to summarize
+        t_bad = data[int(np.argmax(bad)), COLUMNS.index("t_s")]
+        raise SimError(f"the simulation diverged at t = {t_bad:g} s (its state no longer "
+                       "finite): friction this stiff needs a smaller integration step than "
+                       f"{opts.dt_ms:g} ms (--dt-ms), or use less")
     summary = Summary(stats.peak_tau1, stats.peak_tau2, stats.rms_path_error,
                       stats.max_path_error)
     return SimResult(opts, rho, duration, data, summary, stats.final_energy, wall,

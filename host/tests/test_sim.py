@@ -207,3 +207,24 @@ def test_the_cli_refuses_them_as_usage_errors(tmp_path: Path) -> None:
         assert r.returncode == 2 and "Traceback" not in r.stderr, (extra, r.stderr)
         assert r.stderr.startswith("dwt sim: error:") and not out.exists()
 
+
+
+@pytest.mark.parametrize("kw", [
+    dict(joint_viscous=100.0),                          # within --joint-viscous' [0, 100]
+    dict(loop="firmware", joint_viscous=10.0),
+    dict(loop="firmware", motor_viscous=1.0),           # within --motor-viscous' [0, 100]
+])
+def test_a_run_that_diverges_is_refused_not_summarized(kw: dict, tmp_path: Path) -> None:
+    # Friction this stiff makes the 1 ms RK4 step unstable: the rows went NaN, and the
+    # summary line said "path error RMS nan mm, max 0.00 mm" with exit 0.
+    with pytest.raises(sim.SimError, match=r"diverged at t = .*\(--dt-ms\)"):
+        sim.simulate(sim.SimOptions("straight", **kw))
+    from conftest import run_dwt
+    out = tmp_path / "d.csv"
+    out.write_text("an earlier run\n")
+    args = ["sim", "--trajectory", "straight", "--out", str(out)]
+    for k, v in kw.items():
+        args += [f"--{k.replace('_', '-')}", str(v)]
+    r = run_dwt(args)
+    assert r.returncode == 2 and "diverged" in r.stderr and "nan" not in r.stdout, r.stderr
+    assert out.read_text() == "an earlier run\n"
