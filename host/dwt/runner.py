@@ -49,6 +49,7 @@ class SessionDriver:
     log: List[str] = field(default_factory=list)
     acked_phases: Tuple[str, ...] = ("config",)
     last_step: Optional[int] = None
+    last_state: Optional[int] = None  # of the last frame seen (for errors)
     stopped_by: int = 0   # link.STOP_FAULTS bits seen while the run was on
     _fault_base: Optional[int] = None  # of those, the ones an earlier run latched
 
@@ -89,7 +90,7 @@ class SessionDriver:
     def setup(self, t: link.Telemetry) -> bool:
         self.frames_in_phase += 1
         restarted = self.last_step is not None and t.step < self.last_step
-        self.last_step = t.step
+        self.last_step, self.last_state = t.step, t.state
         if restarted:
             if self.began():
                 self.phase = "restarted"
@@ -284,8 +285,14 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str,
         print(f"dwt {tool}: error: {RESTARTED}", file=sys.stderr)
         return 1
     if res.reason == logger.REASON_DURATION and drv.phase == "boot":
-        print(f"dwt {tool}: error: {logger.no_frame(o.timeout, res.counters, hint + where)}",
-              file=sys.stderr)
+        if res.counters.good == 0:
+            why = logger.no_frame(o.timeout, res.counters, hint + where)
+        else:  # frames came, but none Idle: it went on with what it drove, Stop or not
+            state = link.state_name(drv.last_state) if drv.last_state is not None else "?"
+            why = (f"the robot did not stop: none of its {res.counters.good} frames within "
+                   f"{o.timeout:g} s showed Idle (the last: {state}), Stop sent "
+                   f"{drv.log.count('stop')} times{where}")
+        print(f"dwt {tool}: error: {why}", file=sys.stderr)
         return 1
     if res.reason != logger.REASON_FINISHED:
         print(f"dwt {tool}: error: the run did not finish (phase {drv.phase}{where}, commands "

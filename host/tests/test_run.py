@@ -159,3 +159,21 @@ def test_a_lost_stop_is_sent_again_until_the_robot_is_idle(tmp_path: Path) -> No
     finally:
         robot.close()
     assert 3 <= stops <= 4, robot.commands()
+
+
+def test_frames_that_never_show_idle_are_not_called_no_frame(tmp_path: Path) -> None:
+    # A robot that goes on with its input whatever Stop it is sent (here: the stand-in
+    # loses them all, after a first run left it driving the circle, 8.6 s): its frames came,
+    # but none showed Idle before the time-out. That was "no telemetry frame within 1 s".
+    robot = StandIn(tmp_path, 1.0, "--lose-stops", "1000000")
+    try:
+        r = run_dwt(dwt_run(robot, tmp_path / "a.csv", "--trajectory", "circle",
+                            "--timeout", "1.5"), cwd=tmp_path)
+        assert r.returncode == 1, r.stderr   # the first run: Start taken, then the time-out
+        r = run_dwt(dwt_run(robot, tmp_path / "b.csv", "--trajectory", "step",
+                            "--timeout", "1"), cwd=tmp_path)
+    finally:
+        robot.close()
+    assert r.returncode == 1, r.stderr
+    assert "no telemetry frame" not in r.stderr, r.stderr
+    assert "did not stop" in r.stderr and "(the last: trajectory)" in r.stderr, r.stderr
