@@ -29,7 +29,7 @@ from . import link, logger, model
 from .alpha import DIRECTION_HINT, WIRING_HINT
 from .path import (END_GRACE_S, END_TOLERANCE_M, PathError, PathFollower, PathLimits,
                    WaypointPath, parse_waypoints)
-from .runner import RESTARTED, SessionDriver, read_script, stop_and_close
+from .runner import RESTARTED, SessionDriver, not_set_up, read_script, stop_and_close
 
 KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware waits 200 ms)
 # A script's or a path's clock starts at the first frame that shows the robot running our
@@ -492,7 +492,7 @@ def run_cli(args: argparse.Namespace) -> int:
     if res.reason == logger.REASON_INTERRUPTED:
         return 130
     if drv.phase == "no-robot":
-        print(f"dwt drive: error: {logger.no_frame(args.timeout, res.counters)}",
+        print(f"dwt drive: error: {not_set_up(drv, res.counters, args.timeout)}",
               file=sys.stderr)
         return 1
     if drv.phase == "refused":

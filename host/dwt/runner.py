@@ -258,6 +258,22 @@ def stop_and_close(reader: link.Reader, port: "serial.Serial") -> None:
             pass
 
 
+def not_set_up(drv: SessionDriver, counters: link.LinkCounters, timeout: float,
+               hint: str = logger.NO_FRAME_HINT, where: str = "") -> str:
+    """Why a session's set-up (Stop until Idle, Config until its period) did not end within
+    `timeout`: no frame at all, or frames of a robot that did not stop or did not take the
+    period (frames came: "no telemetry frame" would send the user to the wrong place)."""
+    if counters.good == 0 or drv.last_state is None:
+        return logger.no_frame(timeout, counters, hint + where)
+    if drv.last_state != link.STATE_IDLE:
+        return (f"the robot did not stop: none of its {counters.good} frames within "
+                f"{timeout:g} s showed Idle (the last: {link.state_name(drv.last_state)}), "
+                f"Stop sent {drv.log.count('stop')} times{where}")
+    return (f"the robot did not take the {drv.period_ms} ms period: none of its "
+            f"{counters.good} frames within {timeout:g} s showed it, Config sent "
+            f"{drv.log.count('config')} times{where}")
+
+
 @dataclass
 class Outcome:
     log: logger.LogResult
@@ -285,14 +301,8 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str,
         print(f"dwt {tool}: error: {RESTARTED}", file=sys.stderr)
         return 1
     if res.reason == logger.REASON_DURATION and drv.phase == "boot":
-        if res.counters.good == 0:
-            why = logger.no_frame(o.timeout, res.counters, hint + where)
-        else:  # frames came, but none Idle: it went on with what it drove, Stop or not
-            state = link.state_name(drv.last_state) if drv.last_state is not None else "?"
-            why = (f"the robot did not stop: none of its {res.counters.good} frames within "
-                   f"{o.timeout:g} s showed Idle (the last: {state}), Stop sent "
-                   f"{drv.log.count('stop')} times{where}")
-        print(f"dwt {tool}: error: {why}", file=sys.stderr)
+        print(f"dwt {tool}: error: {not_set_up(drv, res.counters, o.timeout, hint, where)}",
+              file=sys.stderr)
         return 1
     if res.reason != logger.REASON_FINISHED:
         print(f"dwt {tool}: error: the run did not finish (phase {drv.phase}{where}, commands "

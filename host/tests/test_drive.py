@@ -439,3 +439,22 @@ def test_a_sensor_that_stops_reading_ends_a_reversing_drive(tmp_path: Path) -> N
     assert last == "stop"
     run = csvlog.read_run(tmp_path / "d.csv")
     assert run["t_s"][-1] < 2.0 and run["alpha_status"][-1] == 2
+
+
+def test_frames_that_never_show_idle_are_not_called_no_frame(tmp_path: Path) -> None:
+    # As for `dwt run` (test_run.py): the stand-in loses every Stop and still drives the
+    # circle a first run left it on; the frames came, so "no telemetry frame" was wrong.
+    robot = StandIn(tmp_path, 1.0, "--lose-stops", "1000000")
+    script = tmp_path / "s.txt"
+    script.write_text("0 0.1 0\n1 stop\n")
+    try:
+        r = run_dwt(["run", "--port", str(robot.link), "--out", str(tmp_path / "a.csv"),
+                     "--trajectory", "circle", "--timeout", "1.5"], cwd=tmp_path)
+        assert r.returncode == 1, r.stderr
+        r = run_dwt(["drive", "--port", str(robot.link), "--out", str(tmp_path / "d.csv"),
+                     "--script", str(script), "--timeout", "1"], cwd=tmp_path)
+    finally:
+        robot.close()
+    assert r.returncode == 1, r.stderr
+    assert "no telemetry frame" not in r.stderr, r.stderr
+    assert "did not stop" in r.stderr and "(the last: trajectory)" in r.stderr, r.stderr
