@@ -6,6 +6,8 @@ import csv
 import io
 import math
 import os
+import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, Iterator, List, Optional, Sequence, TextIO, Union
@@ -96,8 +98,17 @@ def write_array(path: Union[str, Path], data: npt.NDArray[np.float64],
 @contextlib.contextmanager
 def replacing(path: Union[str, Path]) -> Iterator[Path]:
     """A temporary path beside `path` that replaces it when the block succeeds; on an error
-    (a full disk, say) it is removed and `path` stays as it was."""
+    (a full disk, say) it is removed and `path` stays as it was. A `path` that exists and is
+    not a regular file (/dev/null, /dev/stdout, a FIFO) is written to, not replaced: the
+    temporary file is then in the system's temporary directory, copied into it at the end."""
     dest = Path(path)
+    if dest.exists() and not dest.is_file() and not dest.is_dir():
+        with tempfile.TemporaryDirectory(prefix="dwt-") as d:
+            tmp = Path(d) / f"out{dest.suffix}"
+            yield tmp
+            with open(tmp, "rb") as src, open(dest, "wb") as out:
+                shutil.copyfileobj(src, out)
+        return
     # The suffix stays last: what writes it may go by the extension (savefig does).
     tmp = dest.with_name(f".{dest.stem}.{os.getpid()}.tmp{dest.suffix}")
     try:

@@ -47,6 +47,36 @@ def test_a_figure_that_fails_leaves_the_earlier_csv(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["run.csv"]  # no temporary file left
 
 
+def test_an_output_that_is_not_a_regular_file_is_written_not_replaced(tmp_path: Path) -> None:
+    # `--out /dev/null` or `/dev/stdout`: the temporary file beside it then replaced it (the
+    # device node itself, for root). A FIFO stands in for them here: it must stay a FIFO,
+    # its reader get the CSV, and the figure still be drawn.
+    import os
+    import stat
+    import threading
+    fifo = tmp_path / "out.csv"
+    os.mkfifo(fifo)
+    got: List[bytes] = []
+
+    def read() -> None:
+        with open(fifo, "rb") as f:
+            got.append(f.read())
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        r = run_dwt(["sim", "--trajectory", "step", "--out", str(fifo),
+                     "--plot", str(tmp_path / "s.png")], cwd=tmp_path)
+    finally:
+        if reader.is_alive():  # unblock it, whatever happened
+            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        reader.join(timeout=10)
+    assert r.returncode == 0, r.stderr
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    assert got and got[0].startswith(b"t_s,v5_ref_mps,") and got[0].count(b"\n") > 100
+    assert (tmp_path / "s.png").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv", "s.png"]
+
+
 def test_plot_titles_and_file_names_with_dollars(tmp_path: Path) -> None:
     # A '$' in a file name is shown as it is; a title that is broken mathtext is an error
     # that says so (matplotlib raised a parser traceback for both).
