@@ -212,3 +212,20 @@ def test_odd_hat_fields_encode(elf: Path, tmp_path: Path, hat: str) -> None:
     assert asleep and all(f.faults & F_LOST for f in asleep), "centred hat not seen"
     again = _between(frames, 2.25, 9.9)
     assert again and all(f.faults & F_LOST == 0 and f.joy_buttons == 1 for f in again)
+
+
+def test_dwt_hil_names_a_descriptor_the_simulator_quotes_in_other_bytes(
+        elf: Path, tmp_path: Path) -> None:
+    # The simulator quotes the bad token as it is: not UTF-8 here. `dwt hil` died in the
+    # thread reading its stderr (a traceback) and gave no reason.
+    import sys
+    desc = tmp_path / "d.hex"
+    desc.write_bytes(b"09 \x84\x52\x13\n")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    r = subprocess.run([sys.executable, "-m", "dwt", "hil", "--out", str(tmp_path / "j.csv"),
+                        "--joystick-descriptor", str(desc), "--joystick-script", NEUTRAL,
+                        "--elf", str(elf), "--simulator", str(simrobot.SIM)],
+                       capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-1000:]
+    assert f"before its pty was ready: usb: {desc}: bad hex" in r.stderr, r.stderr[-1000:]
+    assert not (tmp_path / "j.csv").exists()
