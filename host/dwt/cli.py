@@ -725,7 +725,7 @@ def _parse(ap: argparse.ArgumentParser, argv: Optional[List[str]]) -> argparse.N
 
 OUTPUT_ARGS = ("out", "plot", "json")
 INPUT_ARGS = ("csv", "compare", "script", "path", "joystick_script", "joystick_descriptor", "elf",
-              "simulator", "from_fit")
+              "simulator", "from_fit", "port")
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -744,6 +744,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
         out: List[Tuple[str, Path]] = []
         for name in names:
             v = getattr(args, name, None)
+            if name == "port" and isinstance(v, str) and v:  # a device path, not a Path
+                v = Path(v)
             for p in v if isinstance(v, list) else [v]:
                 if isinstance(p, Path):
                     out.append((name, p))

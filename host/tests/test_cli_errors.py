@@ -25,6 +25,10 @@ def sim_csv(path: Path, trajectory: str = "straight") -> Path:
     ["sim", "--trajectory", "step", "--out", "{a}", "--plot", "{a}"],
     ["drive", "--port", "/dev/null", "--script", "{a}", "--out", "{a}"],
     ["hil", "--out", "{a}", "--joystick-script", "{a}", "--joystick-descriptor", "{b}"],
+    # the port: the CSV went into the robot's serial port (exit 0, the log lost)
+    ["log", "--port", "{a}", "--out", "{a}"],
+    ["run", "--port", "{a}", "--trajectory", "step", "--out", "{a}"],
+    ["drive", "--port", "{a}", "--path", "{b}", "--out", "{a}"],
 ])
 def test_an_output_that_is_an_input_is_refused(tmp_path: Path, args: List[str]) -> None:
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
