@@ -361,11 +361,11 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("--joystick-script", type=Path, default=None, metavar="FILE",
                    help="timed axis, hat and button values or raw reports")
     j.add_argument("--joystick-low-speed", action="store_true", help="a low-speed device")
-    j.add_argument("--joystick-plug", type=_within(0, math.inf), default=None, metavar="S",
+    j.add_argument("--joystick-plug", type=_within(0, 1e9), default=None, metavar="S",
                    help="plug-in time [s], >= 0 (default 0)")
-    j.add_argument("--joystick-unplug", type=_within(0, math.inf), default=None,
+    j.add_argument("--joystick-unplug", type=_within(0, 1e9), default=None,
                    metavar="S", help="unplug time [s], >= 0")
-    j.add_argument("--joystick-replug", type=_within(0, math.inf), default=None,
+    j.add_argument("--joystick-replug", type=_within(0, 1e9), default=None,
                    metavar="S", help="plug-in again time [s], >= 0")
     j.add_argument("--joystick-nak-rate", type=_within(0, 1, hi_open=True), default=None,
                    metavar="F", help="fraction of interrupt polls NAKed, in [0, 1)")
@@ -625,6 +625,16 @@ def cmd_hil(args: argparse.Namespace) -> int:
         for name in ("reversed", "fail_at"):
             if getattr(args, f"alpha_sensor_{name}") not in (None, False):
                 raise UsageError(f"--alpha-sensor-{name.replace('_', '-')} needs --alpha-sensor")
+    # What the simulator refuses without another option (sim/main.cpp), or would ignore.
+    if args.joystick_replug is not None and args.joystick_unplug is None:
+        raise UsageError("--joystick-replug needs --joystick-unplug")
+    if args.joystick_descriptor is None:
+        for name in ("script", "plug", "unplug", "replug", "nak_rate", "low_speed",
+                     "stall_set_idle"):
+            v = getattr(args, f"joystick_{name}")
+            if v is not None and v is not False:
+                raise UsageError(f"--joystick-{name.replace('_', '-')} needs "
+                                 "--joystick-descriptor")
     # Given explicitly, they must be there: only the defaults are built when missing.
     for name in ("elf", "simulator"):
         f = getattr(args, name)

@@ -108,7 +108,18 @@ def test_an_unknown_option_shows_the_subcommands_usage() -> None:
     (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-nak-rate", "5"],
      "--joystick-nak-rate: must be in [0, 1)"),
     (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-plug=-5"],
-     "--joystick-plug: must be in [0, inf]"),
+     "--joystick-plug: must be in [0, 1000000000]"),
+    # ... and beyond the simulator's 1e9 s, which refused it (exit 1, "the simulator exited")
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-plug", "1e300"],
+     "--joystick-plug: must be in [0, 1000000000]"),
+    # Options the simulator refuses without another (sim/main.cpp), or that mean nothing
+    # without a joystick: usage errors here, before it is started (or built)
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-replug", "5"],
+     "--joystick-replug needs --joystick-unplug"),
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-script", "s.txt"],
+     "--joystick-script needs --joystick-descriptor"),
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-unplug", "1"],
+     "--joystick-unplug needs --joystick-descriptor"),
     # Signed values argparse would take for options ("expected one argument"):
     (["sim", "--trajectory", "step", "--rho", "-inf"], "--rho: must be finite"),
     (["sim", "--trajectory", "step", "--rho", "-1e-3"], "--rho: must be finite and > 0"),
