@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import signal
 import sys
 from pathlib import Path
@@ -89,6 +90,9 @@ def _within(lo: float, hi: float, kind: type = float,
     return conv
 
 
+_baud = _within(50, 4_000_000, int)  # every command with a --port
+
+
 def _add_controller_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", choices=CONTROLLER_NAMES, default="paper",
                    help="paper: tau = rho I (H^-1 y_d - x) (eq. 132); feedforward: "
@@ -112,7 +116,7 @@ def _add_port_option(p: argparse.ArgumentParser) -> None:
 
 
 def _add_baud_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--baud", type=_within(50, 4_000_000, int), default=500000,
+    p.add_argument("--baud", type=_baud, default=500000,
                    help="baud rate, 50..4000000 (default 500000, the firmware's rate)")
 
 
@@ -357,11 +361,11 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("--joystick-script", type=Path, default=None, metavar="FILE",
                    help="timed axis, hat and button values or raw reports")
     j.add_argument("--joystick-low-speed", action="store_true", help="a low-speed device")
-    j.add_argument("--joystick-plug", type=_within(0, math.inf), default=None, metavar="S",
+    j.add_argument("--joystick-plug", type=_within(0, 1e9), default=None, metavar="S",
                    help="plug-in time [s], >= 0 (default 0)")
-    j.add_argument("--joystick-unplug", type=_within(0, math.inf), default=None,
+    j.add_argument("--joystick-unplug", type=_within(0, 1e9), default=None,
                    metavar="S", help="unplug time [s], >= 0")
-    j.add_argument("--joystick-replug", type=_within(0, math.inf), default=None,
+    j.add_argument("--joystick-replug", type=_within(0, 1e9), default=None,
                    metavar="S", help="plug-in again time [s], >= 0")
     j.add_argument("--joystick-nak-rate", type=_within(0, 1, hi_open=True), default=None,
                    metavar="F", help="fraction of interrupt polls NAKed, in [0, 1)")
@@ -433,11 +437,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="leave out the joint's friction fit (the motors' own fits only)")
 
     from .friction import add_parser as add_friction_parser
-    add_friction_parser(sub, _finite, _positive(float))
+    add_friction_parser(sub, _finite, _positive(float), _baud)
 
     from .alpha import add_parser as add_alpha_parser
     from .link import ALPHA_COUNTS
-    add_alpha_parser(sub, _within(0, ALPHA_COUNTS - 1, int), _positive(float))
+    add_alpha_parser(sub, _within(0, ALPHA_COUNTS - 1, int), _positive(float), _baud)
 
     sub.add_parser("info", help="model parameters and the native binding",
                    description="Print the library's parameters and the binding's path.")
@@ -621,6 +625,16 @@ def cmd_hil(args: argparse.Namespace) -> int:
         for name in ("reversed", "fail_at"):
             if getattr(args, f"alpha_sensor_{name}") not in (None, False):
                 raise UsageError(f"--alpha-sensor-{name.replace('_', '-')} needs --alpha-sensor")
+    # What the simulator refuses without another option (sim/main.cpp), or would ignore.
+    if args.joystick_replug is not None and args.joystick_unplug is None:
+        raise UsageError("--joystick-replug needs --joystick-unplug")
+    if args.joystick_descriptor is None:
+        for name in ("script", "plug", "unplug", "replug", "nak_rate", "low_speed",
+                     "stall_set_idle"):
+            v = getattr(args, f"joystick_{name}")
+            if v is not None and v is not False:
+                raise UsageError(f"--joystick-{name.replace('_', '-')} needs "
+                                 "--joystick-descriptor")
     # Given explicitly, they must be there: only the defaults are built when missing.
     for name in ("elf", "simulator"):
         f = getattr(args, name)
@@ -684,12 +698,21 @@ def _is_number(token: str) -> bool:
     return True
 
 
+# Every number float() reads with a leading '-' (argparse's own test knows -1 and -0.5 only).
+_SIGNED_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
+
+
 def _join_signed_values(ap: argparse.ArgumentParser, argv: List[str]) -> List[str]:
     """`--rho -inf`, `--current-offset -1e-3`: argparse takes a value that starts with '-'
     for an option unless it looks like a plain negative number, and then says "expected one
-    argument". Written as `--rho=-inf` it reaches the option's own range check."""
-    takes_value = {o for p in [ap, *_subparsers(ap).choices.values()] for a in p._actions
-                   if a.nargs != 0 for o in a.option_strings}
+    argument". Written as `--rho=-inf` it reaches the option's own range check. An option
+    of several values (`--set -1e-3 0 0 0`) cannot be written so: each parser is told that
+    such a token is a number instead (none has an option that looks like one)."""
+    parsers = [ap, *_subparsers(ap).choices.values()]
+    for p in parsers:
+        p._negative_number_matcher = _SIGNED_NUMBER  # noqa: SLF001 (argparse's own test)
+    takes_value = {o for p in parsers for a in p._actions
+                   if a.nargs is None for o in a.option_strings}
     out: List[str] = []
     for token in argv:
         if out and out[-1] in takes_value and token.startswith("-") and _is_number(token):
@@ -712,7 +735,7 @@ def _parse(ap: argparse.ArgumentParser, argv: Optional[List[str]]) -> argparse.N
 
 OUTPUT_ARGS = ("out", "plot", "json")
 INPUT_ARGS = ("csv", "compare", "script", "path", "joystick_script", "joystick_descriptor", "elf",
-              "simulator", "from_fit")
+              "simulator", "from_fit", "port")
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -731,6 +754,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
         out: List[Tuple[str, Path]] = []
         for name in names:
             v = getattr(args, name, None)
+            if name == "port" and isinstance(v, str) and v:  # a device path, not a Path
+                v = Path(v)
             for p in v if isinstance(v, list) else [v]:
                 if isinstance(p, Path):
                     out.append((name, p))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import struct
 import sys
 import time
@@ -130,11 +131,15 @@ def write(reader: link.Reader, r: link.FrictionRecord, timeout: float = 15.0
 
 
 def _c_b(f: Dict[str, Any], what: str, path: Path) -> List[float]:
-    """[c, b] of one fit entry, a value below zero (within its errors of none) as 0."""
+    """[c, b] of one fit entry, a value below zero (within its errors of none) as 0; NaN
+    (which max() would make 0) is no value."""
     try:
-        return [max(0.0, float(f["coulomb"])), max(0.0, float(f["viscous"]))]
+        c, b = float(f["coulomb"]), float(f["viscous"])
     except (KeyError, TypeError, ValueError):
-        raise FitFileError(f"{path}: {what}: no numeric coulomb/viscous") from None
+        c = b = math.nan
+    if math.isnan(c) or math.isnan(b):
+        raise FitFileError(f"{path}: {what}: no numeric coulomb/viscous")
+    return [max(0.0, c), max(0.0, b)]
 
 
 def from_fit_json(path: Path) -> link.FrictionRecord:
@@ -223,7 +228,7 @@ def run_cli(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: "argparse._SubParsersAction", number: Callable[[str], float],
-               positive: Callable[[str], float]) -> None:
+               positive: Callable[[str], float], baud: Callable[[str], float]) -> None:
     p = sub.add_parser(
         "friction", help="show or set the friction compensation the robot applies",
         description="The firmware adds c sat(phid_d / 5 rad/s) + b phid_d to each motor's "
@@ -236,7 +241,8 @@ def add_parser(sub: "argparse._SubParsersAction", number: Callable[[str], float]
                     "Exit 0 ok, 1 when the robot does not answer, refuses, runs, or the fit "
                     "file is unusable, 2 on bad arguments (values out of range).")
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
-    p.add_argument("--baud", type=int, default=500000, help="baud rate (default 500000)")
+    p.add_argument("--baud", type=baud, default=500000,
+                   help="baud rate, 50..4000000 (default 500000, the firmware's rate)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--set", type=number, nargs=4, metavar=("C1", "B1", "C2", "B2"),
                    help="Coulomb c [N m] and viscous b [N m s/rad] at the rotor of motor 1, "

@@ -49,6 +49,7 @@ class SessionDriver:
     log: List[str] = field(default_factory=list)
     acked_phases: Tuple[str, ...] = ("config",)
     last_step: Optional[int] = None
+    last_state: Optional[int] = None  # of the last frame seen (for errors)
     stopped_by: int = 0   # link.STOP_FAULTS bits seen while the run was on
     _fault_base: Optional[int] = None  # of those, the ones an earlier run latched
 
@@ -89,7 +90,7 @@ class SessionDriver:
     def setup(self, t: link.Telemetry) -> bool:
         self.frames_in_phase += 1
         restarted = self.last_step is not None and t.step < self.last_step
-        self.last_step = t.step
+        self.last_step, self.last_state = t.step, t.state
         if restarted:
             if self.began():
                 self.phase = "restarted"
@@ -257,6 +258,22 @@ def stop_and_close(reader: link.Reader, port: "serial.Serial") -> None:
             pass
 
 
+def not_set_up(drv: SessionDriver, counters: link.LinkCounters, timeout: float,
+               hint: str = logger.NO_FRAME_HINT, where: str = "") -> str:
+    """Why a session's set-up (Stop until Idle, Config until its period) did not end within
+    `timeout`: no frame at all, or frames of a robot that did not stop or did not take the
+    period (frames came: "no telemetry frame" would send the user to the wrong place)."""
+    if counters.good == 0 or drv.last_state is None:
+        return logger.no_frame(timeout, counters, hint + where)
+    if drv.last_state != link.STATE_IDLE:
+        return (f"the robot did not stop: none of its {counters.good} frames within "
+                f"{timeout:g} s showed Idle (the last: {link.state_name(drv.last_state)}), "
+                f"Stop sent {drv.log.count('stop')} times{where}")
+    return (f"the robot did not take the {drv.period_ms} ms period: none of its "
+            f"{counters.good} frames within {timeout:g} s showed it, Config sent "
+            f"{drv.log.count('config')} times{where}")
+
+
 @dataclass
 class Outcome:
     log: logger.LogResult
@@ -284,7 +301,7 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str,
         print(f"dwt {tool}: error: {RESTARTED}", file=sys.stderr)
         return 1
     if res.reason == logger.REASON_DURATION and drv.phase == "boot":
-        print(f"dwt {tool}: error: {logger.no_frame(o.timeout, res.counters, hint + where)}",
+        print(f"dwt {tool}: error: {not_set_up(drv, res.counters, o.timeout, hint, where)}",
               file=sys.stderr)
         return 1
     if res.reason != logger.REASON_FINISHED:

@@ -25,6 +25,10 @@ def sim_csv(path: Path, trajectory: str = "straight") -> Path:
     ["sim", "--trajectory", "step", "--out", "{a}", "--plot", "{a}"],
     ["drive", "--port", "/dev/null", "--script", "{a}", "--out", "{a}"],
     ["hil", "--out", "{a}", "--joystick-script", "{a}", "--joystick-descriptor", "{b}"],
+    # the port: the CSV went into the robot's serial port (exit 0, the log lost)
+    ["log", "--port", "{a}", "--out", "{a}"],
+    ["run", "--port", "{a}", "--trajectory", "step", "--out", "{a}"],
+    ["drive", "--port", "{a}", "--path", "{b}", "--out", "{a}"],
 ])
 def test_an_output_that_is_an_input_is_refused(tmp_path: Path, args: List[str]) -> None:
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
@@ -45,6 +49,36 @@ def test_a_figure_that_fails_leaves_the_earlier_csv(tmp_path: Path) -> None:
     assert r.returncode == 1 and "/proc/x.png" in r.stderr and "Traceback" not in r.stderr
     assert out.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["run.csv"]  # no temporary file left
+
+
+def test_an_output_that_is_not_a_regular_file_is_written_not_replaced(tmp_path: Path) -> None:
+    # `--out /dev/null` or `/dev/stdout`: the temporary file beside it then replaced it (the
+    # device node itself, for root). A FIFO stands in for them here: it must stay a FIFO,
+    # its reader get the CSV, and the figure still be drawn.
+    import os
+    import stat
+    import threading
+    fifo = tmp_path / "out.csv"
+    os.mkfifo(fifo)
+    got: List[bytes] = []
+
+    def read() -> None:
+        with open(fifo, "rb") as f:
+            got.append(f.read())
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        r = run_dwt(["sim", "--trajectory", "step", "--out", str(fifo),
+                     "--plot", str(tmp_path / "s.png")], cwd=tmp_path)
+    finally:
+        if reader.is_alive():  # unblock it, whatever happened
+            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        reader.join(timeout=10)
+    assert r.returncode == 0, r.stderr
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    assert got and got[0].startswith(b"t_s,v5_ref_mps,") and got[0].count(b"\n") > 100
+    assert (tmp_path / "s.png").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv", "s.png"]
 
 
 def test_plot_titles_and_file_names_with_dollars(tmp_path: Path) -> None:
@@ -68,10 +102,24 @@ def test_an_unknown_option_shows_the_subcommands_usage() -> None:
     (["fit", "x.csv", "--battery", "1e300"], "--battery: must be in [1, 60]"),
     (["fit", "x.csv", "--current-offset", "1"], "--current-offset: must be in [-0.1, 0.1]"),
     (["log", "--port", "p", "--out", "o.csv", "--baud", "9.6"], "--baud: not an integer"),
+    # ... for every command with a port (friction and alpha took any int, -5 a failed open)
+    (["friction", "--port", "p", "--baud", "-5"], "--baud: must be in [50, 4000000]"),
+    (["alpha", "--port", "p", "--baud", "0"], "--baud: must be in [50, 4000000]"),
     (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-nak-rate", "5"],
      "--joystick-nak-rate: must be in [0, 1)"),
     (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-plug=-5"],
-     "--joystick-plug: must be in [0, inf]"),
+     "--joystick-plug: must be in [0, 1000000000]"),
+    # ... and beyond the simulator's 1e9 s, which refused it (exit 1, "the simulator exited")
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-plug", "1e300"],
+     "--joystick-plug: must be in [0, 1000000000]"),
+    # Options the simulator refuses without another (sim/main.cpp), or that mean nothing
+    # without a joystick: usage errors here, before it is started (or built)
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-replug", "5"],
+     "--joystick-replug needs --joystick-unplug"),
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-script", "s.txt"],
+     "--joystick-script needs --joystick-descriptor"),
+    (["hil", "--trajectory", "step", "--out", "o.csv", "--joystick-unplug", "1"],
+     "--joystick-unplug needs --joystick-descriptor"),
     # Signed values argparse would take for options ("expected one argument"):
     (["sim", "--trajectory", "step", "--rho", "-inf"], "--rho: must be finite"),
     (["sim", "--trajectory", "step", "--rho", "-1e-3"], "--rho: must be finite and > 0"),
@@ -79,6 +127,12 @@ def test_an_unknown_option_shows_the_subcommands_usage() -> None:
     # dwt::kRhoMin (0.1 1/s, control_loop.h): what the firmware's Start/Manual refuse
     (["run", "--port", "p", "--trajectory", "circle", "--rho", "0.09", "--out", "o.csv"],
      "rho must be >= 0.1 1/s"),
+    # A signed first value of an option that takes several: its own range check, not
+    # "expected 4 arguments" (argparse takes -1 there, and -1e-3 once told it is a number).
+    (["friction", "--port", "p", "--set", "-1", "0", "0", "0"], "motor 1: c = -1 N m"),
+    (["friction", "--port", "p", "--joint", "-0.5", "0"], "the joint: c = -0.5 N m"),
+    (["sim", "--trajectory", "step", "--out", "o.csv", "--loop", "firmware",
+      "--compensate-friction", "-1e-3", "0"], "the compensation c = -0.001 N m"),
 ])
 def test_values_out_of_range_are_usage_errors(tmp_path: Path, args: List[str],
                                               message: str) -> None:
@@ -148,6 +202,69 @@ def test_hil_says_why_the_simulator_died(tmp_path: Path) -> None:
                  "--simulator", str(sim), "--elf", str(elf)], cwd=tmp_path)
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
     assert "the simulator exited (code 2): dwt-robot-sim: not an AVR ELF file" in r.stderr
+
+
+def test_hil_shows_a_simulator_error_that_is_not_utf8(tmp_path: Path) -> None:
+    # The simulator quotes a bad token of a joystick file as it is (`bad hex \x84R`): its
+    # stderr is not UTF-8. That was a traceback in the thread reading it, and no reason.
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    sim = silent_sim(tmp_path)
+    sim.write_text(f"#!{sys.executable}\n"
+                   "import sys\n"
+                   "sys.stderr.buffer.write(b'usb: d.hex: bad hex \\x84R\\n')\n"
+                   "sys.exit(2)\n")
+    r = run_dwt(["hil", "--trajectory", "step", "--out", str(tmp_path / "x.csv"),
+                 "--simulator", str(sim), "--elf", str(elf)], cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "the simulator exited (code 2) before its pty was ready: usb: d.hex: bad hex" \
+        in r.stderr, r.stderr
+
+
+def duration_checking_sim(tmp_path: Path) -> Path:
+    """A stand-in simulator that refuses a --duration over 1e9 s as the real one does, and
+    otherwise exits at once (code 3) before its pty."""
+    exe = tmp_path / "duration-sim"
+    exe.write_text(f"#!{sys.executable}\n"
+                   "import sys\n"
+                   "d = float(sys.argv[sys.argv.index('--duration') + 1])\n"
+                   "if not 0 < d <= 1e9:\n"
+                   "    print(f'dwt-robot-sim: --duration: must be in (0, 1000000000]: {d:g}',\n"
+                   "          file=sys.stderr)\n"
+                   "    sys.exit(2)\n"
+                   "print('dwt-robot-sim: duration ok', file=sys.stderr)\n"
+                   "sys.exit(3)\n")
+    exe.chmod(0o755)
+    return exe
+
+
+def test_hil_keeps_the_simulators_time_within_what_it_runs(tmp_path: Path) -> None:
+    # A long --timeout asked the simulator for 10 x as much simulated time, past its 1e9 s:
+    # its refusal of a --duration the user never gave was the error.
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    r = run_dwt(["hil", "--trajectory", "step", "--out", str(tmp_path / "x.csv"),
+                 "--simulator", str(duration_checking_sim(tmp_path)), "--elf", str(elf),
+                 "--timeout", "1e9"], cwd=tmp_path)
+    assert "duration ok" in r.stderr and "must be in" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("script, duration, message", [
+    ("0 0 0 0 0 c 0\ninf 0 0 0 0 c 1\n", None, "line 2: not a finite time"),
+    ("0 0 0 0 0 c 0\n1e308 0 0 0 0 c 1\n", None, "more than the simulator runs"),
+    ("0 0 0 0 0 c 0\n", "2e9", "--duration: 2e+09 s, more than the simulator runs"),
+])
+def test_hil_joystick_time_the_simulator_cannot_run_is_a_usage_error(
+        tmp_path: Path, script: str, duration: str, message: str) -> None:
+    elf = tmp_path / "f.elf"
+    elf.write_bytes(b"x")
+    files = joystick_files(tmp_path)
+    Path(files[3]).write_text(script)
+    r = run_dwt(["hil", "--out", str(tmp_path / "j.csv"), *files,
+                 "--simulator", str(duration_checking_sim(tmp_path)), "--elf", str(elf),
+                 *(["--duration", duration] if duration else [])], cwd=tmp_path)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and "duration ok" not in r.stderr
 
 
 @pytest.mark.parametrize("which", ["--elf", "--simulator"])
