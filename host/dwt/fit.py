@@ -1021,7 +1021,10 @@ def run_cli(args: argparse.Namespace) -> int:
         if warning:
             print(f"dwt fit: warning: {warning}", file=sys.stderr)
     if args.json is not None:
-        args.json.write_text(json.dumps(res.as_json(), indent=2) + "\n", encoding="utf-8")
+        # Through a temporary file: a write that fails part-way (a full disk) leaves an
+        # earlier fit as it was, not truncated.
+        with csvlog.replacing(args.json) as tmp:
+            tmp.write_text(json.dumps(res.as_json(), indent=2) + "\n", encoding="utf-8")
     return 0
 
 

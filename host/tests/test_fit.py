@@ -139,6 +139,30 @@ def test_cli_table_and_json(tmp_path: Path) -> None:
     assert data["defaults"]["resistance"] > 0 and data["battery_V"] == BATTERY
 
 
+def test_a_json_write_that_fails_keeps_the_earlier_fit(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """A write that fails part-way (a full disk: the file opened and truncated, then
+    ENOSPC) must leave the fit.json from before as it was."""
+    from dwt.cli import main
+    log, out = tmp_path / "s.csv", tmp_path / "fit.json"
+    synthetic_log(log, R_TRUE, K_TRUE)
+    out.write_text('{"earlier": true}\n')
+    real_write_text = Path.write_text
+
+    def full_disk(self: Path, data: str, *a: object, **kw: object) -> int:
+        if self.suffix == ".json":
+            real_write_text(self, "")  # opened for writing: truncated
+            raise OSError(28, "No space left on device", str(self))
+        return real_write_text(self, data, *a, **kw)
+
+    monkeypatch.setattr(Path, "write_text", full_disk)
+    rc = main(["fit", str(log), "--current-offset", "0", "--json", str(out)])
+    monkeypatch.undo()
+    assert rc == 1  # the CLI's error for an OSError
+    assert json.loads(out.read_text()) == {"earlier": True}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fit.json", "s.csv"]  # no leftovers
+
+
 # ---- bad input ---------------------------------------------------------------------------
 
 def test_missing_columns_is_exit_1(tmp_path: Path) -> None:
