@@ -232,7 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "and corrupt (CRC/length) frames. Ends at --duration or Ctrl-C (exit 0) "
                     "or when the port vanishes (exit 1); the CSV then holds every good "
                     "frame. SIGTERM is handled like Ctrl-C. A missing or busy port is exit 1, "
-                    "and so is --duration without a single frame. The CSV is created with "
+                    "and so is an end (--duration or Ctrl-C) without a single frame. The CSV "
+                    "is created with "
                     "the first frame: a session that logs nothing leaves a file already at "
                     "--out as it was.")
     _add_port_option(p)
