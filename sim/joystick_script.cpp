@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
@@ -79,6 +80,23 @@ bool finite_number(const std::string& w, double* out) {
 
 }  // namespace
 
+std::string printable_token(const std::string& tok) {
+  const size_t kMax = 24;
+  std::string out;
+  for (size_t i = 0; i < tok.size() && i < kMax; ++i) {
+    const unsigned char c = static_cast<unsigned char>(tok[i]);
+    if (c >= 0x20 && c < 0x7f) {
+      out += char(c);
+    } else {
+      char hex[5];
+      std::snprintf(hex, sizeof hex, "\\x%02x", c);
+      out += hex;
+    }
+  }
+  if (tok.size() > kMax) out += "...";
+  return out;
+}
+
 bool JoystickScript::load(const std::string& file, std::string* err) {
   lines_.clear();
   if (file.empty()) return true;
@@ -118,7 +136,7 @@ bool JoystickScript::load(const std::string& file, std::string* err) {
         if (!parse_hex_bytes(in, &j.bytes) || j.bytes.empty() || j.bytes.size() > 64) goto bad;
       } else {
         if (!finite_number(w, &j.x)) {
-          *err = file + ":" + std::to_string(no) + ": x is not a finite number: " + w;
+          *err = file + ":" + std::to_string(no) + ": x is not a finite number: " + printable_token(w);
           return false;
         }
         std::string hat, buttons;

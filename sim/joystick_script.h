@@ -28,6 +28,10 @@ struct JoystickInput {
   uint32_t buttons = 0;        // bit n = button n+1
 };
 
+// A token of a file for an error message: printable ASCII as it is, any other byte as
+// \xNN, at most 24 bytes of it then "...": a binary file given by mistake stays readable.
+std::string printable_token(const std::string& tok);
+
 class JoystickScript {
  public:
   // Empty file name: one neutral line at t = 0. Returns false with *err on a bad line.

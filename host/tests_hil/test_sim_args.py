@@ -162,10 +162,13 @@ def test_usb_setting_that_does_not_fit_is_refused(elf: Path, tmp_path: Path,
 @pytest.mark.parametrize("line,why", [("0.1 nan 0 0 0 c 0", "x is not a finite number"),
                                       ("0.1 inf 0 0 0 c 0", "x is not a finite number"),
                                       ("0.1 abc 0 0 0 c 0", "x is not a finite number"),
+                                      # bytes that are no text: quoted as \xNN
+                                      ("0.1 \x01\xfeq 0 0 0 c 0",
+                                       "x is not a finite number: \\x01\\xfeq"),
                                       ("0.1 0 0 0 0 3x 0", "bad joystick script line")])
 def test_bad_script_line_is_refused(elf: Path, tmp_path: Path, line: str, why: str) -> None:
     script = tmp_path / "s.txt"
-    script.write_text(f"0.0 0 0 0 0 c 0\n{line}\n")
+    script.write_bytes(f"0.0 0 0 0 0 c 0\n{line}\n".encode("latin-1"))
     r = _sim(elf, ["--joystick-descriptor", str(FREEDOM), "--joystick-script", str(script)])
     assert r.returncode == 2 and f"{script}:2: {why}" in r.stderr, r.stderr[-1000:]
 
@@ -216,8 +219,10 @@ def test_odd_hat_fields_encode(elf: Path, tmp_path: Path, hat: str) -> None:
 
 def test_dwt_hil_names_a_descriptor_the_simulator_quotes_in_other_bytes(
         elf: Path, tmp_path: Path) -> None:
-    # The simulator quotes the bad token as it is: not UTF-8 here. `dwt hil` died in the
-    # thread reading its stderr (a traceback) and gave no reason.
+    # The simulator quoted the bad token as it was, not UTF-8 here, and `dwt hil` died in
+    # the thread reading its stderr (a traceback) and gave no reason. Now the simulator
+    # writes the bytes that are not printable ASCII as \xNN (joystick_script.h,
+    # printable_token); test_hil.py checks `dwt hil` against a simulator that does not.
     import sys
     desc = tmp_path / "d.hex"
     desc.write_bytes(b"09 \x84\x52\x13\n")
@@ -227,5 +232,6 @@ def test_dwt_hil_names_a_descriptor_the_simulator_quotes_in_other_bytes(
                         "--elf", str(elf), "--simulator", str(simrobot.SIM)],
                        capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-1000:]
-    assert f"before its pty was ready: usb: {desc}: bad hex" in r.stderr, r.stderr[-1000:]
+    assert f"before its pty was ready: usb: {desc}: bad hex \\x84R\\x13" in r.stderr, \
+        r.stderr[-1000:]
     assert not (tmp_path / "j.csv").exists()
