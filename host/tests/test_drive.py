@@ -6,6 +6,7 @@ import os
 import pty
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Callable, List
@@ -331,14 +332,23 @@ def test_drive_from_a_script(robot: StandIn, tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("robot", [1.0], indirect=True)
 def test_drive_from_the_keyboard(robot: StandIn, tmp_path: Path) -> None:
-    """A terminal on stdin: two presses of up (a letter and an arrow), one left, then q."""
+    """A terminal on stdin: two presses of up (a letter and an arrow), one left, then q.
+    The q goes once dwt drive's status line (stderr, a line a second) shows a frame of the
+    robot driving the last set-point: q ends the drive at once, so a q typed as soon as the
+    stand-in had the Manual could come before its next frame (a loaded machine), and the
+    log's last Manual frame was still the one before the left."""
     master, slave = pty.openpty()
     out = tmp_path / "k.csv"
     env = dict(os.environ, PYTHONPATH=str(HOST))
     proc = subprocess.Popen([sys.executable, "-m", "dwt", "drive", "--port", str(robot.link),
-                             "--out", str(out)], stdin=slave, stdout=subprocess.PIPE,
+                             "--out", str(out)], stdin=slave, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, env=env, cwd=tmp_path)
     os.close(slave)
+    err: List[bytes] = []   # stderr's lines so far, read as they come
+    assert proc.stderr is not None
+    reader = threading.Thread(target=lambda: err.extend(iter(proc.stderr.readline, b"")),
+                              daemon=True)
+    reader.start()
     try:
         def wait_for(pred: Callable[[], bool], what: str) -> None:
             end = time.monotonic() + 20
@@ -350,11 +360,15 @@ def test_drive_from_the_keyboard(robot: StandIn, tmp_path: Path) -> None:
         wait_for(lambda: "0.200" in robot.commands(), "up twice not sent")
         os.write(master, b"a")
         wait_for(lambda: "0.500" in robot.commands(), "left not sent")
+        wait_for(lambda: any(b"v5 +0.20 m/s (robot +0.20)  w5 +0.50 rad/s (robot +0.50)" in e
+                             for e in err[:]), "no frame of the robot driving (0.2, 0.5)")
         os.write(master, b"q")
-        _, stderr = proc.communicate(timeout=20)
+        proc.wait(timeout=20)
+        reader.join(timeout=20)
     finally:
         reap(proc)
         os.close(master)
+    stderr = b"".join(err).decode(errors="replace")
     assert proc.returncode == 0, stderr
     assert robot.last_command() == "stop"
     run = csvlog.read_run(out)
