@@ -49,8 +49,10 @@ def test_an_interrupted_run_sends_stop(robot: StandIn, tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "dwt", *dwt_run(robot, out, "--trajectory",
                              "parking")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, cwd=tmp_path)
-    stderr = signal_when(proc, lambda: "start" in robot.commands(), "no Start sent",
-                         settle=0.5)   # well inside the 4 s input
+    # Once a row of the run is logged (the CSV is made with the first: a Trajectory frame),
+    # well inside the 4 s input. Was: 0.5 s after the stand-in had the Start, which on a
+    # loaded machine need not have brought a frame of the run to the log yet.
+    stderr = signal_when(proc, out.exists, "nothing logged")
     assert proc.returncode == 130 and "Traceback" not in stderr, stderr
     assert robot.last_command() == "stop"
     run = csvlog.read_run(out)
