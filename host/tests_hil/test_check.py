@@ -20,13 +20,28 @@ from simrobot import SimRobot
 HOST = Path(__file__).resolve().parents[1]
 
 
+def run_check(robot: SimRobot, *args: str) -> subprocess.CompletedProcess:
+    """`dwt check` on the simulated robot's pty, with our end of it kept open (unread: dwt
+    check is its only reader) until dwt check has ended. Released first, the port had no
+    host from then until dwt check opened it: the simulator, like a USB-serial chip, then
+    keeps only 2 KiB of frames (sim/serial_link.h), and dwt check got those, a gap and the
+    frames of now. Its link check counted the gap as dropped frames and failed whenever
+    dwt check took more than about 0.85 s to open the port (17 frames of 120 bytes at 50
+    ms), as it does on a loaded machine (2 s late: "36 dropped, 1 corrupt"). With a host
+    there all along, nothing is dropped before dwt check listens, and whatever is lost
+    while it does still fails the link check."""
+    try:
+        return subprocess.run([sys.executable, "-m", "dwt", "check", "--port", robot.pty,
+                               *args], capture_output=True, text=True, timeout=60,
+                              env=dict(os.environ, PYTHONPATH=str(HOST)))
+    finally:
+        robot.release()
+
+
 def check(elf: Path, sim_args: List[str]) -> subprocess.CompletedProcess:
     # Real time: the motion test's keep-alive is in wall time, the firmware's in robot time.
     with SimRobot(elf, [*sim_args, "--realtime"], duration=600) as robot:
-        robot.release()
-        return subprocess.run([sys.executable, "-m", "dwt", "check", "--port", robot.pty,
-                               "--yes"], capture_output=True, text=True, timeout=60,
-                              env=dict(os.environ, PYTHONPATH=str(HOST)))
+        return run_check(robot, "--yes")
 
 
 def fails(r: subprocess.CompletedProcess) -> List[str]:
@@ -80,11 +95,7 @@ def check_joystick(elf: Path, script: str, seconds: str) -> subprocess.Completed
     with SimRobot(elf, ["--realtime", "--joystick-descriptor",
                         str(JOY / "freedom24-synthetic.hex"), "--joystick-script",
                         str(JOY / script)], duration=600) as robot:
-        robot.release()
-        r = subprocess.run([sys.executable, "-m", "dwt", "check", "--port", robot.pty,
-                            "--no-motion", "--joystick", "--joystick-seconds", seconds],
-                           capture_output=True, text=True, timeout=60,
-                           env=dict(os.environ, PYTHONPATH=str(HOST)))
+        r = run_check(robot, "--no-motion", "--joystick", "--joystick-seconds", seconds)
         robot.reopen()
         after = list(robot.frames(wall_timeout=0.3))
     return r, after
@@ -115,8 +126,5 @@ def test_a_robot_without_the_usb_shield_passes(elf: Path) -> None:
 
 def test_joystick_check_without_a_joystick_fails(elf: Path) -> None:
     with SimRobot(elf, ["--realtime"], duration=600) as robot:
-        robot.release()
-        r = subprocess.run([sys.executable, "-m", "dwt", "check", "--port", robot.pty,
-                            "--no-motion", "--joystick"], capture_output=True, text=True,
-                           timeout=60, env=dict(os.environ, PYTHONPATH=str(HOST)))
+        r = run_check(robot, "--no-motion", "--joystick")
     assert r.returncode == 1 and "FAIL  joystick: none running" in r.stdout, r.stdout
