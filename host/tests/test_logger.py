@@ -63,27 +63,46 @@ def pty_log(out: Path, *extra: str) -> Iterator[PtyLog]:
                 os.close(fd)
 
 
+def unread(slave_fd: int) -> int:
+    """Bytes written to the master that nobody has read from the slave yet. The select
+    first: a pty hands what is written to its master over to the slave's queue
+    asynchronously (a kernel work item), and FIONREAD alone reads 0 for bytes still on
+    their way; a poll of the slave waits for that hand-over."""
+    import select
+    import termios
+    if not select.select([slave_fd], [], [], 0)[0]:
+        return 0
+    buf = bytearray(4)
+    fcntl.ioctl(slave_fd, termios.FIONREAD, buf)
+    return int.from_bytes(buf, sys.byteorder)
+
+
 def wait_for(log: PtyLog, timeout: float = 20.0) -> None:
-    """Until the logger has the port open (its CSV only appears with the first frame)."""
+    """Until the logger listens: it has the port open (its CSV only appears with the first
+    frame), and pyserial's open has dropped what was queued before. That drop comes after
+    the open(2) that has_open sees; frames written in between were lost (a loaded machine:
+    the schema test saw no frame, the Ctrl-C test 0 rows). So an idle 0x00 (not a frame,
+    not counted) goes first: once it is gone, the drop is past (it took the 0x00) or the
+    logger is reading (it read it)."""
     end = time.monotonic() + timeout
     while not has_open(log.proc.pid, log.slave):
         assert log.proc.poll() is None, log.proc.communicate()
         assert time.monotonic() < end, "logger did not start"
         time.sleep(0.02)
+    os.write(log.master, b"\x00")
+    while unread(log.slave_fd):
+        assert log.proc.poll() is None, log.proc.communicate()
+        assert time.monotonic() < end, "logger did not open the port"
+        time.sleep(0.02)
 
 
 def wait_drained(slave_fd: int, timeout: float = 20.0) -> None:
-    """Until the logger has read everything written to the master (FIONREAD on the slave)."""
-    import termios
-    buf = bytearray(4)
+    """Until the logger has read everything written to the master: every frame in it is
+    then a row, whatever comes next (a signal, the port vanishing)."""
     end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        fcntl.ioctl(slave_fd, termios.FIONREAD, buf)
-        if int.from_bytes(buf, sys.byteorder) == 0:
-            time.sleep(0.2)
-            return
+    while unread(slave_fd):
+        assert time.monotonic() < end, "the logger did not read its input"
         time.sleep(0.02)
-    raise AssertionError("the logger did not read its input")
 
 
 def test_lost_port_leaves_complete_csv(tmp_path: Path) -> None:
@@ -91,7 +110,6 @@ def test_lost_port_leaves_complete_csv(tmp_path: Path) -> None:
     with pty_log(out) as log:
         proc = log.proc
         wait_for(log)
-        time.sleep(0.2)
         bad = bytearray(frame(3))
         bad[20] ^= 0x10
         stream = b"\x00" + frame(0) + frame(1) + frame(2) + bytes(bad) + frame(4) + frame(6)
