@@ -150,19 +150,23 @@ def test_reversing_is_refused_without_the_sensor(elf: Path, tmp_path: Path) -> N
 
 
 def test_a_magnet_lost_while_reversing_stops_the_robot(elf: Path, tmp_path: Path) -> None:
-    """From 2 s (simulated) the sensor's DIAAGC says the magnet is gone: the firmware reads
+    """From 5 s (simulated) the sensor's DIAAGC says the magnet is gone: the firmware reads
     errors, dead-reckons, and 0.25 s (kAlphaFreshTime) after its last good reading stops
-    the reversing chassis with kFaultEncoder, latched; the drive ends with exit 1."""
+    the reversing chassis with kFaultEncoder, latched; the drive ends with exit 1. The
+    fault's time counts from the simulator's start, the script's from the drive's first
+    frame of its Manual: 5 s leaves the drive's set-up 4.75 s (at 2 s, a loaded machine
+    once logged the error from the first row on), and the script still reverses then."""
     eeprom = tmp_path / "e.bin"
     stored_sensor(eeprom, ZERO)
     code, stderr, run, summ = _drive(
         elf, tmp_path, "0 -0.3 0.5\n6.0 stop\n",
-        ["--eeprom", str(eeprom), "--alpha-sensor", str(ZERO), "--alpha-sensor-fail-at", "2"])
+        ["--eeprom", str(eeprom), "--alpha-sensor", str(ZERO), "--alpha-sensor-fail-at", "5"])
     assert code == 1, stderr
     assert "alpha" in stderr, stderr
     bad = run["alpha_status"] == link.ALPHA_ERROR
     assert bad.any() and (run["alpha_status"][~bad] == link.ALPHA_OK).all()
     first_bad = int(np.argmax(bad))
+    assert first_bad > 0, "the drive began after the sensor failed: no good reading logged"
     assert bad[first_bad:].all()  # an error from then on
     stopped = np.flatnonzero(run["faults"].astype(int) & link.FAULT_ENCODER)
     assert stopped.size, "no kFaultEncoder"
