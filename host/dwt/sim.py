@@ -273,11 +273,11 @@ def simulate(opts: SimOptions) -> SimResult:
         raise SimError(f"the library refused the simulation ({why})")
     data = out if stats.rows == rows else out[: stats.rows].copy()
     bad = ~np.isfinite(data).all(axis=1)
-    if bad.any():  # stiff friction makes the explicit step unstable: no run to summarize
+    if bad.any():  # a stiff robot makes the explicit step unstable: no run to summarize
         t_bad = data[int(np.argmax(bad)), COLUMNS.index("t_s")]
         raise SimError(f"the simulation diverged at t = {t_bad:g} s (its state no longer "
-                       "finite): friction this stiff needs a smaller integration step than "
-                       f"{opts.dt_ms:g} ms (--dt-ms), or use less")
+                       "finite): a robot this stiff (its friction, or a small inertia) needs "
+                       f"a smaller integration step than {opts.dt_ms:g} ms (--dt-ms)")
     summary = Summary(stats.peak_tau1, stats.peak_tau2, stats.rms_path_error,
                       stats.max_path_error)
     return SimResult(opts, rho, duration, data, summary, stats.final_energy, wall,
