@@ -83,7 +83,8 @@ bool HidDevice::load(const std::string& descriptor_file, const std::string& scri
     while (in >> tok) {
       char* end = nullptr;
       unsigned long v = std::strtoul(tok.c_str(), &end, 16);
-      if (*end || tok.size() > 2) return *err = descriptor_file + ": bad hex " + printable_token(tok), false;
+      if (*end || tok.size() > 2)
+        return *err = descriptor_file + ": bad hex " + printable_token(tok), false;
       report_desc_.push_back(uint8_t(v));
     }
   }

@@ -91,6 +91,9 @@ def _within(lo: float, hi: float, kind: type = float,
 
 
 _baud = _within(50, 4_000_000, int)  # every command with a --port
+# The longest run the simulator takes, for its time options (hil.SIM_MAX_S; not imported
+# here: the parser is built before any command module is).
+_sim_time = _within(0, 1e9)
 
 
 def _add_controller_option(p: argparse.ArgumentParser) -> None:
@@ -362,11 +365,11 @@ def build_parser() -> argparse.ArgumentParser:
     j.add_argument("--joystick-script", type=Path, default=None, metavar="FILE",
                    help="timed axis, hat and button values or raw reports")
     j.add_argument("--joystick-low-speed", action="store_true", help="a low-speed device")
-    j.add_argument("--joystick-plug", type=_within(0, 1e9), default=None, metavar="S",
+    j.add_argument("--joystick-plug", type=_sim_time, default=None, metavar="S",
                    help="plug-in time [s], >= 0 (default 0)")
-    j.add_argument("--joystick-unplug", type=_within(0, 1e9), default=None,
+    j.add_argument("--joystick-unplug", type=_sim_time, default=None,
                    metavar="S", help="unplug time [s], >= 0")
-    j.add_argument("--joystick-replug", type=_within(0, 1e9), default=None,
+    j.add_argument("--joystick-replug", type=_sim_time, default=None,
                    metavar="S", help="plug-in again time [s], >= 0")
     j.add_argument("--joystick-nak-rate", type=_within(0, 1, hi_open=True), default=None,
                    metavar="F", help="fraction of interrupt polls NAKed, in [0, 1)")
@@ -381,7 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
                                         "(0..16383) at alpha = 0")
     a.add_argument("--alpha-sensor-reversed", action="store_true",
                    help="its angle grows as alpha decreases")
-    a.add_argument("--alpha-sensor-fail-at", type=_within(0, 1e9), default=None, metavar="S",
+    a.add_argument("--alpha-sensor-fail-at", type=_sim_time, default=None, metavar="S",
                    help="robot time [s] its magnet is lost (DIAAGC then says so)")
     p.add_argument("--repo", type=Path, default=None,
                    help="repository root (default: found from the working directory)")

@@ -21,7 +21,8 @@ from . import logger, runner
 from .logger import PortError
 
 SIM_BINARY = Path("build/dwt-robot-sim")
-SIM_MAX_S = 1e9  # the longest --duration the simulator takes (sim/main.cpp, kMaxSeconds)
+SIM_MAX_S = 1e9  # the longest --duration the simulator takes (sim/main.cpp, kMaxSeconds;
+                 # cli.py's _sim_time)
 FIRMWARE_ELF = Path(".pio/build/uno/firmware.elf")
 
 
@@ -89,8 +90,9 @@ class Simulator:
         self.errors: List[str] = []  # its stderr, which is also passed on as it comes
         # In the caller's directory, like every other command: relative paths among the
         # --sim-arg options (--summary, --trace-csv, ...) mean what the caller meant.
-        # errors="replace": it quotes a bad token of a file it was given as it is, which
-        # need not be UTF-8 (a drain thread that died on it would hide the reason).
+        # errors="replace": whatever bytes it writes (a simulator before printable_token
+        # quoted a bad token of a file as it was), a drain thread that died on them would
+        # hide the reason.
         self.proc = subprocess.Popen(self.cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      stdin=subprocess.DEVNULL, text=True, errors="replace",
                                      bufsize=1)
