@@ -414,7 +414,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "rotation in place, a circle alone); log a parking run, where alpha "
                     "moves while the carrier drives. "
                     "Exit 1 when a log is unusable or has too few usable samples.")
-    p.add_argument("csv", type=Path, nargs="+", help="firmware log CSV(s) (dwt log / dwt hil)")
+    p.add_argument("csv", type=Path, nargs="+",
+                   help="firmware log CSV(s) (dwt log / dwt hil), each once: a file named "
+                        "twice would count double and is refused")
     p.add_argument("--battery", type=_within(1, 60), default=None,
                    help="battery voltage [V], 1..60 (default: params.h, 22.2)")
     p.add_argument("--json", type=Path, default=None, help="also write the results as JSON")

@@ -1005,6 +1005,10 @@ def run_cli(args: argparse.Namespace) -> int:
     timing: Optional[List[Optional[Timing]]] = None
     if parsed:
         timing = list(parsed) * (2 if len(parsed) == 1 else 1)
+    problem = _named_twice(args.csv)
+    if problem:
+        print(f"dwt fit: error: {problem}", file=sys.stderr)
+        return 2
     problem = _check_json_path(args.json)
     if problem:
         print(f"dwt fit: error: --json: {problem}", file=sys.stderr)
@@ -1042,6 +1046,25 @@ def _far_from_defaults(m: MotorFit, defaults: Dict[str, float]) -> Optional[str]
         return None
     return (f"motor {m.motor}: {'; '.join(far)}: check --battery, --current-offset and "
             "that the log is of this robot before putting them in params.h")
+
+
+def _named_twice(paths: Sequence[Path]) -> Optional[str]:
+    """Why the logs cannot be fitted together (None if they can): one file named twice,
+    under the same name or another (a link, ./), would count its rows twice and weight
+    that run double without a word."""
+    seen: Dict[Tuple[int, int], Path] = {}
+    for p in paths:
+        try:
+            st = p.stat()
+        except OSError:
+            continue  # read_run says what is wrong with it, in the fit's own words
+        first = seen.get((st.st_dev, st.st_ino))
+        if first is None:
+            seen[(st.st_dev, st.st_ino)] = p
+        else:
+            same = "twice" if str(first) == str(p) else f"twice (as {first} and {p})"
+            return f"{p}: the same log given {same}: its rows would count double"
+    return None
 
 
 def _check_json_path(out: Optional[Path]) -> Optional[str]:

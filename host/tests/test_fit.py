@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 from pathlib import Path
 from typing import Dict, Optional, Sequence, Tuple
@@ -121,9 +122,10 @@ def test_noisy_recovery_within_three_sigma(tmp_path: Path) -> None:
 
 
 def test_cli_table_and_json(tmp_path: Path) -> None:
-    log, out = tmp_path / "s.csv", tmp_path / "fit.json"
+    log, copy, out = tmp_path / "s.csv", tmp_path / "s2.csv", tmp_path / "fit.json"
     synthetic_log(log, R_TRUE, K_TRUE)
-    r = run_dwt(["fit", str(log), str(log), "--current-offset", "0", "--json", str(out)])
+    shutil.copyfile(log, copy)  # two runs of the same robot (one file twice is refused)
+    r = run_dwt(["fit", str(log), str(copy), "--current-offset", "0", "--json", str(out)])
     assert r.returncode == 0, r.stderr
     lines = r.stdout.strip().splitlines()
     assert lines[0].split()[0] == "motor" and lines[1].split()[0] == "1"
@@ -137,6 +139,20 @@ def test_cli_table_and_json(tmp_path: Path) -> None:
     assert data["motors"][1]["k_emf"] == pytest.approx(K_TRUE[1], rel=1e-6)
     assert data["motors"][1]["samples"] == 2 * 578          # both files, never paired
     assert data["defaults"]["resistance"] > 0 and data["battery_V"] == BATTERY
+
+
+@pytest.mark.parametrize("second", ["same", "dot", "link"])
+def test_one_log_named_twice_is_refused(tmp_path: Path, second: str) -> None:
+    """Its rows would count double: the fit would weight that run twice without a word."""
+    log, out = tmp_path / "s.csv", tmp_path / "fit.json"
+    synthetic_log(log, R_TRUE, K_TRUE)
+    other = {"same": log, "dot": tmp_path / "." / "s.csv", "link": tmp_path / "l.csv"}[second]
+    if second == "link":
+        other.symlink_to(log)
+    r = run_dwt(["fit", str(log), str(other), "--json", str(out)])
+    assert r.returncode == 2, r.stderr
+    assert "the same log given twice" in r.stderr and "count double" in r.stderr
+    assert "Traceback" not in r.stderr and not out.exists() and r.stdout == ""
 
 
 def test_a_json_write_that_fails_keeps_the_earlier_fit(tmp_path: Path,
