@@ -7,6 +7,7 @@ starts and stops the simulator around them."""
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import queue
 import subprocess
@@ -141,6 +142,18 @@ class Simulator:
         why = self.why()
         return f"the simulator exited (code {code})" + (f": {why}" if why else "")
 
+    def end_state(self) -> str:
+        """The `end_state` of the JSON summary it printed last ('' if none came): how a
+        simulator that exited 0 by itself ended."""
+        self._t.join(timeout=2)
+        for line in reversed(self.tail):
+            if line.startswith("{"):
+                try:
+                    return str(json.loads(line).get("end_state", ""))
+                except (ValueError, AttributeError):
+                    return ""
+        return ""
+
     def wait_pty(self, timeout: float) -> str:
         """The pty path from the line `pty: /dev/pts/N`."""
         end = time.monotonic() + timeout
@@ -170,6 +183,14 @@ class Simulator:
             if f is not None:
                 f.close()
         return code
+
+
+SIM_ENDS = {  # the summary's end_state, for a simulator that ended before the run
+    "duration_reached": "the simulator's --duration ran out first (a --sim-arg=--duration "
+                        "shorter than the run?)",
+    "firmware_stopped": "the firmware stopped the simulated core (sleep with interrupts "
+                        "off)",
+}
 
 
 JOYSTICK_OPTIONS = ("descriptor", "script", "plug", "unplug", "replug", "nak_rate")
@@ -284,5 +305,10 @@ def run_cli(args: argparse.Namespace) -> int:
     if died and code != 0:
         print(outcome.log.message(), file=sys.stderr)
         raise HilError(died)
+    if died and outcome.log.reason == logger.REASON_PORT_LOST:
+        # Exit 0 by itself, mid-run: not a lost port but the simulator's end (a
+        # --sim-arg --duration shorter than the run, or a firmware that stopped the core).
+        print(outcome.log.message(), file=sys.stderr)
+        raise HilError(f"the run did not finish: {SIM_ENDS.get(sim.end_state(), died)}")
     return runner.report("hil", args, outcome, f", simulator exit {code}",
                          hint=f"from {elf} in the simulator")

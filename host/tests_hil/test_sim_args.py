@@ -235,3 +235,16 @@ def test_dwt_hil_names_a_descriptor_the_simulator_quotes_in_other_bytes(
     assert f"before its pty was ready: usb: {desc}: bad hex \\x84R\\x13" in r.stderr, \
         r.stderr[-1000:]
     assert not (tmp_path / "j.csv").exists()
+
+
+def test_dwt_hil_says_the_simulators_duration_ended_the_run(elf: Path, tmp_path: Path) -> None:
+    """A --sim-arg=--duration shorter than the run: the simulator ends (exit 0) and its
+    pty with it. That read as "serial port lost", a cable fault; it is the duration."""
+    from test_reference_inputs import _dwt
+    out = tmp_path / "c.csv"
+    r = _dwt(["hil", "--trajectory", "circle", "--out", str(out), "--elf", str(elf),
+              "--simulator", str(simrobot.SIM), "--sim-arg=--duration", "--sim-arg=3"],
+             timeout=120)
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert "the run did not finish: the simulator's --duration ran out first" in r.stderr
+    assert "Traceback" not in r.stderr and out.exists()   # the rows up to the end are kept
