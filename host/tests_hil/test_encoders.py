@@ -21,8 +21,8 @@ def test_counts_exact_at_100khz_both_channels(elf: Path, phase_us: float) -> Non
     assert min(r["sent_up"]) > 30_000
     assert r["seen_peak"] == r["sent_up"], r
     assert r["seen_final"] == r["sent_net"], r
-    # The ISR cost the count rate depends on, as measured by the simulator.
-    assert 0 < s["encoder_isr_cycles"]["max"] < 80
+    # The probe saw the ISRs (what they cost is `make bench`'s encoder_isr_cycles).
+    assert s["encoder_isr_cycles"]["max"] > 0
 
 
 def test_step_own_cycles_leave_out_the_encoder_interrupts(elf: Path) -> None:

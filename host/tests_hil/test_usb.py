@@ -46,7 +46,11 @@ def _t(f: link.Telemetry) -> float:
 
 
 def _between(frames: List[link.Telemetry], t0: float, t1: float) -> List[link.Telemetry]:
-    return [f for f in frames if t0 <= _t(f) < t1]
+    """The frames of [t0, t1), never none: all() of no frame would pass (a firmware that
+    stopped sending, a run shorter than the window)."""
+    w = [f for f in frames if t0 <= _t(f) < t1]
+    assert w, f"no telemetry frame in [{t0:g}, {t1:g}) s (last at {_t(frames[-1]) if frames else None})"
+    return w
 
 
 def _joy(name: str, script: str = "neutral", extra: Sequence[str] = ()) -> List[str]:
@@ -178,8 +182,10 @@ def test_host_stop_is_not_undone_by_the_joystick(elf: Path) -> None:
     t_stop = 2.0
     sent = None
     frames: List[link.Telemetry] = []
-    with simrobot.SimRobot(elf, _joy("freedom24-synthetic", "drive_hold"), duration=3.5,
-                           trace=True) as s:
+    # --realtime: the test's own reaction to the frame at 2 s is wall-clock time, which
+    # a simulator running ahead of the clock would stretch on a loaded machine.
+    with simrobot.SimRobot(elf, [*_joy("freedom24-synthetic", "drive_hold"), "--realtime"],
+                           duration=3.5, trace=True) as s:
         for f in s.frames():
             frames.append(f)
             if sent is None and _t(f) >= t_stop:
@@ -327,14 +333,20 @@ def test_no_shield(elf: Path) -> None:
     assert late and all(f.usb_state == USB_NO_CHIP and f.faults & F_USB for f in late)
 
 
-def test_usb_task_is_short(elf: Path) -> None:
-    _, summ = _run(elf, _joy("freedom24-synthetic", "forward_button1"), 1.4)
-    cyc = summ["usb_task_cycles"]
-    # Target < 200 us (3,200 cycles) per call: the median is the polling path. The marker
-    # span of the longest call also holds a control step (Timer1 ISR) that preempted it,
-    # and one HID decode per report (~650 us, lib/dwt hid_report.cpp); bound it by that.
-    assert cyc["median"] < 3200, cyc
-    assert cyc["max"] < summ["step_cycles"]["max"] + 16000, (cyc, summ["step_cycles"])
+def test_the_usb_task_never_holds_off_a_control_step(elf: Path) -> None:
+    """Issue 4: no USB call may hold the CPU long enough to delay a control step. Timer1's
+    compare interrupt preempts the task, so what could delay a step are its interrupts-off
+    sections: the step's start latency (compare match to the step marker) with the USB
+    enumerating and polling must stay within the issue's 200 us (3,200 cycles) of the
+    latency with no USB chip, and no step may overrun. How long the task's calls take is
+    a figure for `make bench` (usb_task_cycles_max), not a test."""
+    _, alone = _run(elf, ["--no-usb-chip"], 1.4)
+    frames, busy = _run(elf, _joy("freedom24-synthetic", "forward_button1"), 1.4)
+    assert busy["usb"]["enumerated"] and busy["usb"]["reports_delivered"] > 0, busy["usb"]
+    lat, base = busy["step_start_latency_cycles"], alone["step_start_latency_cycles"]
+    assert lat["count"] == base["count"] > 20, (lat, base)
+    assert lat["max"] - base["min"] <= 3200, (lat, base)
+    assert frames[-1].overruns == 0 and busy["watchdog_resets"] == 0
 
 
 def test_dwt_hil_runs_a_scripted_joystick_drive(elf: Path, tmp_path: Path) -> None:

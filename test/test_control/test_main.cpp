@@ -138,7 +138,8 @@ TEST_CASE("feed-forward tau = I(alpha) H^-1 yd_dot tracks open loop on the linea
   CHECK(s.thd2 == doctest::Approx(want.b).epsilon(1e-4));
 }
 
-TEST_CASE("rho_max = 2.79 1/s for the step input (model-facts.md)") {
+// ../shared/notes/model-facts.md: tau1 = rho (I11 + I12)(0) x 25 against the 0.1165 N m limit.
+TEST_CASE("rho_max = 2.79 1/s for the step input") {
   const Mat2 i0 = inertia(0.0);
   const double rho_max = 0.1165 / ((i0.m11 + i0.m12) * 25);
   MESSAGE("rho_max = " << rho_max);

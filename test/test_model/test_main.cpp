@@ -46,7 +46,8 @@ TEST_CASE("I(alpha) is eq. 108 as printed") {
     check_close(inertia(a), printed_inertia(a), 1e-12);
     check_close(inertia(sincos_of(a)), printed_inertia(a), 1e-12);
   }
-  // Spot value at alpha = 0: I11 + I12 = 0.041745 / 25 (model-facts.md).
+  // Spot value at alpha = 0: I11 + I12 = 0.041745 / 25, from eq. 108's printed
+  // coefficients ((0.922183 + 0.747601) x 1e-3; ../shared/notes/model-facts.md).
   const Mat2 i0 = inertia(0.0);
   CHECK(i0.m11 + i0.m12 == doctest::Approx(0.041745 / 25).epsilon(1e-5));
 }
@@ -86,7 +87,7 @@ TEST_CASE("energy identity thd^T C thd = 1/2 thd^T (dI/dalpha alpha_dot) thd") {
   std::mt19937 rng(42);
   std::uniform_real_distribution<double> angle(-M_PI, M_PI), rate(-25, 25);
   // The printed coefficients are rounded to 6 figures, so compare each sample against the
-  // size of the terms it is made of: |C| |thd|^2 (model-facts.md: residual ~1.5e-6).
+  // size of the terms it is made of: |C| |thd|^2 (../shared/notes/model-facts.md: residual ~1.5e-6).
   double worst = 0, sum_d2 = 0, sum_l2 = 0;
   for (int i = 0; i < 2000; ++i) {
     const double a = angle(rng);
