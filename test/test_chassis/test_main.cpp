@@ -334,26 +334,63 @@ TEST_CASE("manual_chassis refuses what the chassis cannot do and what manual ref
   CHECK(!loop.chassis());
 }
 
-// Why manual_chassis refuses v6 < 0: eq. 103 reversing, alpha_dot = w5 + (|v5| / l0)
-// sin(alpha), makes an error of the dead-reckoned alpha grow like exp(|v5| t / l0) near
-// alpha = 0 (x 5.7 in 1 s at 0.3 m/s), and forward shrink like exp(-|v5| t / l0) (x 0.18).
-// Integrated here from the same (v5, w5 = 0) with a 0.01 rad start error.
-TEST_CASE("the dead-reckoned alpha is stable forward and diverges reversing") {
-  const Params p;
-  const GeometryRatios k(p.geometry);
-  for (const double v5 : {0.3, -0.3}) {
-    double alpha = 0.05, estimate = 0.06;
-    const double dt = 1e-4;
-    for (int i = 0; i < 10000; ++i) {  // 1 s
-      alpha += dt * (-v5 * k.inv_l0 * std::sin(alpha));
-      estimate += dt * (-v5 * k.inv_l0 * std::sin(estimate));
+// Why manual_chassis refuses v6 < 0. The loop dead-reckons alpha from the motor counts,
+// and its estimate a^ enters twice: eq. 103, alpha_dot = w5 - (v5 / l0) sin(alpha), and
+// the alpha-aware solve for the wheel rates. With 1:1 gears eqs. 41 and 72 give the motor
+// speeds w_m1 = -thd1 - alpha_dot and w_m2 = thd2 - alpha_dot, so their difference gives
+// thd1 + thd2 (so v5) whatever alpha is, while their sum, (thd2 - thd1)(1 - 2 r/l5) +
+// (r / l0)(thd1 + thd2) sin(alpha), is solved at a^. Subtracting the true rates, an error
+// e = a^ - alpha obeys
+//   de/dt = -(v5 / l0) (sin(alpha + e) - sin(alpha)) / (1 - 2 r/l5):
+// it shrinks driving forward and grows reversing, 1 / (1 - 2 r/l5) = 1.67 times faster
+// than eq. 103 alone would make it (x 0.07 forward, x 14 reversing over 1 s at 0.3 m/s).
+// The loop's own estimate in the MotorRig, started 0.03 rad off, must follow that
+// equation, integrated here along the plant's v5 and alpha; the drift a run started
+// without an error has (the counts' quantization) is taken off first.
+namespace {
+struct AlphaDrift {
+  double error;      // a^ - alpha after 1 s
+  double predicted;  // e after 1 s from the equation above
+};
+AlphaDrift dead_reckoned_alpha(double v5, double e0) {
+  const double T = 0.01, dt = 1e-3;  // the loop's period, the rig's integration step
+  MotorRig rig;
+  rig.plant.alpha = 0.05;
+  ControlLoop loop;
+  REQUIRE(loop.configure(rig.p, T) == Status::Ok);
+  loop.reset_pose({0, 0, kHalfPi, real(rig.plant.alpha + e0)});
+  const double rate = 1 / (rig.p.geometry.l0 * (1 - 2 * rig.p.geometry.r / rig.p.geometry.l5));
+  double e = e0;
+  real estimate = 0;
+  std::pair<int16_t, int16_t> c = {0, 0};
+  for (int i = 0; i < int(1.0 / T + 0.5); ++i) {
+    REQUIRE(loop.manual({v5, 0}, ControllerMode::Paper, 10) == Status::Ok);
+    const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
+    estimate = o.pose.alpha;
+    rig.duty = o.duty;
+    c = {0, 0};
+    for (int j = 0; j < int(T / dt + 0.5); ++j) {
+      const double a = rig.plant.alpha;
+      e -= dt * rig.v5() * rate * (std::sin(a + e) - std::sin(a));
+      const auto d = rig.advance(dt, dt);
+      c = {int16_t(c.first + d.first), int16_t(c.second + d.second)};
     }
-    const double ratio = std::fabs(estimate - alpha) / 0.01;
+  }
+  return {estimate - rig.plant.alpha, e};
+}
+}  // namespace
+
+TEST_CASE("the loop's dead-reckoned alpha is stable forward and diverges reversing") {
+  const double e0 = 0.03;
+  for (const double v5 : {0.3, -0.3}) {
+    const AlphaDrift drift = dead_reckoned_alpha(v5, 0);
+    const AlphaDrift off = dead_reckoned_alpha(v5, e0);
+    const double ratio = (off.error - drift.error) / e0, want = off.predicted / e0;
     CAPTURE(v5);
     CAPTURE(ratio);
-    if (v5 > 0)
-      CHECK(ratio < 0.25);
-    else
-      CHECK(ratio > 4.0);
+    CAPTURE(want);
+    CAPTURE(drift.error);
+    CHECK(std::fabs(ratio - want) <= 0.05 * std::fabs(want));
+    CHECK((v5 > 0 ? ratio < 0.1 : ratio > 10));
   }
 }
