@@ -23,9 +23,10 @@ const float kMaxW5 = 10.0f;  // [rad/s]
 const float kMaxW6 = 5.8f;   // [rad/s] chassis: 1.0 m/s / l0 (0.172 m)
 const uint32_t kManualTimeoutUs = 200000;
 
-// Joystick actions (lib/dwt JoystickDriver, run by joystick.cpp) use the Paper law's
-// rho = 10 (the Appendix B value, rho x period = 0.5 at 50 ms).
-const float kJoyRho = 10.0f;
+// Joystick actions (lib/dwt JoystickDriver, run by joystick.cpp) use the report's rho:
+// 10 for driving and the inputs (rho x period = 0.5 at 50 ms), 2.78 for the step input,
+// which at 10 would ask for 3.6 times the wheel torque limit from its first step.
+const float kJoyRho = dwt::paper_rho(dwt::TrajectoryKind::None);
 
 enum class Source : uint8_t { None, Host, HostManual, Joystick };
 
@@ -221,7 +222,7 @@ void apply_joystick(dwt::FixedControlLoop& loop, Applied& r) {
   if (g_source != Source::Joystick) loop.trust_alpha();
   const uint8_t mode = uint8_t(a.mode);
   const dwt::Status s = a.type == dwt::JoystickAction::Start
-                            ? run_start(loop, uint8_t(a.kind), mode, kJoyRho)
+                            ? run_start(loop, uint8_t(a.kind), mode, dwt::paper_rho(a.kind))
                             : run_manual(loop, a.v5, a.w5, mode, kJoyRho, a.chassis);
   if (s != dwt::Status::Ok) {
     g_last_status = uint8_t(s);

@@ -230,6 +230,11 @@ DWT_CAPI void dwt_wheel_torques(double tm1, double tm2, double* out) {
 
 // ---- trajectories and control -----------------------------------------------------------
 
+// The report's rho for the trajectory (dwt::paper_rho), or -1 for an unknown kind.
+DWT_CAPI double dwt_paper_rho(int kind) {
+  return valid_kind(kind) ? double(dwt::paper_rho((dwt::TrajectoryKind)kind)) : -1;
+}
+
 // Returns the duration [s] of the default (Appendix B) trajectory, or -1 if refused.
 DWT_CAPI double dwt_trajectory_duration(int kind) {
   if (!valid_kind(kind)) return -1;

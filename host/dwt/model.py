@@ -255,6 +255,15 @@ def _kind(kind: Union[str, int]) -> int:
     return int(kind)
 
 
+def paper_rho(kind: Union[str, int]) -> float:
+    """The gain rho [1/s] the report runs the trajectory with (2.78 for the step, 10 for
+    the others; lib/dwt's paper_rho, which the firmware's joystick uses too)."""
+    rho = float(_native.lib().dwt_paper_rho(_kind(kind)))
+    if rho < 0:
+        raise ValueError(f"trajectory {kind!r} refused by the library")
+    return rho
+
+
 def trajectory_duration(kind: Union[str, int]) -> float:
     """Duration [s] of the Appendix B trajectory."""
     d = float(_native.lib().dwt_trajectory_duration(_kind(kind)))

@@ -187,8 +187,8 @@ class ObserveDriver(SessionDriver):
 
 
 def rho_of(args: argparse.Namespace) -> float:
-    from .sim import DEFAULT_RHO
-    return DEFAULT_RHO[args.trajectory] if args.rho is None else args.rho
+    from . import model
+    return model.paper_rho(args.trajectory) if args.rho is None else args.rho
 
 
 def timeout_of(args: argparse.Namespace, observe: Optional[float] = None) -> float:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Dict, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 import numpy.typing as npt
@@ -17,8 +17,6 @@ from . import _native, model
 from .csvlog import COLUMNS
 
 # Default rho per trajectory (docs/design.md, Appendix B captions).
-DEFAULT_RHO: Dict[str, float] = {"step": 2.78, "straight": 10.0, "rotation": 10.0,
-                                 "circle": 10.0, "parking": 10.0}
 
 
 class SimError(ValueError):
@@ -32,7 +30,7 @@ MAX_ROWS = 1_000_000    # output rows of one run (20 doubles each: 160 MB)
 @dataclass
 class SimOptions:
     trajectory: str
-    rho: Optional[float] = None          # default: DEFAULT_RHO[trajectory]
+    rho: Optional[float] = None          # default: model.paper_rho(trajectory)
     dynamics: str = "full"               # full | linearized
     controller: str = "paper"            # paper | feedforward | computed-torque
     period_ms: Optional[float] = 50.0    # None: continuous controller
@@ -184,7 +182,7 @@ def simulate(opts: SimOptions) -> SimResult:
         raise SimError(f"unknown controller {opts.controller!r}")
     if opts.dynamics not in model.DYNAMICS:
         raise SimError(f"unknown dynamics {opts.dynamics!r}")
-    rho = DEFAULT_RHO[opts.trajectory] if opts.rho is None else float(opts.rho)
+    rho = model.paper_rho(opts.trajectory) if opts.rho is None else float(opts.rho)
     for name, v in (("rho", rho), ("the integration step", opts.dt_ms),
                     ("the control period", opts.period_ms),
                     ("the sample interval", opts.sample_ms), ("the duration", opts.duration)):

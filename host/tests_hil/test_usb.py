@@ -208,6 +208,23 @@ def test_host_stop_is_not_undone_by_the_joystick(elf: Path) -> None:
                for r in trace if r["t_s"] >= _t(first) + period)
 
 
+F_SATURATED = 1 << 5   # dwt/link.h kFaultSaturated
+
+
+def test_button6_runs_the_step_at_the_reports_rho(elf: Path) -> None:
+    """Appendix B.1 runs the step at rho = 2.78, the largest that keeps its first torque
+    under the wheel limit: from rest its error is the whole H^-1 y_d = 25 rad/s per wheel,
+    so tau = rho (I11 + I12)(0) 25 = 2.78 x 0.041745 N m (eq. 108 at alpha = 0) against
+    0.1165 N m. At the drive's rho = 10 it would ask for 0.417 N m, saturated."""
+    frames, _ = _run(elf, _joy("freedom24-synthetic", "step_button6"), 1.3)
+    run = [f for f in _between(frames, 0.8, 9.9) if f.state == link.STATE_TRAJECTORY]
+    assert run and all(f.kind == 1 for f in run), [(f.state, f.kind) for f in frames[-5:]]
+    first = run[0]
+    want = 2.78 * 0.041745
+    assert first.tau1 == pytest.approx(want, rel=0.01) and first.tau2 == pytest.approx(want, rel=0.01)
+    assert first.faults & F_SATURATED == 0
+
+
 def test_release_of_button1_stops(elf: Path) -> None:
     frames, _ = _run(elf, _joy("freedom24-synthetic", "release_button1"), 2.0)
     moving = _between(frames, 0.9, 1.58)

@@ -43,6 +43,13 @@ constexpr TrajectorySpec default_spec(TrajectoryKind kind) {
                                            : TrajectorySpec();  // B.3 above; else None
 }
 
+// The gain rho [1/s] the report runs each input with (§3.6, Appendix B's figures): 2.78
+// for the step, the largest that keeps its first torque under the wheel limit (its error
+// is the whole 25 rad/s at once), 10 for the others.
+constexpr real paper_rho(TrajectoryKind kind) {
+  return kind == TrajectoryKind::Step ? real(2.78) : real(10);
+}
+
 struct Reference {
   Vec2 yd;      // (v5_d [m/s], w5_d [rad/s])
   Vec2 yd_dot;  // (dv5_d/dt, dw5_d/dt)
