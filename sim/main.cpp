@@ -71,6 +71,7 @@ struct Options {
   int cut_encoder = 0;
   double cut_encoder_at = 0;
   bool sense_filtered = false;  // --sense-model filtered (plant.h)
+  bool virtual_work = false;    // --plant-torque-map virtual-work (plant.h)
   double backlash_deg = 0;      // free play at each gearhead output (backlash.h)
   // The robot against the one the firmware is tuned for (report §5): its inertia as a
   // multiple of the report's, its wheel radius [m] (NaN: params.h's).
@@ -96,7 +97,8 @@ void usage() {
       "  [--hang-at S] [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
       "  [--cut-encoder 1|2 [--cut-encoder-at S]]\n"
       "  [--sense-model instant|filtered] [--backlash DEG]\n"
-      "  [--plant-inertia-scale S] [--plant-wheel-radius M] [--eeprom FILE]\n"
+      "  [--plant-inertia-scale S] [--plant-wheel-radius M]\n"
+      "  [--plant-torque-map report|virtual-work] [--eeprom FILE]\n"
       "  [--joint-viscous NMS_PER_RAD] [--joint-coulomb NM]\n"
       "  [--seed N] [--tick-test HZ [--tick-test-phase-us US] [--tick-test-commands-hz HZ]]\n"
       "  [--log N]\n"
@@ -191,6 +193,12 @@ bool parse(int argc, char** argv, Options& o) {
       if (std::strcmp(m, "instant") && std::strcmp(m, "filtered"))
         bad_value(a, "must be instant or filtered", m);
       o.sense_filtered = !std::strcmp(m, "filtered");
+    }
+    else if (a == "--plant-torque-map") {
+      const char* m = val();
+      if (std::strcmp(m, "report") && std::strcmp(m, "virtual-work"))
+        bad_value(a, "must be report or virtual-work", m);
+      o.virtual_work = !std::strcmp(m, "virtual-work");
     }
     else if (a == "--seed") o.faults.seed = uint32_t(num(0, 4294967295.0, kInteger));
     else if (a == "--tick-test") o.tick_test_hz = num(0, 1e6, kAboveLo);
@@ -491,6 +499,7 @@ int main(int argc, char** argv) {
   po.sense_filtered = o.sense_filtered;
   po.backlash = o.backlash_deg * M_PI / 180.0;
   po.inertia_scale = o.plant_inertia_scale;
+  po.virtual_work = o.virtual_work;
   po.joint = o.joint;
   if (o.tick_test_hz > 0) {
     // The plant still runs (motor currents for the ADC) but its encoders are cut off.

@@ -100,7 +100,8 @@ void Plant::step(uint64_t c0) {
   // later in the step takes effect from the next one (at most one step's torque lost).
   if (!bl1_.transmits(m1_.rotor_torque, load1)) tr1 = 0;
   if (!bl2_.transmits(m2_.rotor_torque, load2)) tr2 = 0;
-  tau_ = dwt::wheel_torques(p_.gears, {tr1 * G, tr2 * G});  // eqs. 91-92
+  tau_ = o_.virtual_work ? dwt::wheel_torques_virtual_work(p_, std::sin(s_.alpha), {tr1 * G, tr2 * G})
+                         : dwt::wheel_torques(p_.gears, {tr1 * G, tr2 * G});  // eqs. 91-92
 
   if (stalled_) {
     // A blocked wheel: its rate is 0 from the stall on and the other wheel moves under

@@ -38,6 +38,10 @@ struct PlantOptions {
   bool sense_filtered = false;
   double backlash = 0;  // free play at each gearhead output [rad]; 0 = rigid (backlash.h)
   double inertia_scale = 1;  // the robot's I(alpha) and C x this (dwt::plant_step)
+  // The motors' torques reach the wheels by virtual work (dwt::wheel_torques_virtual_work:
+  // M(alpha)^T, the alpha_dot terms of eqs. 41 and 72 included) instead of eqs. 91-92,
+  // which the controller assumes: a robot that obeys the energy balance.
+  bool virtual_work = false;
   dwt::JointFriction joint;  // friction at the alpha joint (dwt::plant_step; none by default)
 };
 
@@ -67,6 +71,7 @@ class Plant {
   double energy_in() const { return energy_in_; }  // electrical energy drawn [J]
   const Backlash& backlash(int k) const { return k == 0 ? bl1_ : bl2_; }
   double inertia_scale() const { return o_.inertia_scale; }
+  bool virtual_work() const { return o_.virtual_work; }
   const dwt::JointFriction& joint() const { return o_.joint; }
   double wheel_radius() const { return p_.geometry.r; }  // [m], the robot's
   const BacklashFigures& wheel_error() const { return werr_; }

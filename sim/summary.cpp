@@ -224,6 +224,7 @@ std::string make_summary(const RunInfo& r) {
     q.num("i1_max_A", pl.max_abs_current(0)).num("i2_max_A", pl.max_abs_current(1));
     q.num("energy_in_J", pl.energy_in()).boolean("stalled", pl.stalled());
     q.num("inertia_scale", pl.inertia_scale()).num("wheel_radius_m", pl.wheel_radius());
+    q.str("torque_map", pl.virtual_work() ? "virtual-work" : "report");
     q.num("joint_viscous", pl.joint().viscous).num("joint_coulomb", pl.joint().coulomb);
     j.raw("plant", q.done());
     j.raw("backlash", backlash_json(pl, r.backlash_deg));

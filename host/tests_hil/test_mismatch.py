@@ -6,6 +6,7 @@ not from the simulator."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Dict, List, Tuple
 
 import pytest
 
@@ -34,6 +35,24 @@ def test_a_wheel_larger_than_the_firmware_assumes_goes_farther_than_it_thinks(
         assert true / believed == pytest.approx(ratio, abs=0.003)
 
 
+def _other_robot(elf: Path, tmp_path: Path, kind: str, extra: List[str]
+                 ) -> Tuple[float, float, Dict, Dict]:
+    """`kind` on the robot params.h describes and on one changed by `extra`: both runs'
+    path error RMS [mm] and summaries. The changed one must run to its end without a
+    feedback-monitor bit and end at rest (the Hold phase ran until the wheels stood
+    still), within twice the other's path error (+ 10 mm): changed, not unstable."""
+    (tmp_path / "as-compiled").mkdir()
+    r0, s0, _, _ = hil_run(elf, tmp_path / "as-compiled", kind, None)
+    r1, s1, run1, _ = hil_run(elf, tmp_path, kind, None, extra=extra)
+    rms0, rms1 = path_rms_mm(r0.stdout + r0.stderr), path_rms_mm(r1.stdout + r1.stderr)
+    print(f"{kind}: path error RMS {rms0:.2f} mm as compiled, {rms1:.2f} mm with {extra}")
+    tripped = [int(f) & MONITOR_BITS for f in run1["faults"] if int(f) & MONITOR_BITS]
+    assert not tripped, f"the feedback monitor tripped: faults {tripped[0]:#x}"
+    assert rms1 <= 2 * rms0 + 10.0
+    assert abs(s1["plant"]["thd1"]) < 0.2 and abs(s1["plant"]["thd2"]) < 0.2
+    return rms0, rms1, s0, s1
+
+
 @pytest.mark.parametrize("kind", ["step", "circle", "parking"])
 def test_the_loop_carries_half_again_the_inertia(elf: Path, tmp_path: Path,
                                                  kind: str) -> None:
@@ -42,15 +61,20 @@ def test_the_loop_carries_half_again_the_inertia(elf: Path, tmp_path: Path,
     planet-carrier path error stays within twice the tuned robot's (+ 10 mm): the loop's
     pole moves from rho to rho / 1.5 (host/tests/test_sim_mismatch.py), it does not
     go unstable."""
-    (tmp_path / "tuned").mkdir()
-    r0, _, _, _ = hil_run(elf, tmp_path / "tuned", kind, None)
-    r1, s1, run1, _ = hil_run(elf, tmp_path, kind, None,
-                              extra=["--plant-inertia-scale", "1.5"])
-    rms0, rms1 = path_rms_mm(r0.stdout + r0.stderr), path_rms_mm(r1.stdout + r1.stderr)
-    print(f"{kind}: path error RMS {rms0:.2f} mm tuned, {rms1:.2f} mm with 1.5 x the inertia")
+    _, _, _, s1 = _other_robot(elf, tmp_path, kind, ["--plant-inertia-scale", "1.5"])
     assert s1["plant"]["inertia_scale"] == 1.5
-    tripped = [int(f) & MONITOR_BITS for f in run1["faults"] if int(f) & MONITOR_BITS]
-    assert not tripped, f"the feedback monitor tripped: faults {tripped[0]:#x}"
-    assert rms1 <= 2 * rms0 + 10.0
-    # At rest at the end (the Hold phase ran until the wheels stood still).
-    assert abs(s1["plant"]["thd1"]) < 0.2 and abs(s1["plant"]["thd2"]) < 0.2
+
+
+@pytest.mark.parametrize("kind", ["circle", "parking"])
+def test_the_loop_drives_a_robot_whose_motors_act_by_virtual_work(
+        elf: Path, tmp_path: Path, kind: str) -> None:
+    """The controller maps wheel torques to the motors by eqs. 91-92; a robot whose gear
+    trains obey the energy balance (--plant-torque-map virtual-work: M(alpha)^T, lib/dwt
+    wheel_torques_virtual_work, test_model) gives a turn 1 - 2 r/l5 = 0.6 of the torque
+    asked. The loop must still run each input to its end without tripping the feedback
+    monitor, within twice the path error of the robot it assumes (+ 10 mm): the turning
+    mode's gain drops to 0.6 of rho's, the loop does not go unstable."""
+    rms0, rms1, s0, s1 = _other_robot(elf, tmp_path, kind,
+                                      ["--plant-torque-map", "virtual-work"])
+    assert s0["plant"]["torque_map"] == "report" and s1["plant"]["torque_map"] == "virtual-work"
+    assert rms1 != rms0  # the plant took the option

@@ -63,6 +63,8 @@ BAD = [
     ("--motor-viscous", ["-1"]),
     ("--backlash", ["-1"]), ("--backlash", ["nan"]), ("--backlash", ["abc"]),
     ("--backlash", ["31"]),  # degrees of play: beyond 30 a gear train is broken, not worn
+    ("--plant-torque-map", ["energy"]), ("--plant-torque-map", ["Report"]),
+    ("--sense-model", ["average"]),
     ("--plant-inertia-scale", ["0.2"]), ("--plant-inertia-scale", ["nan"]),
     ("--plant-inertia-scale", ["4.5"]), ("--plant-wheel-radius", ["0.029"]),
     ("--plant-wheel-radius", ["40"]),  # millimetres where metres are asked

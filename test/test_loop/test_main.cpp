@@ -6,6 +6,7 @@
 
 #include "dwt/control_loop.h"
 #include "dwt/motor_rig.h"
+#include "dwt/validate.h"
 
 using namespace dwt;
 using dwt::MotorRig;
@@ -560,6 +561,73 @@ TEST_CASE("V_emf: the motors give the commanded torque over each period, from re
   }
   MESSAGE("largest torque error over a period " << worst << " of the limit");
   CHECK(worst < 0.03);
+}
+
+// The torque map both ways round (kinematics.h): the rotor torques the loop asks for by
+// virtual work give back, through wheel_torques_virtual_work, the wheel torques it wanted.
+// Also with unequal gear trains, where det M(alpha) depends on alpha (test_kinematics).
+TEST_CASE("torques_for inverts wheel_torques_virtual_work at any alpha") {
+  Params unequal;
+  unequal.gears.n17 = 1.5;
+  unequal.gears.n79 = 0.8;
+  unequal.gears.n911 = 2.0;
+  unequal.gears.n28 = 1.2;
+  unequal.gears.n810 = 1.1;
+  unequal.gears.n1012 = 0.7;
+  REQUIRE(validate(unequal) == Status::Ok);
+  for (const Params& p : {Params(), unequal})
+  for (const double a : {0.0, 0.4, -1.1, 2.5}) {
+    const MotorMap rotor(p, p.gears.gearhead);
+    CAPTURE(a);
+    CAPTURE(p.gears.n911);
+    const Vec2 want = {0.03, -0.05};
+    const Vec2 back =
+        wheel_torques_virtual_work(p, std::sin(a), p.gears.gearhead * rotor.torques_for(std::sin(a), want));
+    CHECK(back.a == doctest::Approx(want.a).epsilon(1e-12));
+    CHECK(back.b == doctest::Approx(want.b).epsilon(1e-12));
+  }
+}
+
+// A robot turning in place, its gear trains carrying torque either by eqs. 91-92 or by
+// virtual work (MotorRig::virtual_work), the loop mapping it either way (Gears::virtual_work).
+// When the two maps agree the motors give the torque asked, up to what the voltage law
+// leaves (the same few per cent either way); a loop with eqs. 91-92 on the virtual-work
+// robot gets 1 - 2 r/l5 = 0.6 of the turn it asks for, a 40 % error, as the energy
+// balance says (test_model).
+namespace {
+double turn_torque_error(bool loop_vw, bool robot_vw) {
+  Params lp;
+  lp.motor.k_i = 0;
+  lp.gears.virtual_work = loop_vw;
+  ControlLoop loop;
+  REQUIRE(loop.configure(lp, 0.05) == Status::Ok);
+  REQUIRE(loop.start(TrajectoryKind::Rotation, ControllerMode::Paper, 10) == Status::Ok);
+  MotorRig rig;
+  rig.virtual_work = robot_vw;
+  std::pair<int16_t, int16_t> c = {0, 0};
+  double worst = 0, peak = 0;
+  for (int i = 0; i < 40; ++i) {  // 2 s of the rotation's 2.75 s
+    const LoopOutput o = loop.step(c.first, c.second, rig.p.motor.battery);
+    rig.duty = o.duty;
+    c = rig.advance(0.05);
+    const Vec2 err = rig.mean_tau - o.cmd.tau;
+    peak = std::fmax(peak, std::fmax(std::fabs(o.cmd.tau.a), std::fabs(o.cmd.tau.b)));
+    worst = std::fmax(worst, std::fmax(std::fabs(err.a), std::fabs(err.b)));
+  }
+  return worst / peak;
+}
+}  // namespace
+
+TEST_CASE("a loop mapping torques by virtual work drives a virtual-work robot's turn") {
+  const double report = turn_torque_error(false, false), vw = turn_torque_error(true, true);
+  const double mismatched = turn_torque_error(false, true);
+  MESSAGE("largest torque error over a period, of the peak asked: eqs. 91-92 both "
+          << report << ", virtual work both " << vw << ", eqs. 91-92 on virtual work "
+          << mismatched);
+  CHECK(report < 0.05);
+  CHECK(vw < 0.05);
+  CHECK(std::fabs(vw - report) < 0.01);
+  CHECK(mismatched > 0.3);
 }
 
 // alpha is estimated from the counts (eq. 103 with the loop's second-order step): a run

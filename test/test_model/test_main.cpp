@@ -236,6 +236,56 @@ TEST_CASE("joint friction: generalized wheel torques J^T tau_joint, energy lost 
   }
 }
 
+// Constant motor shaft torques on the coasting robot, mapped to the wheels either way. By
+// virtual work the motors' power tau_m . w_m (w_m from eqs. 41 and 72) is all the robot
+// gets: their work is its kinetic energy. Eqs. 91-92 give the wheels as much when the
+// motors drive straight (alpha_dot = 0 at alpha = 0), but 1 / (1 - 2 r/l5) = 1.67 times as
+// much in a turn in place at alpha = 0: w_m = (1 - 2 r/l5) (1, 1) for thd = (-1, 1), while
+// the wheels take tau_m1 + tau_m2 from 91-92.
+TEST_CASE("motor torques by virtual work do the motors' work; eqs. 91-92 do more in a turn") {
+  const Params p;
+  const Geometry& g = p.geometry;
+  const double shrink = 1 - 2 * g.r / g.l5;  // 0.6: det M with the 1:1 DWT
+  const Vec2 turn = wheel_torques_virtual_work(p, 0, {1, 1});
+  CHECK(turn.a == doctest::Approx(-shrink).epsilon(1e-12));
+  CHECK(turn.b == doctest::Approx(shrink).epsilon(1e-12));
+  const Vec2 straight = wheel_torques_virtual_work(p, 0, {-1, 1});
+  const Vec2 report = wheel_torques(p.gears, {-1, 1});
+  CHECK(straight.a == doctest::Approx(report.a).epsilon(1e-12));
+  CHECK(straight.b == doctest::Approx(report.b).epsilon(1e-12));
+
+  for (const bool virtual_work : {true, false}) {
+    CAPTURE(virtual_work);
+    PlantState s;
+    s.thd1 = -4;  // turning left in place, then spun up further
+    s.thd2 = 4;
+    s.alpha = 0.2;
+    const Vec2 tau_m = {2e-3, 2e-3};
+    auto wheel = [&](const PlantState& x) {
+      return virtual_work ? wheel_torques_virtual_work(p, std::sin(x.alpha), tau_m)
+                          : wheel_torques(p.gears, tau_m);
+    };
+    auto motor_power = [&](const PlantState& x) {
+      return dot(tau_m, motor_speeds(p, std::sin(x.alpha), {x.thd1, x.thd2}));
+    };
+    const double e0 = kinetic_energy(s), dt = 1e-4;
+    double work = 0, injected = 0;
+    for (int i = 0; i < 10000; ++i) {  // 1 s
+      const double w0 = motor_power(s), r0 = rounding_power(g, s);
+      plant_step(g, Dynamics::Full, s, wheel(s), dt);
+      work += 0.5 * dt * (w0 + motor_power(s));
+      injected -= 0.5 * dt * (r0 + rounding_power(g, s));
+    }
+    const double gained = kinetic_energy(s) - e0 - injected;
+    MESSAGE("motors' work " << work << " J, kinetic energy gained " << gained << " J");
+    CHECK(work > 0.5 * e0);  // the motors did spin it up
+    if (virtual_work)
+      CHECK(std::fabs(gained - work) < 1e-5 * work);
+    else
+      CHECK(gained > 1.3 * work);  // energy from nowhere: 1.67 at alpha = 0
+  }
+}
+
 TEST_CASE("the linearized model (C = 0) has thdd = I^-1 tau; the full one differs when moving") {
   const Vec2 thd = {10, 20}, tau = {0.05, -0.02};
   const Vec2 lin = forward_dynamics(Dynamics::Linearized, 0.4, thd, tau);

@@ -277,13 +277,15 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
   last_yd_ = o.ref.yd;
   report(o.ref_pose, ref_pose_, ref_turns_);
 
-  // Torque law -> motor shaft torques (eqs. 91-92) -> rotor torques (gearhead).
+  // Torque law -> motor shaft torques (eqs. 91-92, or by virtual work) -> rotor torques.
   const bool torque_saturated =
       torque_law(lim, k.ratios, mode_, gain_, rho_, sin_cos_alpha_, o.thd, o.ref, o.cmd);
   // The joint's friction compensation (control.h; 0 unless set) is a wheel torque on top.
   const Vec2 tau =
       o.cmd.tau + joint_compensation(k.ratios, friction_[2], sin_cos_alpha_.s, o.cmd.xd);
-  o.tau_rotor = {k.rotor_per_wheel_torque.a * tau.a, k.rotor_per_wheel_torque.b * tau.b};
+  o.tau_rotor = k.virtual_work
+                    ? k.rotor_map.torques_for(sin_cos_alpha_.s, tau)
+                    : Vec2{k.rotor_per_wheel_torque.a * tau.a, k.rotor_per_wheel_torque.b * tau.b};
 
   // Voltage law (eqs. 133-136) against the rotor speeds the desired wheel rates need; V_f
   // holds while the torque is saturated (no wind-up on the step input).

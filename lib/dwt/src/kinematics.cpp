@@ -132,4 +132,9 @@ Vec2 wheel_torques(const Gears& gears, Vec2 tau_motor) {
   return {-gears.n1() * tau_motor.a, gears.n2() * tau_motor.b};
 }
 
+Vec2 wheel_torques_virtual_work(const Params& p, real sin_alpha, Vec2 tau_motor) {
+  const Mat2 m = motor_speed_matrix(p, sin_alpha);
+  return {m.m11 * tau_motor.a + m.m21 * tau_motor.b, m.m12 * tau_motor.a + m.m22 * tau_motor.b};
+}
+
 }  // namespace dwt

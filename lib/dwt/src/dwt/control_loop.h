@@ -73,6 +73,7 @@ struct LoopConstants {
   GeometryRatios ratios;
   MotorMap rotor_map;      // wheel rates <-> rotor speeds (gearhead folded in)
   Vec2 rotor_per_wheel_torque = {0, 0};  // eqs. 91-92 and the gearhead: -1/(N1 G), 1/(N2 G)
+  bool virtual_work = false;             // Gears::virtual_work: rotor_map.torques_for instead
   VoltageCoeffs volt = {0, 0, 0, 0, 0, 0, 0, 0};  // its dt and v_limit: the loop's, per step
   LoopConstants() = default;
   constexpr explicit LoopConstants(const Params& p)
@@ -82,6 +83,7 @@ struct LoopConstants {
         rotor_map(p, p.gears.gearhead),
         rotor_per_wheel_torque{-1 / (p.gears.n1() * p.gears.gearhead),
                                1 / (p.gears.n2() * p.gears.gearhead)},
+        virtual_work(p.gears.virtual_work),
         volt(voltage_coeffs(p, 0, 0)) {}
   // Manual reference limits, r wheel_rate and 2 r wheel_rate / l5, computed when a command
   // asks (not kept: RAM is the Uno's other scarce resource). The limits themselves are

@@ -111,6 +111,14 @@ struct MotorMap {
         n1{(1 / det(m0)) * m1.b, -(1 / det(m0)) * m1.a},
         det0(det(m0)),
         det_ratio((n0.m11 + n0.m21) * m1.a + (n0.m12 + n0.m22) * m1.b) {}
+  // Motor-side torques whose virtual work is that of the wheel torques tau: M(s)^-T tau,
+  // with M^-1 as wheel_rates has it (the inverse of wheel_torques_virtual_work).
+  Vec2 torques_for(real sin_alpha, Vec2 tau) const {
+    const real e = sin_alpha * (tau.a - tau.b);
+    Vec2 t = {n0.m11 * tau.a + n0.m21 * tau.b + e * n1.a, n0.m12 * tau.a + n0.m22 * tau.b + e * n1.b};
+    if (det_ratio != 0) t = (1 / (1 + sin_alpha * det_ratio)) * t;
+    return t;
+  }
   Mat2 matrix(real sin_alpha) const {  // M(s) itself
     return {m0.m11 + sin_alpha * m1.a, m0.m12 + sin_alpha * m1.a, m0.m21 + sin_alpha * m1.b,
             m0.m22 + sin_alpha * m1.b};
@@ -129,5 +137,13 @@ struct MotorMap {
 // Wheel torques to motor shaft torques, eqs. 91-92 (tau1 = -N1 tau'1, tau2 = N2 tau'2).
 Vec2 motor_torques(const Gears& gears, Vec2 tau_wheel);
 Vec2 wheel_torques(const Gears& gears, Vec2 tau_motor);
+// The motor shaft torques' generalized forces on (theta1, theta2) by virtual work: each
+// motor turns at w_m = M(alpha) thd (eqs. 41, 72), so its power tau_m . w_m is that of
+// M(alpha)^T tau_m at the wheel rates. Eqs. 91-92 keep only M's gear ratios and leave out
+// the alpha_dot column: with the 1:1 DWT at alpha = 0 the two agree driving straight, but
+// in a turn in place 91-92 give the wheels 1 / (1 - 2 r/l5) = 1.67 times the power the
+// motors put in. The controller follows 91-92 (the report's); the simulated robot can
+// be driven by either (docs/design.md, "The report's torque map").
+Vec2 wheel_torques_virtual_work(const Params& p, real sin_alpha, Vec2 tau_motor);
 
 }  // namespace dwt

@@ -24,6 +24,7 @@ struct MotorRig {
   Vec2 mean_tau = {0, 0};  // wheel torques the motors gave, averaged over the last period
   double inertia_scale = 1;  // plant_step's: a robot heavier or lighter than the report's
   Dynamics dynamics = Dynamics::Full;
+  bool virtual_work = false;  // motor torques to the wheels by M(alpha)^T, not eqs. 91-92
   JointFriction joint;  // friction at the alpha joint (dynamics.h): none by default
   // Encoder faults: reversed = N counts the wrong way (UP/DN swapped); cut = N sends no
   // counts (its cable unplugged). blocked = wheel N held on the floor (plant_step's
@@ -43,7 +44,9 @@ struct MotorRig {
       const Vec2 phid = G * motor_speeds(p, std::sin(plant.alpha), before);
       const MotorOutput m1 = dc_motor(p.motor, battery * duty.a, phid.a);
       const MotorOutput m2 = dc_motor(p.motor, battery * duty.b, phid.b);
-      const Vec2 tau = wheel_torques(p.gears, G * Vec2{m1.rotor_torque, m2.rotor_torque});
+      const Vec2 tau_m = G * Vec2{m1.rotor_torque, m2.rotor_torque};
+      const Vec2 tau = virtual_work ? wheel_torques_virtual_work(p, std::sin(a0), tau_m)
+                                    : wheel_torques(p.gears, tau_m);
       if (blocked) (blocked == 1 ? plant.thd1 : plant.thd2) = 0;
       plant_step(p.geometry, dynamics, plant, tau, dt, uint8_t(blocked), inertia_scale, joint);
       mean_tau = mean_tau + (1.0 / n) * tau;

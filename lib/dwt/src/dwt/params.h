@@ -40,6 +40,11 @@ struct Gears {
   real n17 = 1, n79 = 1, n911 = 1;    // train 1: wheel 1 -> gear 7 -> sun 9 -> gear 11 (motor 1)
   real n28 = 1, n810 = 1, n1012 = 1;  // train 2: wheel 2 -> gear 8 -> sun 10 -> gear 12 (motor 2)
   real gearhead = real(3249.0 / 169.0);  // GP22A planetary, rotor turns per shaft turn, §3.6
+  // How the control loop turns wheel torques into motor torques: false, eqs. 91-92 (the
+  // report's); true, by virtual work, M(alpha)^-T (kinematics.h wheel_torques_virtual_work;
+  // docs/design.md, "The report's torque map"). The simulated robot's own map is
+  // dwt-robot-sim --plant-torque-map.
+  bool virtual_work = false;
   constexpr real n1() const { return n17 * n79 * n911; }    // N_{1,m1}, eq. 91
   constexpr real n2() const { return n28 * n810 * n1012; }  // N_{2,m2}, eq. 92
 };
