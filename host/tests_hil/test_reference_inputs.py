@@ -7,17 +7,20 @@ Three comparisons per run:
     hil` logs) against where the simulated robot really is (--trace-csv, 1 kHz). Tight:
     10 mm + 2 % of the path length. Only encoder quantization (one count is 2 pi / (512 x
     19.2) rad of motor shaft) and the firmware's 50 ms float32 pose update separate them;
-    measured <= 4 mm on four of the runs and 15 mm on parking when this was set.
+    measured <= 4.4 mm on all five runs (parking) on 2026-12-13.
  2. the simulated robot's true motion against the same reference input in `dwt sim`.
     `dwt sim` applies the controller's wheel torques exactly; the firmware turns them into
     motor voltages (eqs. 133-136) with V_emf from the rotor speed measured over the last
     period, and the motor current follows V - K_emf phid. The bounds are the requirement
-    that this voltage layer cost little tracking: the true path may leave the reference
-    path by at most what `dwt sim` does plus 10 % of the path length (+10 mm for the
-    encoder and the pose estimate), the heading by what `dwt sim` does plus 10 % of the
-    total heading swing, plus the drift one PWM count can cause before V_f trims it (see
-    pwm_heading_drift), and each wheel rate may differ from `dwt sim`'s by at most
-    10 % of the 25 rad/s limit.
+    that this voltage layer cost no tracking: the true path may leave the reference path
+    by at most what `dwt sim` does plus 10 mm (the encoder and the pose estimate), the
+    heading by what `dwt sim` does plus the drift one PWM count can cause before V_f
+    trims it (see pwm_heading_drift), and each wheel rate may differ from `dwt sim`'s by
+    at most 10 % of the 25 rad/s limit. (V_f's integral action lets the firmware track
+    better than `dwt sim`'s torques: 272 against 334 mm on the step, 55 against 91 on the
+    circle when this was set. The bounds had 10 % of the path length and of the heading
+    swing more before: a V_tau halved in the firmware then passed on four inputs, path
+    errors doubled; now the step, straight and parking inputs fail on it.)
 
  3. the simulated robot's true motion against `dwt sim --loop firmware`, the same lib
     ControlLoop run natively (in double, on a 1 ms RK4 plant, with the DC motors of
@@ -118,12 +121,11 @@ def test_reference_input_matches_dwt_sim(elf: Path, kind: str, tmp_path: Path) -
     th_ref = ref["th5_rad"][0] + np.concatenate(
         ([0.0], np.cumsum(0.5 * (ref["w5_ref_radps"][n][1:] + ref["w5_ref_radps"][n][:-1])
                           * np.diff(ts[n]))))
-    turn = float(np.sum(np.abs(np.diff(th_ref))))  # total heading swing [rad]
     sim_head = np.abs(thr - th_ref).max()
     hil_head = np.abs(true_at("th5_rad", ts[n]) - th_ref).max()
     rate = max(np.abs(true_at(c, ts[n]) - ref[c][n]).max() for c in ("thd1_radps", "thd2_radps"))
-    tol_path = sim_path + 0.10 * length + 0.010
-    tol_head = sim_head + 0.10 * turn + pwm_heading_drift() * T
+    tol_path = sim_path + 0.010
+    tol_head = sim_head + pwm_heading_drift() * T
     print(f"{kind}: L {length:.2f} m; estimate {est.max()*1e3:.1f} mm; tracking: path "
           f"{hil_path*1e3:.0f} mm (dwt sim {sim_path*1e3:.0f}, bound {tol_path*1e3:.0f}), "
           f"heading {hil_head:.3f} rad (dwt sim {sim_head:.3f}, bound {tol_head:.3f}); "
