@@ -102,7 +102,6 @@ TEST_CASE("synthetic Freedom 2.4: layout of usb-facts §6.4") {
   check_field(l.rz, 24, 8, 0, 255);
   check_run(l.buttons[0], 32, 1, 10);
   check_field(l.throttle, 48, 8, 0, 255);
-  CHECK(sizeof(Layout) <= 50);  // 43 on the AVR (static_assert in hid_parser.h)
   check_prefixes(d);
 }
 
