@@ -325,7 +325,9 @@ struct dwt_sim_config {
   // control step (ControlLoop::measure_alpha of AlphaCounter::update, zero 0, not
   // reversed), as the firmware does with its AS5047P; 0: alpha is dead-reckoned (eq. 103).
   int32_t alpha_sensor;
-  int32_t reserved;
+  // loop 1: nonzero makes the robot's motors act on the wheels by virtual work
+  // (dwt::wheel_torques_virtual_work, MotorRig::virtual_work) instead of eqs. 91-92.
+  int32_t plant_virtual_work;
 };
 
 struct dwt_sim_stats {
@@ -432,6 +434,7 @@ int simulate_loop(const dwt_sim_config* c, double* out, dwt_sim_stats* stats) {
   rig.inertia_scale = c->plant_inertia_scale;
   rig.dynamics = (dwt::Dynamics)c->dynamics;
   rig.joint = {c->joint_viscous, c->joint_coulomb};
+  rig.virtual_work = c->plant_virtual_work != 0;
   rig.plant.x5 = c->x5;
   rig.plant.y5 = c->y5;
   rig.plant.th5 = c->th5;

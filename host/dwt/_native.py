@@ -53,7 +53,7 @@ class SimConfig(ctypes.Structure):
         ("comp_joint_coulomb", ctypes.c_double),
         ("comp_joint_viscous", ctypes.c_double),
         ("alpha_sensor", ctypes.c_int32),
-        ("reserved", ctypes.c_int32),
+        ("plant_virtual_work", ctypes.c_int32),
     ]
 
 

@@ -174,6 +174,10 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--plant-wheel-radius", type=_positive(float), default=None, metavar="M",
                    help="the simulated robot's wheel radius [m], within 25 %% of the "
                    "controller's (params.h: 0.040 m, the default)")
+    m.add_argument("--plant-torque-map", choices=("report", "virtual-work"), default="report",
+                   help="how the simulated robot's motors turn its wheels (--loop firmware): "
+                   "report, eqs. 91-92, as the controller assumes (default); virtual-work, "
+                   "M(alpha)^T, which keeps the energy balance in turns (docs/design.md)")
     m.add_argument("--joint-viscous", type=_within(0, 100), default=0.0, metavar="B",
                    help="viscous friction b [N m s/rad] at the joint between the planet-"
                    "carrier and the chassis (report §5's first friction source), on alpha "
@@ -500,7 +504,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
                           compensation=tuple(args.compensate_friction or (0.0, 0.0)),
                           joint_viscous=args.joint_viscous, joint_coulomb=args.joint_coulomb,
                           joint_compensation=tuple(args.compensate_joint or (0.0, 0.0)),
-                          alpha_sensor=args.alpha_sensor)
+                          alpha_sensor=args.alpha_sensor,
+                          plant_torque_map=args.plant_torque_map)
     try:
         res = sim.simulate(opts)
     except sim.SimError as e:

@@ -41,6 +41,10 @@ class SimOptions:
     # configuration-dependent control fit for other inertial or geometric parameters?)
     plant_inertia_scale: float = 1.0     # its I(alpha) and C as a multiple of the report's
     plant_wheel_radius: Optional[float] = None  # [m]; default: the controller's (params.h)
+    # How its motors' torques reach the wheels (firmware loop only: the torque loop has no
+    # motors): "report", eqs. 91-92, as the controller assumes; "virtual-work", M(alpha)^T
+    # (docs/design.md, "The report's torque map").
+    plant_torque_map: str = "report"
     # loop "torque": the torque law on the robot (§3.6). "firmware": the firmware's control
     # loop (lib ControlLoop: encoder counts, the voltage law, duty) driving the robot
     # through its DC motors, whose rotors lose motor_coulomb c tanh(phid) + motor_viscous b
@@ -118,10 +122,13 @@ class SimResult:
                           f"b={o.joint_compensation[1]:g}")
             if o.alpha_sensor:
                 plant += " alpha-sensor"
+            if o.plant_torque_map != "report":
+                plant += f" torque-map={o.plant_torque_map}"
         return (f"{o.trajectory} {o.controller} {o.dynamics} rho={self.rho:g} {per}{plant}")
 
 
 LOOPS = {"torque": 0, "firmware": 1}
+TORQUE_MAPS = ("report", "virtual-work")
 MOTOR_FRICTION_MAX = 100.0   # the simulated robot's bound on its --motor-*/--joint-* friction
 
 
@@ -129,6 +136,9 @@ def _check_loop(opts: SimOptions) -> None:
     """The firmware loop's options: only with it, in range, and with a period the loop takes."""
     if opts.loop not in LOOPS:
         raise SimError(f"unknown loop {opts.loop!r} (torque or firmware)")
+    if opts.plant_torque_map not in TORQUE_MAPS:
+        raise SimError(f"unknown torque map {opts.plant_torque_map!r} "
+                       f"({' or '.join(TORQUE_MAPS)})")
     for name, v in (("joint viscous friction", opts.joint_viscous),
                     ("joint Coulomb friction", opts.joint_coulomb)):
         if not (math.isfinite(v) and 0 <= v <= MOTOR_FRICTION_MAX):
@@ -141,6 +151,9 @@ def _check_loop(opts: SimOptions) -> None:
         if opts.alpha_sensor:
             raise SimError("the alpha sensor needs the firmware loop (--loop firmware): the "
                            "torque law is given the true alpha")
+        if opts.plant_torque_map != "report":
+            raise SimError("the plant's torque map needs the firmware loop (--loop firmware): "
+                           "the torque loop applies wheel torques, not motor torques")
         return
     if opts.period_ms is None:
         raise SimError("the firmware loop runs at a period (--period-ms), not --continuous")
@@ -255,7 +268,8 @@ def simulate(opts: SimOptions) -> SimResult:
         motor_viscous=opts.motor_viscous, comp_coulomb=opts.compensation[0],
         comp_viscous=opts.compensation[1], joint_viscous=opts.joint_viscous,
         joint_coulomb=opts.joint_coulomb, comp_joint_coulomb=opts.joint_compensation[0],
-        comp_joint_viscous=opts.joint_compensation[1], alpha_sensor=int(opts.alpha_sensor))
+        comp_joint_viscous=opts.joint_compensation[1], alpha_sensor=int(opts.alpha_sensor),
+        plant_virtual_work=int(opts.plant_torque_map == "virtual-work"))
     rows = int(lib.dwt_sim_rows(cfg))
     if rows != n_rows:   # the config did not reach the library as meant
         raise SimError(f"the library counts {rows} rows for {n_rows}: config not taken as given")

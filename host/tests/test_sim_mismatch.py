@@ -71,6 +71,9 @@ def test_the_loop_stays_stable_with_half_again_the_inertia(kind: str) -> None:
     ({"plant_inertia_scale": float("nan")}, "inertia scale"),
     ({"plant_wheel_radius": 0.029}, "wheel radius must be within 30..50 mm"),
     ({"plant_wheel_radius": 0.051}, "wheel radius"),
+    ({"plant_torque_map": "virtual-work"}, "torque map needs the firmware loop"),
+    ({"plant_torque_map": "energy", "loop": "firmware", "period_ms": 50},
+     "unknown torque map 'energy'"),
 ])
 def test_a_mismatch_out_of_range_is_refused(opts: dict, words: str) -> None:
     with pytest.raises(sim.SimError, match=words):
@@ -88,3 +91,20 @@ def test_the_cli_takes_the_mismatch_and_names_it(tmp_path) -> None:
                         "--out", str(out), "--plant-inertia-scale", "9"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "inertia scale must be within" in r.stderr, r.stderr
+
+
+def test_a_turn_on_the_virtual_work_robot_gets_less_torque_than_the_loop_asks() -> None:
+    """--plant-torque-map virtual-work reaches the MotorRig: turning in place, its wheels
+    get M(alpha)^T of the motors' torques, 1 - 2 r/l5 = 0.6 of what eqs. 91-92 (the
+    loop's map) promise, so the rotation's w5 lags its reference more than on the robot the
+    loop assumes; driving straight at alpha = 0 nothing changes (alpha_dot = 0)."""
+    def run(kind: str, torque_map: str) -> float:
+        res = sim.simulate(sim.SimOptions(kind, period_ms=50, loop="firmware",
+                                          plant_torque_map=torque_map))
+        if kind != "rotation":
+            return res.summary.rms_path_error
+        return float(abs(res.column("w5_radps") - res.column("w5_ref_radps")).max())
+    # More, not 1 / 0.6 times more: V_emf, taken from the desired rotor speeds, drives most
+    # of the turn whatever the torque map (0.53 against 0.70 rad/s when this was written).
+    assert run("rotation", "virtual-work") > 1.1 * run("rotation", "report")
+    assert run("straight", "virtual-work") == pytest.approx(run("straight", "report"), rel=0.02)

@@ -5,12 +5,16 @@ simulated robot, while the firmware keeps params.h. Expected figures from the ki
 not from the simulator."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Dict, List, Tuple
 
 import pytest
 
+from dwt import model
+
 from test_backlash import MONITOR_BITS, hil_run, path_rms_mm
+from test_reference_inputs import loop_deviation, trace_offset
 
 R_FIRMWARE = 0.040  # params.h
 
@@ -78,3 +82,27 @@ def test_the_loop_drives_a_robot_whose_motors_act_by_virtual_work(
                                       ["--plant-torque-map", "virtual-work"])
     assert s0["plant"]["torque_map"] == "report" and s1["plant"]["torque_map"] == "virtual-work"
     assert rms1 != rms0  # the plant took the option
+
+
+def test_the_virtual_work_robot_in_simavr_is_dwt_sims(elf: Path, tmp_path: Path) -> None:
+    """The two simulated robots take the option alike: the firmware in simavr on
+    --plant-torque-map virtual-work (sim/plant.cpp) moves as `dwt sim --loop firmware
+    --plant-torque-map virtual-work` (the native loop on the MotorRig) says, within the
+    bounds test_reference_inputs holds the two to on the robot of eqs. 91-92; and that
+    deviation is well below the difference the map makes (18.6 mm of path error RMS on the
+    circle when this was written)."""
+    _, _, run, tr = hil_run(elf, tmp_path, "circle", None, trace_hz=1000,
+                            extra=["--plant-torque-map", "virtual-work"])
+    T = model.trajectory_duration("circle")
+    off = trace_offset(run, tr, T)
+    path, head, rate = loop_deviation("circle", tmp_path, tr, off, T,
+                                      ["--plant-torque-map", "virtual-work"])
+    length = 2 * math.pi * 0.5  # B.4: a circle of 0.5 m radius
+    print(f"virtual-work circle against dwt sim --loop firmware: path {path*1e3:.1f} mm, "
+          f"heading {head:.4f} rad, wheel rate {rate:.3f} rad/s")
+    assert path <= 0.002 + 0.003 * length
+    assert head <= 0.02
+    assert rate <= 1.0
+    # Against the other map the same comparison fails: the option is what moves it.
+    other, _, _ = loop_deviation("circle", tmp_path, tr, off, T)
+    assert other > 3 * (0.002 + 0.003 * length), other

@@ -37,6 +37,7 @@ from __future__ import annotations
 import subprocess
 import sys
 from pathlib import Path
+from typing import Sequence, Tuple
 
 import numpy as np
 import pytest
@@ -135,20 +136,31 @@ def test_reference_input_matches_dwt_sim(elf: Path, kind: str, tmp_path: Path) -
     assert rate <= RATE_TOL, f"wheel rate off dwt sim by {rate:.2f} rad/s"
 
     # 3. the truth against the firmware's loop simulated natively
-    loop_csv = tmp_path / "loop.csv"
-    r = _dwt(["sim", "--trajectory", kind, "--period-ms", "50", "--loop", "firmware",
-              "--out", str(loop_csv)])
-    assert r.returncode == 0, r.stderr[-2000:]
-    lp = read_run(loop_csv)
-    tl = lp["t_s"]
-    m = tl <= T
-    loop_path = np.hypot(true_at("x5_m", tl[m]) - lp["x5_m"][m],
-                         true_at("y5_m", tl[m]) - lp["y5_m"][m]).max()
-    loop_head = np.abs(true_at("th5_rad", tl[m]) - lp["th5_rad"][m]).max()
-    loop_rate = max(np.abs(true_at(c, tl[m]) - lp[c][m]).max()
-                    for c in ("thd1_radps", "thd2_radps"))
+    loop_path, loop_head, loop_rate = loop_deviation(kind, tmp_path, tr, off, T)
     print(f"{kind}: against dwt sim --loop firmware: path {loop_path*1e3:.1f} mm, heading "
           f"{loop_head:.4f} rad, wheel rate {loop_rate:.3f} rad/s")
     assert loop_path <= 0.002 + 0.003 * length
     assert loop_head <= 0.02
     assert loop_rate <= 1.0
+
+
+def loop_deviation(kind: str, tmp_path: Path, tr: np.ndarray, off: float, T: float,
+                   extra: Sequence[str] = ()) -> Tuple[float, float, float]:
+    """Comparison 3: the simulated robot's true motion (trace `tr`, the run's t = 0 at
+    `off`) against `dwt sim --loop firmware` with the same `extra` options, up to T: the
+    largest path [m], heading [rad] and wheel-rate [rad/s] differences."""
+    loop_csv = tmp_path / "loop.csv"
+    r = _dwt(["sim", "--trajectory", kind, "--period-ms", "50", "--loop", "firmware",
+              "--out", str(loop_csv), *extra])
+    assert r.returncode == 0, r.stderr[-2000:]
+    lp = read_run(loop_csv)
+    tl = lp["t_s"]
+    m = tl <= T
+
+    def true_at(col: str) -> np.ndarray:
+        return np.interp(tl[m] + off, tr["t_s"], tr[col])
+
+    path = np.hypot(true_at("x5_m") - lp["x5_m"][m], true_at("y5_m") - lp["y5_m"][m]).max()
+    head = np.abs(true_at("th5_rad") - lp["th5_rad"][m]).max()
+    rate = max(np.abs(true_at(c) - lp[c][m]).max() for c in ("thd1_radps", "thd2_radps"))
+    return float(path), float(head), float(rate)
