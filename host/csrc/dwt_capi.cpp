@@ -224,6 +224,16 @@ DWT_CAPI void dwt_motor_torques(double tau1, double tau2, double* out) {
   put(dwt::motor_torques(params().gears, dwt::Vec2{tau1, tau2}), out);
 }
 
+// The motor shaft torques whose virtual work is that of wheel torques tau at alpha
+// (MotorMap::torques_for, the inverse of dwt::wheel_torques_virtual_work).
+DWT_CAPI void dwt_motor_torques_virtual_work(double alpha, double tau1, double tau2, double* out) {
+  put(dwt::MotorMap(params(), 1).torques_for(sin(alpha), dwt::Vec2{tau1, tau2}), out);
+}
+
+DWT_CAPI void dwt_wheel_torques_virtual_work(double alpha, double tm1, double tm2, double* out) {
+  put(dwt::wheel_torques_virtual_work(params(), sin(alpha), dwt::Vec2{tm1, tm2}), out);
+}
+
 DWT_CAPI void dwt_wheel_torques(double tm1, double tm2, double* out) {
   put(dwt::wheel_torques(params().gears, dwt::Vec2{tm1, tm2}), out);
 }

@@ -133,6 +133,8 @@ def _declare(lib: ctypes.CDLL) -> None:
         "dwt_wheel_rates": (vp, [d, d, d, c_double_p]),
         "dwt_motor_torques": (vp, [d, d, c_double_p]),
         "dwt_wheel_torques": (vp, [d, d, c_double_p]),
+        "dwt_motor_torques_virtual_work": (vp, [d, d, d, c_double_p]),
+        "dwt_wheel_torques_virtual_work": (vp, [d, d, d, c_double_p]),
         "dwt_trajectory_duration": (d, [i]),
         "dwt_paper_rho": (d, [i]),
         "dwt_trajectory_sample": (i, [i, sz, c_double_p, c_double_p]),

@@ -445,6 +445,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p.add_argument("--no-joint", action="store_true",
                    help="leave out the joint's friction fit (the motors' own fits only)")
+    p.add_argument("--torque-map", choices=("report", "virtual-work"), default="report",
+                   help="how the wheel torques the logged motion needs are put on the motors "
+                        "for the friction fit: report, eqs. 91-92 (default, as the loop "
+                        "does); virtual-work, M(alpha)^-T (docs/design.md, \"The report's "
+                        "torque map\"; the residual does not tell the two apart)")
 
     from .friction import add_parser as add_friction_parser
     add_friction_parser(sub, _finite, _positive(float), _baud)

@@ -360,9 +360,11 @@ class FitResult:
     defaults: Dict[str, float]   # resistance, k_tau, k_emf, battery, viscous, coulomb
     friction: List["FrictionFit"] = field(default_factory=list)   # per motor; [] not asked
     joint: Optional["JointFrictionFit"] = None   # the joint's and the motors'; None not asked
+    torque_map: str = "report"   # how the motion's wheel torques were put on the motors
 
     def as_json(self) -> Dict[str, object]:
         return {"files": self.files, "battery_V": self.battery, "defaults": self.defaults,
+                "torque_map": self.torque_map,
                 "motors": [asdict(m) for m in self.motors],
                 "friction": [asdict(f) for f in self.friction],
                 "joint_friction": self.joint.as_json() if self.joint else None}
@@ -389,12 +391,14 @@ def period_rotor_speeds(alpha: Array, thd1: Array, thd2: Array) -> Array:
     return g * out
 
 
-def rotor_torques_needed(t: Array, alpha: Array, thd: Array, w_ok: BoolArray) -> Array:
+def rotor_torques_needed(t: Array, alpha: Array, thd: Array, w_ok: BoolArray,
+                         torque_map: str = "report") -> Array:
     """The rotor torques [N m] the robot's motion needs at the row instants t_j, shape (N, 2),
     NaN where a neighbouring period is unusable: the wheel torques I(alpha) thdd +
     C(alpha, thd) thd (eqs. 105-109) with thd(t_j) ~ (thd_j + thd_{j+1}) / 2 and thdd(t_j)
     ~ (thd_{j+1} - thd_j) / (t_{j+1} - t_j), the central difference of the two period means
-    around t_j (module docstring), mapped to the motors by eqs. 91-92 and the gearhead."""
+    around t_j (module docstring), mapped to the motors by eqs. 91-92 (or `torque_map`,
+    model.TORQUE_MAPS) and the gearhead."""
     g = model.params().gearhead
     out = np.full((t.size, 2), np.nan)
     for j in np.flatnonzero(w_ok[:-1] & w_ok[1:]):
@@ -404,11 +408,12 @@ def rotor_torques_needed(t: Array, alpha: Array, thd: Array, w_ok: BoolArray) ->
         rate = 0.5 * (thd[j] + thd[j + 1])
         tau_wheel = (model.inertia(float(alpha[j])) @ ((thd[j + 1] - thd[j]) / dt) +
                      model.coriolis(float(alpha[j]), rate) @ rate)
-        out[j] = model.motor_torques(tau_wheel) / g
+        out[j] = model.motor_torques_by(torque_map, float(alpha[j]), tau_wheel) / g
     return out
 
 
-def joint_rates(t: Array, alpha: Array, thd: Array, w_ok: BoolArray) -> Tuple[Array, Array]:
+def joint_rates(t: Array, alpha: Array, thd: Array, w_ok: BoolArray,
+                torque_map: str = "report") -> Tuple[Array, Array]:
     """alphadot [rad/s] at the row instants t_j, shape (N,), and each motor's rotor torque
     per unit torque at the alpha joint, shape (N, 2); NaN where a neighbouring period is
     unusable (as rotor_torques_needed). alphadot = J(alpha_j) . (thd_j + thd_{j+1}) / 2
@@ -422,7 +427,7 @@ def joint_rates(t: Array, alpha: Array, thd: Array, w_ok: BoolArray) -> Tuple[Ar
         a = float(alpha[j])
         jac = np.array([model.alpha_rate(a, (1.0, 0.0)), model.alpha_rate(a, (0.0, 1.0))])
         rate[j] = float(jac @ (0.5 * (thd[j] + thd[j + 1])))
-        gain[j] = model.motor_torques(jac) / g
+        gain[j] = model.motor_torques_by(torque_map, a, jac) / g
     return rate, gain
 
 
@@ -446,7 +451,8 @@ def drive_delays(t: Array, step: Array, cycles: Array) -> Array:
 
 def rows_from_run(run: csvlog.Run, battery: float,
                   current_offset: float = DEFAULT_CURRENT_OFFSET,
-                  current_max: float = DEFAULT_CURRENT_MAX) -> List[MotorRows]:
+                  current_max: float = DEFAULT_CURRENT_MAX,
+                  torque_map: str = "report") -> List[MotorRows]:
     """Both motors' rows of one firmware log, NaN where a value is not usable: the
     voltage of Idle rows (bridge asleep) or a bad pwm, the speed of a period after a
     fault (encoder, overrun, watchdog reset) or a step gap, a clipped current."""
@@ -464,8 +470,8 @@ def rows_from_run(run: csvlog.Run, battery: float,
     w_ok[1:] = (good[1:] & (np.diff(step) == 1) & np.isfinite(run["alpha_rad"][:-1]) &
                 np.isfinite(run["thd1_radps"][1:]) & np.isfinite(run["thd2_radps"][1:]))
     thd = np.column_stack([run["thd1_radps"], run["thd2_radps"]])
-    tau = rotor_torques_needed(run["t_s"], run["alpha_rad"], thd, w_ok)
-    alpha_rate, joint_gain = joint_rates(run["t_s"], run["alpha_rad"], thd, w_ok)
+    tau = rotor_torques_needed(run["t_s"], run["alpha_rad"], thd, w_ok, torque_map)
+    alpha_rate, joint_gain = joint_rates(run["t_s"], run["alpha_rad"], thd, w_ok, torque_map)
     # NaN throughout: no step_cycles, the compare value's instant (and so motor 1's
     # reading's, firmware_timings) unknown; 0 where it is used.
     delay = np.full(n, np.nan)
@@ -490,7 +496,8 @@ def rows_from_run(run: csvlog.Run, battery: float,
 
 def load_rows(paths: Sequence[Union[str, Path]], battery: float,
               current_offset: float = DEFAULT_CURRENT_OFFSET,
-              current_max: float = DEFAULT_CURRENT_MAX) -> List[MotorRows]:
+              current_max: float = DEFAULT_CURRENT_MAX,
+              torque_map: str = "report") -> List[MotorRows]:
     """Rows of both motors from all logs (rows of different files are never paired)."""
     acc = [MotorRows(), MotorRows()]
     for p in paths:
@@ -501,7 +508,8 @@ def load_rows(paths: Sequence[Union[str, Path]], battery: float,
         if run.truncated:  # as dwt plot says it: the rows fitted are not all the file's
             print(f"dwt fit: note: {p}: its last line was cut off and is left out",
                   file=sys.stderr)
-        for m, r in enumerate(rows_from_run(run, battery, current_offset, current_max)):
+        for m, r in enumerate(rows_from_run(run, battery, current_offset, current_max,
+                                            torque_map)):
             acc[m] = acc[m].extend(r)
     return acc
 
@@ -878,11 +886,13 @@ def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
              current_max: float = DEFAULT_CURRENT_MAX,
              timing: Union[None, Timing, Sequence[Optional[Timing]]] = None,
              min_samples: int = MIN_SAMPLES, sense: str = "instant",
-             friction: bool = True, joint: bool = True) -> FitResult:
+             friction: bool = True, joint: bool = True,
+             torque_map: str = "report") -> FitResult:
     """Both motors' constants from one or more firmware logs; timing: one for both motors
     or one per motor (None: offset 0, side fitted); sense: one of SENSE_MODELS; friction:
     also each motor's rotor friction, with the fitted constants (fit_friction); joint
-    (with friction): also the joint's friction with both motors' (fit_joint_friction)."""
+    (with friction): also the joint's friction with both motors' (fit_joint_friction);
+    torque_map: how the motion's wheel torques are put on the motors (model.TORQUE_MAPS)."""
     from .fit_joint import fit_joint_friction
     defaults = motor_defaults()
     volts = defaults["battery"] if battery is None else battery
@@ -890,7 +900,7 @@ def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
         [timing, timing] if timing is None or isinstance(timing, Timing) else list(timing))
     if len(timings) != 2:
         raise ValueError("timing: one for both motors or one per motor")
-    rows = load_rows(paths, volts, current_offset, current_max)
+    rows = load_rows(paths, volts, current_offset, current_max, torque_map)
     derived = firmware_timings(rows[0])
     if derived is not None:
         timings = [t if t is not None else d for t, d in zip(timings, derived)]
@@ -899,7 +909,7 @@ def fit_runs(paths: Sequence[Union[str, Path]], battery: Optional[float] = None,
     fr = [fit_friction(r, m + 1, motors[m], volts) for m, r in enumerate(rows)] if friction \
         else []
     jf = fit_joint_friction(rows, motors, volts) if friction and joint else None
-    return FitResult(motors, [str(p) for p in paths], volts, defaults, fr, jf)
+    return FitResult(motors, [str(p) for p in paths], volts, defaults, fr, jf, torque_map)
 
 
 # ---- output --------------------------------------------------------------------------------
@@ -948,6 +958,9 @@ def _friction_lines(res: FitResult) -> List[str]:
     """The friction table: c and b +- standard error per motor, then the defaults."""
     lines = [f"{'motor':<6}{'Coulomb c [N m]':>22}{'viscous b [N m s/rad]':>27}{'rows':>8}"
              f"{'RMS resid [N m]':>17}  K_tau from"]
+    if res.torque_map != "report":
+        lines.insert(0, f"friction with the motion's torques put on the motors by "
+                        f"{res.torque_map.replace('-', ' ')} (--torque-map), not eqs. 91-92")
     for f in res.friction:
         if f.refused is not None:
             lines.append(f"{f.motor:<6}friction refused: {f.refused}")
@@ -1015,7 +1028,8 @@ def run_cli(args: argparse.Namespace) -> int:
         return 2
     try:
         res = fit_runs(args.csv, battery=args.battery, current_offset=offset, timing=timing,
-                       sense=args.sense, joint=not getattr(args, "no_joint", False))
+                       sense=args.sense, joint=not getattr(args, "no_joint", False),
+                       torque_map=getattr(args, "torque_map", "report"))
     except FitError as e:
         print(f"dwt: error: {e}", file=sys.stderr)
         return 1

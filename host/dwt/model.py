@@ -245,6 +245,30 @@ def wheel_torques(tau_motor: ArrayLike) -> Array:
     return _vec("dwt_wheel_torques", *_pair(tau_motor))
 
 
+TORQUE_MAPS = ("report", "virtual-work")
+
+
+def motor_torques_virtual_work(alpha: float, tau_wheel: ArrayLike) -> Array:
+    """The motor shaft torques whose virtual work is that of the wheel torques at alpha:
+    M(alpha)^-T tau (docs/design.md, "The report's torque map"), where eqs. 91-92 give
+    motor_torques."""
+    return _vec("dwt_motor_torques_virtual_work", float(alpha), *_pair(tau_wheel))
+
+
+def wheel_torques_virtual_work(alpha: float, tau_motor: ArrayLike) -> Array:
+    """M(alpha)^T tau_motor: the motors' generalized torques on the wheel angles."""
+    return _vec("dwt_wheel_torques_virtual_work", float(alpha), *_pair(tau_motor))
+
+
+def motor_torques_by(torque_map: str, alpha: float, tau_wheel: ArrayLike) -> Array:
+    """The motor shaft torques for wheel torques by one of TORQUE_MAPS."""
+    if torque_map == "report":
+        return motor_torques(tau_wheel)
+    if torque_map == "virtual-work":
+        return motor_torques_virtual_work(alpha, tau_wheel)
+    raise ValueError(f"unknown torque map {torque_map!r}; one of {', '.join(TORQUE_MAPS)}")
+
+
 # ---- trajectories and control -------------------------------------------------------------
 
 def _kind(kind: Union[str, int]) -> int:

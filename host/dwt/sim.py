@@ -128,7 +128,7 @@ class SimResult:
 
 
 LOOPS = {"torque": 0, "firmware": 1}
-TORQUE_MAPS = ("report", "virtual-work")
+TORQUE_MAPS = model.TORQUE_MAPS
 MOTOR_FRICTION_MAX = 100.0   # the simulated robot's bound on its --motor-*/--joint-* friction
 
 

@@ -134,3 +134,23 @@ def test_trajectory_durations_from_the_appendix_b_limits() -> None:
     ref = model.trajectory_reference("straight", [0.0, model.trajectory_duration("straight") / 2])
     assert ref.shape == (2, 4)
     assert ref[1, 0] == pytest.approx(1.0, rel=1e-6)  # peak velocity at u = 1/2
+
+
+def test_the_virtual_work_torque_map_through_the_binding() -> None:
+    """M(alpha)^T from eqs. 41 and 72 with the 1:1 DWT (r/l5 = 0.2, model-facts): at
+    alpha = 0, w_m1 = -0.8 thd1 - 0.2 thd2 and w_m2 = 0.2 thd1 + 0.8 thd2, so motor
+    torques (1, 1) act on the wheels as (-0.6, 0.6) and (-1, 1) as (1, 1), eqs. 91-92's
+    straight-ahead value; motor_torques_virtual_work undoes it at any alpha, and
+    motor_torques_by picks a map by name."""
+    assert model.wheel_torques_virtual_work(0.0, (1.0, 1.0)) == pytest.approx([-0.6, 0.6])
+    assert model.wheel_torques_virtual_work(0.0, (-1.0, 1.0)) == pytest.approx([1.0, 1.0])
+    for a in (0.0, 0.7, -2.0):
+        tau = np.array([0.02, -0.05])
+        back = model.wheel_torques_virtual_work(a, model.motor_torques_virtual_work(a, tau))
+        assert back == pytest.approx(tau, abs=1e-15)
+        assert model.motor_torques_by("virtual-work", a, tau) == pytest.approx(
+            model.motor_torques_virtual_work(a, tau))
+    assert model.motor_torques_by("report", 0.3, (1.0, 2.0)) == pytest.approx(
+        model.motor_torques((1.0, 2.0)))
+    with pytest.raises(ValueError, match="unknown torque map"):
+        model.motor_torques_by("energy", 0.0, (1.0, 1.0))

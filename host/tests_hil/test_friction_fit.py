@@ -126,3 +126,31 @@ def test_the_fitted_friction_compensated_gives_the_frictionless_path_back(
           f"uncompensated {uncompensated:.2f} mm, fitted compensation {compensated:.2f} mm")
     assert compensated <= 1.15 * frictionless + 2.0
     assert uncompensated >= 3 * compensated
+
+
+def test_the_fit_by_virtual_work_finds_the_friction_of_a_virtual_work_robot(
+        elf: Path, tmp_path: Path) -> None:
+    """A robot whose motors act by virtual work (--plant-torque-map virtual-work): `dwt fit
+    --torque-map virtual-work` puts the motion's torques on its motors as it does, and
+    finds the simulated c and b within the tolerances above (docs/design.md, "The report's
+    torque map", has both maps' fits side by side)."""
+    logs = []
+    for kind in ("circle", "parking"):
+        logs.append(tmp_path / f"{kind}.csv")
+        _hil(elf, kind, logs[-1], FRICTION + ["--plant-torque-map", "virtual-work"])
+    out = tmp_path / "fit.json"
+    r = _dwt(["fit", *map(str, logs), "--torque-map", "virtual-work", "--json", str(out)])
+    assert r.returncode == 0, r.stderr
+    assert "by virtual work (--torque-map), not eqs. 91-92" in r.stdout
+    data = json.loads(out.read_text())
+    assert data["torque_map"] == "virtual-work"
+    for f in data["friction"]:
+        assert f["refused"] is None, f
+        assert f["coulomb"] == pytest.approx(C_SIM, rel=C_TOL), f
+        assert abs(f["viscous"] - B_SIM) < SE_BAND * f["se_viscous"], f
+    # The robot's own map fits closer than eqs. 91-92 do on the same logs: the turns'
+    # torques put on the wrong motors by 91-92 end up in c and b.
+    report = _fit(logs, tmp_path / "report.json")
+    for own, other in zip(data["friction"], report):
+        assert abs(own["coulomb"] - C_SIM) < abs(other["coulomb"] - C_SIM), (own, other)
+        assert abs(own["viscous"] - B_SIM) < abs(other["viscous"] - B_SIM), (own, other)
