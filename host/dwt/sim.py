@@ -16,8 +16,6 @@ import numpy.typing as npt
 from . import _native, model
 from .csvlog import COLUMNS
 
-# Default rho per trajectory (docs/design.md, Appendix B captions).
-
 
 class SimError(ValueError):
     """Options refused (bad combination) or the library refused the run."""
@@ -128,7 +126,6 @@ class SimResult:
 
 
 LOOPS = {"torque": 0, "firmware": 1}
-TORQUE_MAPS = model.TORQUE_MAPS
 MOTOR_FRICTION_MAX = 100.0   # the simulated robot's bound on its --motor-*/--joint-* friction
 
 
@@ -136,9 +133,9 @@ def _check_loop(opts: SimOptions) -> None:
     """The firmware loop's options: only with it, in range, and with a period the loop takes."""
     if opts.loop not in LOOPS:
         raise SimError(f"unknown loop {opts.loop!r} (torque or firmware)")
-    if opts.plant_torque_map not in TORQUE_MAPS:
+    if opts.plant_torque_map not in model.TORQUE_MAPS:
         raise SimError(f"unknown torque map {opts.plant_torque_map!r} "
-                       f"({' or '.join(TORQUE_MAPS)})")
+                       f"({' or '.join(model.TORQUE_MAPS)})")
     for name, v in (("joint viscous friction", opts.joint_viscous),
                     ("joint Coulomb friction", opts.joint_coulomb)):
         if not (math.isfinite(v) and 0 <= v <= MOTOR_FRICTION_MAX):

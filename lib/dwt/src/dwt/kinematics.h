@@ -142,8 +142,8 @@ Vec2 wheel_torques(const Gears& gears, Vec2 tau_motor);
 // M(alpha)^T tau_m at the wheel rates. Eqs. 91-92 keep only M's gear ratios and leave out
 // the alpha_dot column: with the 1:1 DWT at alpha = 0 the two agree driving straight, but
 // in a turn in place 91-92 give the wheels 1 / (1 - 2 r/l5) = 1.67 times the power the
-// motors put in. The controller follows 91-92 (the report's); the simulated robot can
-// be driven by either (docs/design.md, "The report's torque map").
+// motors put in. The loop follows 91-92 (the report's) unless Gears::virtual_work; the
+// simulated robots can be driven by either (docs/design.md, "The report's torque map").
 Vec2 wheel_torques_virtual_work(const Params& p, real sin_alpha, Vec2 tau_motor);
 
 }  // namespace dwt

@@ -40,12 +40,12 @@ struct MotorRig {
     mean_tau = {0, 0};
     for (int k = 0; k < n; ++k) {
       const Vec2 before = {plant.thd1, plant.thd2};
-      const double a0 = plant.alpha;
-      const Vec2 phid = G * motor_speeds(p, std::sin(plant.alpha), before);
+      const double a0 = plant.alpha, s0 = std::sin(a0);
+      const Vec2 phid = G * motor_speeds(p, s0, before);
       const MotorOutput m1 = dc_motor(p.motor, battery * duty.a, phid.a);
       const MotorOutput m2 = dc_motor(p.motor, battery * duty.b, phid.b);
       const Vec2 tau_m = G * Vec2{m1.rotor_torque, m2.rotor_torque};
-      const Vec2 tau = virtual_work ? wheel_torques_virtual_work(p, std::sin(a0), tau_m)
+      const Vec2 tau = virtual_work ? wheel_torques_virtual_work(p, s0, tau_m)
                                     : wheel_torques(p.gears, tau_m);
       if (blocked) (blocked == 1 ? plant.thd1 : plant.thd2) = 0;
       plant_step(p.geometry, dynamics, plant, tau, dt, uint8_t(blocked), inertia_scale, joint);
