@@ -47,10 +47,13 @@ def test_a_port_nobody_has_open_keeps_only_a_few_frames(elf: Path) -> None:
     buffer: a host that opens the port after the robot ran alone gets at most 2 KiB of old
     frames (17 of 120 bytes), then a gap, then the frames of now. It used to get all of
     them, up to the kernel's buffer and 64 KiB more, with gaps where those had
-    overflowed. Nothing here depends on how fast the simulator runs: 3 s of wall time
-    make more than 2 KiB of frames at any speed above 0.3x real time."""
+    overflowed. In real time (--realtime): frames the firmware sent between our read of
+    the first one and our close, while the port was still open, reach the next host as
+    well, so a test process held off the CPU for 0.1 s at 20x real time (a loaded CI) got
+    40 more; in real time 0.1 s is two frames. 3 s of wall time make 60 frames (7.2 KB),
+    well over 2 KiB."""
     import time
-    with simrobot.SimRobot(elf, ["--no-usb-chip"], duration=600) as robot:
+    with simrobot.SimRobot(elf, ["--no-usb-chip", "--realtime"], duration=600) as robot:
         next(robot.frames(wall_timeout=30))
         robot.release()
         time.sleep(3.0)
