@@ -49,8 +49,9 @@ def test_a_port_nobody_has_open_keeps_only_a_few_frames(elf: Path) -> None:
     them, up to the kernel's buffer and 64 KiB more, with gaps where those had
     overflowed. In real time (--realtime): frames the firmware sent between our read of
     the first one and our close, while the port was still open, reach the next host as
-    well, so a test process held off the CPU for 0.1 s at 20x real time (a loaded CI) got
-    40 more; in real time 0.1 s is two frames. 3 s of wall time make 60 frames (7.2 KB),
+    well. Run as fast as it could, the simulator made many of them whenever this process
+    was held off the CPU a moment (a loaded CI got 23 old frames where 19 are allowed);
+    in real time 0.1 s of that is two frames. 3 s of wall time make 60 frames (7.2 KB),
     well over 2 KiB."""
     import time
     with simrobot.SimRobot(elf, ["--no-usb-chip", "--realtime"], duration=600) as robot:
