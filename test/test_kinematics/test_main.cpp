@@ -4,6 +4,7 @@
 #include <cmath>
 #include <random>
 
+#include "../unequal_gears.h"
 #include "dwt/kinematics.h"
 #include "dwt/validate.h"
 
@@ -78,13 +79,7 @@ TEST_CASE("motor speeds: eqs. 41 and 72, and the round trip at any alpha") {
 }
 
 TEST_CASE("motor speeds with unequal gear trains: round trip through the folded MotorMap") {
-  Params p;
-  p.gears.n17 = 1.5;
-  p.gears.n79 = 0.8;
-  p.gears.n911 = 2.0;
-  p.gears.n28 = 1.2;
-  p.gears.n810 = 1.1;
-  p.gears.n1012 = 0.7;
+  const Params p = unequal_gears();
   REQUIRE(validate(p) == Status::Ok);
   MotorMap rotor;
   rotor.configure(p, p.gears.gearhead);

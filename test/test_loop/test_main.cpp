@@ -4,6 +4,7 @@
 #include <cmath>
 #include <utility>
 
+#include "../unequal_gears.h"
 #include "dwt/control_loop.h"
 #include "dwt/motor_rig.h"
 #include "dwt/validate.h"
@@ -567,13 +568,7 @@ TEST_CASE("V_emf: the motors give the commanded torque over each period, from re
 // virtual work give back, through wheel_torques_virtual_work, the wheel torques it wanted.
 // Also with unequal gear trains, where det M(alpha) depends on alpha (test_kinematics).
 TEST_CASE("torques_for inverts wheel_torques_virtual_work at any alpha") {
-  Params unequal;
-  unequal.gears.n17 = 1.5;
-  unequal.gears.n79 = 0.8;
-  unequal.gears.n911 = 2.0;
-  unequal.gears.n28 = 1.2;
-  unequal.gears.n810 = 1.1;
-  unequal.gears.n1012 = 0.7;
+  const Params unequal = unequal_gears();
   REQUIRE(validate(unequal) == Status::Ok);
   for (const Params& p : {Params(), unequal})
   for (const double a : {0.0, 0.4, -1.1, 2.5}) {
