@@ -14,6 +14,7 @@ EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
 
 TRAJECTORY_NAMES = ("step", "straight", "rotation", "circle", "parking")
 CONTROLLER_NAMES = ("paper", "feedforward", "computed-torque")
+TORQUE_MAP_NAMES = ("report", "virtual-work")  # model.TORQUE_MAPS, without the binding
 
 DESCRIPTION = """\
 Host tools for the DWT mobile robot (report TR-CIM-10-25).
@@ -174,7 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--plant-wheel-radius", type=_positive(float), default=None, metavar="M",
                    help="the simulated robot's wheel radius [m], within 25 %% of the "
                    "controller's (params.h: 0.040 m, the default)")
-    m.add_argument("--plant-torque-map", choices=("report", "virtual-work"), default="report",
+    m.add_argument("--plant-torque-map", choices=TORQUE_MAP_NAMES, default="report",
                    help="how the simulated robot's motors turn its wheels (--loop firmware): "
                    "report, eqs. 91-92, as the controller assumes (default); virtual-work, "
                    "M(alpha)^T, which keeps the energy balance in turns (docs/design.md)")
@@ -445,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p.add_argument("--no-joint", action="store_true",
                    help="leave out the joint's friction fit (the motors' own fits only)")
-    p.add_argument("--torque-map", choices=("report", "virtual-work"), default="report",
+    p.add_argument("--torque-map", choices=TORQUE_MAP_NAMES, default="report",
                    help="how the wheel torques the logged motion needs are put on the motors "
                         "for the friction fit: report, eqs. 91-92 (default, as the loop "
                         "does); virtual-work, M(alpha)^-T (docs/design.md, \"The report's "

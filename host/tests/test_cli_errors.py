@@ -320,3 +320,12 @@ def test_a_port_that_is_not_a_tty_is_named(tmp_path: Path, port: str, why: str) 
     path.write_text("x") if port == "file" else path.mkdir()
     r = run_dwt(["log", "--port", str(path), "--out", str(tmp_path / "o.csv")])
     assert r.returncode == 1 and why in r.stderr, r.stderr
+
+
+def test_the_cli_names_are_the_models() -> None:
+    """The parser keeps its own copies of the names (it builds without the binding): each
+    must be the model's, or an option would offer what the library refuses."""
+    from dwt import cli, model
+    assert set(cli.TRAJECTORY_NAMES) == set(model.TRAJECTORIES)
+    assert set(cli.CONTROLLER_NAMES) == set(model.CONTROLLERS)
+    assert cli.TORQUE_MAP_NAMES == model.TORQUE_MAPS
