@@ -253,6 +253,26 @@ def restoring(robot: Robot, held: link.AlphaSensorRecord, timeout: float,
     failed command leaves the robot as it was. The error says whether that was confirmed."""
     try:
         return change()
+    except KeyboardInterrupt:
+        # Ctrl-C or SIGTERM (cli.py) between our first command and its confirmation: the
+        # robot may hold a half-done change (a silent sensor enabled, a zero not checked),
+        # kept in its EEPROM. It gets what it had, then the interrupt goes on (exit 130);
+        # a second Ctrl-C abandons the restore.
+        if robot.changed and robot.last is not None and \
+                robot.last.state == link.STATE_IDLE:
+            robot.configuring = False
+            print(f"dwt alpha: interrupted: setting what the robot had again "
+                  f"({format_record(held)}; Ctrl-C again to leave it as it is) ...",
+                  file=sys.stderr, flush=True)
+            try:
+                robot.store(held, timeout)
+                print(f"dwt alpha: interrupted: the robot keeps what it had "
+                      f"({format_record(held)})", file=sys.stderr)
+            except AlphaError as again:
+                print(f"dwt alpha: interrupted: restoring what it had ({format_record(held)}) "
+                      f"was not confirmed ({again}): `dwt alpha --port PORT` shows what it "
+                      "holds", file=sys.stderr)
+        raise
     except AlphaError as e:
         if not robot.changed:   # nothing was sent: nothing to restore
             raise

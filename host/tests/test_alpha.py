@@ -208,6 +208,39 @@ def test_a_silent_sensor_is_switched_off_again(monkeypatch: pytest.MonkeyPatch,
     assert robot.sent() == [(1, 42), (0, 0)] and (robot.zero, robot.flags) == (0, 0)
 
 
+class InterruptedOnce(FakeRobot):
+    """Ctrl-C (or SIGTERM, which the CLI turns into the same KeyboardInterrupt) arrives
+    while the session waits on the robot, `after` reads after the first AlphaSensor
+    command; the robot itself goes on answering."""
+
+    def __init__(self, after: int, **kw: object) -> None:
+        super().__init__(**kw)  # type: ignore[arg-type]
+        self.after, self.reads_since, self.interrupted = after, 0, False
+
+    def read(self, size: int = 1) -> bytes:
+        if self.received and not self.interrupted:
+            self.reads_since += 1
+            if self.reads_since > self.after:
+                self.interrupted = True
+                raise KeyboardInterrupt
+        return super().read(size)
+
+
+@pytest.mark.parametrize("after", [1, 10])
+def test_an_interrupted_zero_gives_the_robot_its_old_configuration_back(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture, after: int) -> None:
+    """The help and README: a sensor that does not answer is switched off again, the robot
+    keeps what it had. Interrupted after the enabling command (the sensor silent, as on a
+    robot without one), it must not be left enabled in the EEPROM: the old record is set
+    again before the exit 130 of an interrupted command."""
+    robot = InterruptedOnce(after, sensor="silent", zero=1234, flags=2)
+    assert dwt_alpha(monkeypatch, robot, "--zero") == 130
+    assert robot.interrupted
+    assert robot.sent() == [(1, 0), (2, 1234)], robot.sent()
+    assert (robot.zero, robot.flags) == (1234, 2)
+    assert "interrupted" in capsys.readouterr().err
+
+
 def test_a_chassis_that_moves_while_zeroing_is_not_taken(
         monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
     robot = FakeRobot(angles=lambda step: 3000 + 7 * (step % 10), zero=10, flags=1)  # 63 counts
