@@ -31,6 +31,8 @@ from .alpha import DIRECTION_HINT, WIRING_HINT
 from .drive import KEEPALIVE_S
 from .runner import stop_and_close
 
+SETTLE_S = 0.25          # wall time [s] the frames kept from before the open are read in
+SETTLE_PERIODS = 3       # and at least this many control periods
 USB_RUNNING = 6           # link.USB_STATES: enumerated, polled
 V5_TEST = 0.05            # m/s: a slow creep (2 wheel rad/s at r = 0.04 m)
 MOTION_S = 0.6            # longest drive [s wall]
@@ -270,6 +272,11 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
     # Stop in any case: motors off for the checks at rest, and the firmware's NotArmed
     # (after a command time-out or a watchdog reset) cleared for the motion test.
     reader.write_command(link.stop_command())
+    # What the port kept from before it was opened comes first: a USB-serial chip's buffer,
+    # or the simulated robot's last 2 KiB after it ran with no host (sim/README.md), then
+    # a gap in seq to the frames of now. Neither is the link's doing: those frames are
+    # read and left out before the link is measured.
+    _frames(reader, max(SETTLE_S, SETTLE_PERIODS * first[-1].period_us * 1e-6))
     seconds = 1.0
     reader.counters.dropped = reader.counters.corrupt = 0
     frames = _frames(reader, seconds)

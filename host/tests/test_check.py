@@ -12,6 +12,7 @@ import pytest
 
 from conftest import StandIn, run_dwt
 from dwt import link
+from test_link import sample
 from dwt.check import FAIL, MIN_COUNTS, MIN_CURRENT_A, PASS, WARN, against_drive, current_item
 
 
@@ -139,3 +140,67 @@ def test_the_stand_in_robot_has_no_alpha_sensor(robot: StandIn, tmp_path: Path) 
     r = run_dwt(["check", "--port", str(robot.link), "--no-motion"], cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "INFO  alpha sensor: off: alpha is dead-reckoned" in r.stdout, r.stdout
+
+
+class StaleThenLive:
+    """A port as the simulated robot's pty (sim/README.md) or a USB-serial chip's buffer
+    gives it to a host that opens it after the robot has run alone for a while: what was
+    kept of the old frames at once (the first of them cut off at its start), then, after
+    the gap of the frames nobody heard, the frames of now, one per 50 ms of wall time."""
+
+    PERIOD = 0.05
+
+    def __init__(self) -> None:
+        import time
+        self.clock = time.monotonic
+        self.t0 = self.clock()
+        old = [link.encode_frame(sample(seq=s, step=s, state=link.STATE_IDLE, faults=0,
+                                        period_us=50000).pack()) for s in range(1000, 1017)]
+        # 1 KiB in the pty's kernel buffer at once, the 1 KiB the simulator kept 20 ms on
+        self.buf = old[0][len(old[0]) // 2:] + b"".join(old[1:8])
+        self.later: bytes = b"".join(old[8:])
+        self.live = 1
+
+    def _due(self) -> None:
+        if self.later and self.clock() - self.t0 >= 0.02:
+            self.buf, self.later = self.buf + self.later, b""
+        while self.live <= (self.clock() - self.t0) / self.PERIOD:
+            s = 2000 + self.live
+            self.buf += link.encode_frame(sample(seq=s, step=s, state=link.STATE_IDLE,
+                                                 faults=0, period_us=50000).pack())
+            self.live += 1
+
+    @property
+    def in_waiting(self) -> int:
+        self._due()
+        return len(self.buf)
+
+    def read(self, n: int = 1) -> bytes:
+        import time
+        self._due()
+        if not self.buf:
+            time.sleep(0.005)
+            return b""
+        out, self.buf = self.buf[:n], self.buf[n:]
+        return out
+
+    def write(self, data: bytes) -> int:
+        return len(data)
+
+
+def test_frames_kept_from_before_the_port_opened_are_not_counted_as_link_losses(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """README: start the simulated robot, then point `dwt check` at its pty. The old frames
+    it gets first, and the gap after them, are not the link's doing: a link that loses
+    nothing from the open on passes (it failed with "19 frames in 1 s at 50 ms, 49 dropped,
+    1 corrupt" on every run started more than about a second after the simulator)."""
+    import io
+    from dwt import check
+    from dwt.check import INFO, Item
+    monkeypatch.setattr(check, "check_friction", lambda reader: Item(INFO, "friction", "-"))
+    port = StaleThenLive()
+    reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
+    items = check.run_checks(reader, motion=False, out=io.StringIO(), boot_timeout=2)
+    first = items[0]
+    assert first.name == "link" and first.status == PASS, first.text
+    assert "0 dropped, 0 corrupt" in first.text, first.text
