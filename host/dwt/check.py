@@ -33,6 +33,7 @@ from .runner import stop_and_close
 
 SETTLE_S = 0.25          # wall time [s] the frames kept from before the open are read in
 SETTLE_PERIODS = 3       # and at least this many control periods
+SILENT_PERIODS = 4       # no frame for this long (and SETTLE_S) while settling: a reset
 USB_RUNNING = 6           # link.USB_STATES: enumerated, polled
 V5_TEST = 0.05            # m/s: a slow creep (2 wheel rad/s at r = 0.04 m)
 MOTION_S = 0.6            # longest drive [s wall]
@@ -67,6 +68,32 @@ def _frames(reader: link.Reader, seconds: float, stop: Callable[[List[link.Telem
         got += reader.poll()
         each()
     return got
+
+
+def _settle(reader: link.Reader, first: link.Telemetry, boot_timeout: float) -> bool:
+    """Reads and leaves out what the port kept from before it was opened: a USB-serial
+    chip's buffer, or the simulated robot's last 2 KiB after it ran with no host
+    (sim/README.md), then a gap in seq to the frames of now; neither is the link's doing.
+    Should the frames then stop (the open reset the Uno: its bootloader is silent, 1.5 s
+    for Optiboot; `dwt-robot-sim --reset-on-open`), the firmware's first frame is waited
+    for, up to boot_timeout, and the settling starts over. False if none came."""
+    period = first.period_us * 1e-6
+    settle = max(SETTLE_S, SETTLE_PERIODS * period)
+    silence = max(SETTLE_S, SILENT_PERIODS * period)
+    flowing = max(0.1, 2 * period)
+    last = time.monotonic()
+    end = last + settle
+    while True:
+        if reader.poll():
+            last = time.monotonic()
+        now = time.monotonic()
+        if now >= end and now - last <= flowing:
+            return True
+        if now - last > silence:
+            if not _frames(reader, boot_timeout, lambda fs: bool(fs)):
+                return False
+            last = time.monotonic()
+            end = last + settle
 
 
 def check_link(reader: link.Reader, frames: List[link.Telemetry], seconds: float) -> Item:
@@ -272,11 +299,10 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
     # Stop in any case: motors off for the checks at rest, and the firmware's NotArmed
     # (after a command time-out or a watchdog reset) cleared for the motion test.
     reader.write_command(link.stop_command())
-    # What the port kept from before it was opened comes first: a USB-serial chip's buffer,
-    # or the simulated robot's last 2 KiB after it ran with no host (sim/README.md), then
-    # a gap in seq to the frames of now. Neither is the link's doing: those frames are
-    # read and left out before the link is measured.
-    _frames(reader, max(SETTLE_S, SETTLE_PERIODS * first[-1].period_us * 1e-6))
+    if not _settle(reader, first[-1], boot_timeout):
+        say([Item(FAIL, "link", "the telemetry stopped after the first frame")])
+        return items
+    reader.write_command(link.stop_command())   # again: a reset by the open lost the first
     seconds = 1.0
     reader.counters.dropped = reader.counters.corrupt = 0
     frames = _frames(reader, seconds)

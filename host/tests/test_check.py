@@ -150,22 +150,24 @@ class StaleThenLive:
 
     PERIOD = 0.05
 
-    def __init__(self) -> None:
+    def __init__(self, old_frames: int = 17, live_seq: int = 2000,
+                 live_from: float = 0.05) -> None:
         import time
         self.clock = time.monotonic
         self.t0 = self.clock()
         old = [link.encode_frame(sample(seq=s, step=s, state=link.STATE_IDLE, faults=0,
-                                        period_us=50000).pack()) for s in range(1000, 1017)]
+                                        period_us=50000).pack())
+               for s in range(1000, 1000 + old_frames)]
         # 1 KiB in the pty's kernel buffer at once, the 1 KiB the simulator kept 20 ms on
         self.buf = old[0][len(old[0]) // 2:] + b"".join(old[1:8])
         self.later: bytes = b"".join(old[8:])
-        self.live = 1
+        self.live, self.live_seq, self.live_from = 0, live_seq, live_from
 
     def _due(self) -> None:
         if self.later and self.clock() - self.t0 >= 0.02:
             self.buf, self.later = self.buf + self.later, b""
-        while self.live <= (self.clock() - self.t0) / self.PERIOD:
-            s = 2000 + self.live
+        while self.clock() - self.t0 >= self.live_from + self.live * self.PERIOD:
+            s = self.live_seq + self.live
             self.buf += link.encode_frame(sample(seq=s, step=s, state=link.STATE_IDLE,
                                                  faults=0, period_us=50000).pack())
             self.live += 1
@@ -201,6 +203,24 @@ def test_frames_kept_from_before_the_port_opened_are_not_counted_as_link_losses(
     port = StaleThenLive()
     reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
     items = check.run_checks(reader, motion=False, out=io.StringIO(), boot_timeout=2)
+    first = items[0]
+    assert first.name == "link" and first.status == PASS, first.text
+    assert "0 dropped, 0 corrupt" in first.text, first.text
+
+
+def test_a_robot_that_the_open_reset_is_waited_for(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A real Uno resets when its port opens (README); its USB-serial chip may still hand
+    over a few frames from before (`dwt-robot-sim --reset-on-open --open-stale-bytes 600`),
+    then the bootloader is silent for 1.5 s (Optiboot, sim/README.md) and the firmware
+    starts over at seq 0. The first frame is then an old one: `dwt check` must wait for
+    the firmware instead of failing with "the telemetry stopped after the first frame"."""
+    import io
+    from dwt import check
+    from dwt.check import INFO, Item
+    monkeypatch.setattr(check, "check_friction", lambda reader: Item(INFO, "friction", "-"))
+    port = StaleThenLive(old_frames=5, live_seq=0, live_from=1.5)
+    reader = link.Reader(port, in_waiting=lambda: port.in_waiting)
+    items = check.run_checks(reader, motion=False, out=io.StringIO(), boot_timeout=5)
     first = items[0]
     assert first.name == "link" and first.status == PASS, first.text
     assert "0 dropped, 0 corrupt" in first.text, first.text
