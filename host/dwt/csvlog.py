@@ -172,6 +172,12 @@ def read_run(path: Union[str, Path]) -> Run:
     with open(p, newline="", encoding="utf-8-sig", errors="replace") as f:
         text = f.read()
     # (a line ending in "\r" was cut between the "\r" and the "\n": it is whole)
+    # A figure or other binary file (`dwt plot run.png` for run.csv): say so, not what the
+    # csv module makes of its bytes. No text CSV holds a NUL; errors="replace" marks the
+    # bytes that are not UTF-8.
+    head = text[:4096]
+    if "\x00" in head or head.count("\ufffd") > 8:
+        raise CsvFormatError(f"{p}: not a CSV (binary data: a figure or other non-text file?)")
     truncated = bool(text) and not text.endswith(("\n", "\r")) and "\n" in text
     if truncated:
         text = text[:text.rindex("\n") + 1]

@@ -30,6 +30,14 @@ def test_a_csv_error_is_a_format_error(tmp_path: Path) -> None:
         csvlog.read_run(p)
 
 
+def test_a_binary_file_is_named_as_such(tmp_path: Path) -> None:
+    # a PNG's signature and IHDR chunk: what `dwt plot run.png` would read
+    p = tmp_path / "run.png"
+    p.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + bytes(range(256)) * 4)
+    with pytest.raises(csvlog.CsvFormatError, match=r"run.png: not a CSV \(binary data"):
+        csvlog.read_run(p)
+
+
 @pytest.mark.parametrize("newline", ["\n", "\r\n"])
 def test_a_last_line_cut_off_is_left_out_and_marked(tmp_path: Path, newline: str) -> None:
     p = tmp_path / "cut.csv"
