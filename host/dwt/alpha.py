@@ -445,7 +445,7 @@ by hand and run `dwt alpha`: alpha must show > 0; if it shows < 0, zero again wi
 --reversed.
 
 Exit 0 ok, 1 when the robot does not answer, refuses, runs, or the sensor fails, 2 on bad
-arguments."""
+arguments, 130 when interrupted (a change under way is undone first)."""
 
 
 def add_parser(sub: "argparse._SubParsersAction", counts: Callable[[str], float],

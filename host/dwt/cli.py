@@ -37,7 +37,8 @@ subcommands:
          its EEPROM); with it, `drive --chassis` may reverse
 
 exit codes: 0 ok, 1 runtime error (e.g. missing port, lost port, binding not built),
-2 usage error (bad arguments), 130 run, drive or hil interrupted (Ctrl-C, SIGTERM)."""
+2 usage error (bad arguments), 130 interrupted (Ctrl-C, SIGTERM) in every command that
+talks to a robot but log (which then ends as at --duration)."""
 
 
 class UsageError(Exception):
@@ -334,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "counts nothing, and a current sense that reads nothing while the other "
                     "reads current (both silent: a warning). One PASS/FAIL/WARN/INFO line "
                     "per check. Exit 0 when all pass, 1 when one fails (or no "
-                    "telemetry comes), 2 on bad arguments.")
+                    "telemetry comes), 2 on bad arguments, 130 when interrupted.")
     _add_port_option(p)
     _add_baud_option(p)
     g = p.add_mutually_exclusive_group()
@@ -778,6 +779,13 @@ def _check_outputs(args: argparse.Namespace) -> None:
                     out.append((name, p))
         return out
     outputs, inputs = paths(OUTPUT_ARGS), paths(INPUT_ARGS)
+    for name, p in outputs:
+        # Before anything runs, and for every output alike (--out of `dwt log` was exit 1
+        # once the port was open, --plot exit 2).
+        if p.is_dir():
+            raise UsageError(f"--{name} {p} is a directory; give a file name in it")
+        if not p.parent.is_dir():
+            raise UsageError(f"--{name} {p}: no directory {p.parent}")
     for i, (name, p) in enumerate(outputs):
         for other, q in inputs + outputs[i + 1:]:
             if _same_file(p, q):

@@ -239,7 +239,8 @@ def add_parser(sub: "argparse._SubParsersAction", number: Callable[[str], float]
                     "9.6 s at 50 ms). --set, --joint, --from-fit or --clear change them "
                     "(only while the robot is idle) and wait until telemetry shows them. "
                     "Exit 0 ok, 1 when the robot does not answer, refuses, runs, or the fit "
-                    "file is unusable, 2 on bad arguments (values out of range).")
+                    "file is unusable, 2 on bad arguments (values out of range), 130 when "
+                    "interrupted.")
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
     p.add_argument("--baud", type=baud, default=500000,
                    help="baud rate, 50..4000000 (default 500000, the firmware's rate)")

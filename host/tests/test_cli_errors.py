@@ -40,6 +40,29 @@ def test_an_output_that_is_an_input_is_refused(tmp_path: Path, args: List[str]) 
     assert a.read_text() == "precious\n" and b.read_text() == "also precious\n"
 
 
+@pytest.mark.parametrize("args", [
+    ["log", "--port", "/dev/null", "--out", "{gone}"],
+    ["run", "--port", "/dev/null", "--trajectory", "step", "--out", "{gone}"],
+    ["hil", "--trajectory", "step", "--out", "{gone}"],
+    ["sim", "--trajectory", "step", "--out", "{gone}"],
+    ["sim", "--trajectory", "step", "--out", "{ok}", "--plot", "{gone}"],
+    ["plot", "{ok}", "--out", "{gone}"],
+    ["fit", "{ok}", "--json", "{gone}"],
+    ["log", "--port", "/dev/null", "--out", "{dir}"],
+])
+def test_an_output_in_no_directory_is_a_usage_error_for_every_command(
+        tmp_path: Path, args: List[str]) -> None:
+    # Caught before a port is opened or a run begins, alike for every output: `dwt log
+    # --out nodir/x.csv` was exit 1 once the port was open, `--plot nodir/x.png` exit 2.
+    ok = tmp_path / "ok.csv"
+    ok.write_text("kept\n")
+    gone = tmp_path / "no-such-dir" / "x.csv"
+    r = run_dwt([x.format(ok=ok, gone=gone, dir=tmp_path) for x in args], cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert ("no directory" in r.stderr or "is a directory" in r.stderr), r.stderr
+    assert "Traceback" not in r.stderr and ok.read_text() == "kept\n"
+
+
 def test_a_figure_that_fails_leaves_the_earlier_csv(tmp_path: Path) -> None:
     # /proc takes no new files: the figure fails after the simulation, and the CSV of the
     # earlier run at --out must still be there as it was.
