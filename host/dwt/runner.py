@@ -286,9 +286,17 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str,
     """Prints how the run ended, writes the figure and the summary line of `dwt sim`; the
     exit code: 0 finished, 1 refused / not finished, 130 interrupted. hint: what to check
     when no frame came at all."""
-    from .csvlog import read_run
-    from .sim import summarize
+    code = _ended_early(tool, o, where, hint)
+    if code is None:
+        return _finished(tool, args, o)
+    if args.plot is not None and o.log.rows:   # say so, rather than leave it out unsaid
+        print(f"dwt {tool}: no figure drawn, the run did not finish; `dwt plot {args.out} "
+              f"--out {args.plot}` draws the {o.log.rows} rows logged", file=sys.stderr)
+    return code
 
+
+def _ended_early(tool: str, o: Outcome, where: str, hint: str) -> Optional[int]:
+    """report()'s exit code for a run that did not finish, else None."""
     res, drv = o.log, o.driver
     print(res.message(), file=sys.stderr)
     if res.reason == logger.REASON_INTERRUPTED:
@@ -311,6 +319,15 @@ def report(tool: str, args: argparse.Namespace, o: Outcome, where: str,
     if res.rows == 0:  # finished, but no frame of the run was kept: nothing to summarize
         print(f"dwt {tool}: error: the run ended without a frame of it logged", file=sys.stderr)
         return 1
+    return None
+
+
+def _finished(tool: str, args: argparse.Namespace, o: Outcome) -> int:
+    """report() for a run that finished: the figure, the summary line, the firmware's stops."""
+    from .csvlog import read_run
+    from .sim import summarize
+
+    drv = o.driver
     run = read_run(args.out)
     if args.trajectory is None:  # an observed (joystick) run
         what = f"joystick {Path(args.joystick_script).stem}"

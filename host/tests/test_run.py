@@ -43,11 +43,13 @@ def test_run_commands_the_input_and_logs_it(robot: StandIn, tmp_path: Path) -> N
 @pytest.mark.parametrize("robot", [1.0], indirect=True)   # real time: the run lasts seconds
 def test_an_interrupted_run_sends_stop(robot: StandIn, tmp_path: Path) -> None:
     """Ctrl-C (SIGINT) or SIGTERM in the middle of the input: Stop reaches the robot, the
-    CSV keeps what was logged, exit 130."""
-    out = tmp_path / "i.csv"
+    CSV keeps what was logged, exit 130; the figure asked for is not drawn, and that is
+    said with the command that draws it."""
+    out, fig = tmp_path / "i.csv", tmp_path / "i.png"
     env = dict(os.environ, PYTHONPATH=str(HOST))
     proc = subprocess.Popen([sys.executable, "-m", "dwt", *dwt_run(robot, out, "--trajectory",
-                             "parking")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             "parking", "--plot", str(fig))],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, cwd=tmp_path)
     # Once a row of the run is logged (the CSV is made with the first: a Trajectory frame),
     # well inside the 4 s input. Was: 0.5 s after the stand-in had the Start, which on a
@@ -57,6 +59,8 @@ def test_an_interrupted_run_sends_stop(robot: StandIn, tmp_path: Path) -> None:
     assert robot.last_command() == "stop"
     run = csvlog.read_run(out)
     assert len(run["t_s"]) > 0 and (run["state"] == 1).all()   # interrupted mid-input
+    assert not fig.exists()
+    assert f"no figure drawn, the run did not finish; `dwt plot {out} --out {fig}`" in stderr
 
 
 def test_run_on_a_missing_port_is_a_one_line_error(tmp_path: Path) -> None:
