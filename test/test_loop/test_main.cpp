@@ -276,6 +276,33 @@ TEST_CASE("manual reference: runs until stop; repeated calls only update y_d") {
   CHECK(o.volts.v_f.a == 0);
 }
 
+// A long Manual run (a joystick or `dwt drive` session of hours): t is the run's step count
+// times the period, not a running sum. On the AVR `real` is binary32, and t += T rounds
+// each step to the grid of ulp(t): at T = 5 ms ulp(t) is 2^-12 s from t = 2048 s (34 min),
+// so a step adds 20 ulps = 4.88 ms (-2.3 %); from 2^17 s (36 h) half an ulp exceeds T and t
+// stops. Natively (double) the sum only drifts by rounding, but the same rule shows: after
+// n steps t must be exactly n x T, whatever n (here 2^20 steps, 87 min at 5 ms).
+TEST_CASE("a long manual run: t is the step count times the period, exactly") {
+  const real T = real(0.005);
+  ControlLoop loop;
+  REQUIRE(loop.configure(Params(), T) == Status::Ok);
+  REQUIRE(loop.manual({0, 0}, ControllerMode::Paper, 10) == Status::Ok);
+  const uint32_t n = uint32_t(1) << 20;
+  uint32_t wrong = 0;
+  LoopOutput o = {};
+  for (uint32_t i = 0; i <= n; ++i) {
+    o = loop.step(0, 0, 22.2);  // the step's t is that of its start: i periods in
+    if (o.t != real(i) * T) ++wrong;
+  }
+  CHECK(wrong == 0);
+  CHECK(o.t == real(n) * T);
+  // The same run after a stop and a new manual: t starts again from 0.
+  loop.stop();
+  REQUIRE(loop.manual({0, 0}, ControllerMode::Paper, 10) == Status::Ok);
+  CHECK(loop.step(0, 0, 22.2).t == 0);
+  CHECK(loop.step(0, 0, 22.2).t == T);
+}
+
 // Each input's reference pose at its end against the displacement Appendix B states for it,
 // from Fig. 22's pose (the origin, heading +y): the step and straight 2.0 m along the
 // heading; rotation and circle a whole turn (2 pi more heading, back to the start); parking

@@ -75,7 +75,7 @@ void BasicControlLoop<C>::begin_run(ControllerMode mode, real rho, LoopState sta
   state_ = state;
   chassis_ = false;  // manual_chassis sets it again after this
   hold_steps_ = 0;
-  t_ = 0;
+  run_steps_ = 0;
   ref_pose_ = pose_;
   ref_turns_ = turns_;
   ref_heading_ = heading_;
@@ -231,12 +231,13 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
   }
   report(o.pose, pose_, turns_);
   report(o.ref_pose, ref_pose_, ref_turns_);
-  o.t = t_;
+  const real t = real(run_steps_) * period_;  // exact to the product's rounding
+  o.t = t;
   if (state_ == LoopState::Idle) return o;  // motors off: no reference, torques, volts, duty
 
   // Reference: the trajectory, then y_d = 0 in the Hold phase until the robot stands still.
   if (state_ == LoopState::Trajectory) {
-    if (hold_steps_ != 0 || abs_above(t_, traj_.duration())) {  // t_ >= 0
+    if (hold_steps_ != 0 || abs_above(t, traj_.duration())) {  // t >= 0
       if (hold_steps_++ == 0) still_steps_ = 0;
       if (abs_below(o.thd.a, kHoldStillRate) && abs_below(o.thd.b, kHoldStillRate))
         ++still_steps_;
@@ -251,7 +252,7 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
         return o;
       }
     } else {
-      o.ref = traj_.at(t_, mode_ != ControllerMode::Paper);
+      o.ref = traj_.at(t, mode_ != ControllerMode::Paper);
     }
   } else if (chassis_) {
     if (negative(chassis_sp_.v5) && !alpha_sensed()) {
@@ -315,7 +316,7 @@ LoopOutput BasicControlLoop<C>::step(int16_t dcount1, int16_t dcount2, real batt
                        torque_saturated);
   o.duty = {clamp_abs(per_battery_ * o.volts.v.a, lim.pwm),
             clamp_abs(per_battery_ * o.volts.v.b, lim.pwm)};
-  t_ += period_;
+  ++run_steps_;
   return o;
 }
 

@@ -212,7 +212,10 @@ class BasicControlLoop : protected Constants {
   Vec2 manual_yd_ = {0, 0};
   bool chassis_ = false;          // Manual of the chassis: y_d from chassis_sp_ each step
   ChassisSetpoint chassis_sp_ = {0, {0, 0}};
-  real t_ = 0;
+  // Steps since the run started: t = steps x period. Not a running sum t += period: in
+  // binary32 (the AVR) that rounds to ulp(t) each step, -2.3 % at 5 ms from 34 min on,
+  // and stops at 36 h. Wraps after 2^32 steps (248 days at 5 ms).
+  uint32_t run_steps_ = 0;
   Pose pose_, ref_pose_;             // th5 in [-pi, pi): the whole turns are counted apart
   int16_t turns_ = 0, ref_turns_ = 0;  // (wraps after 32,767 turns: 11 h at 5 rad/s)
   VoltageLaw volt_;
