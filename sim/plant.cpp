@@ -154,7 +154,7 @@ void Plant::trace(double t) {
                t, s_.thd1, s_.thd2, s_.x5, s_.y5, s_.th5, s_.alpha, tau_.a, tau_.b, m1_.volts,
                m2_.volts, m1_.amps, m2_.amps, d1_.read(p_.motor.battery).duty,
                d2_.read(p_.motor.battery).duty, m1_.rotor_speed, m2_.rotor_speed,
-               fw_steps_ ? fw_steps_->v.size() : size_t(0), bl1_.gap(), bl2_.gap());
+               fw_steps_ ? size_t(fw_steps_->count()) : size_t(0), bl1_.gap(), bl2_.gap());
 }
 
 }  // namespace sim

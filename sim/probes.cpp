@@ -15,15 +15,6 @@ static constexpr uint8_t kPaint = 0xA5;
 static Probes* g_probes = nullptr;  // simavr's reset hook carries no parameter
 static void (*g_core_reset)(avr_t*) = nullptr;
 
-uint32_t Stats::median() const {
-  if (v.empty()) return 0;
-  std::vector<uint32_t> s(v);
-  std::nth_element(s.begin(), s.begin() + long(s.size() / 2), s.end());
-  return s[s.size() / 2];
-}
-uint32_t Stats::max() const { return v.empty() ? 0 : *std::max_element(v.begin(), v.end()); }
-uint32_t Stats::min() const { return v.empty() ? 0 : *std::min_element(v.begin(), v.end()); }
-
 uint16_t Probes::reg_ram_end() { return reg::kRamEnd; }
 
 void Probes::paint() {

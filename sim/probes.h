@@ -21,16 +21,10 @@
 #include <vector>
 
 #include "board.h"
+#include "stats.h"
 
 namespace sim {
 
-struct Stats {
-  std::vector<uint32_t> v;
-  void add(uint32_t x) { v.push_back(x); }
-  uint32_t median() const;
-  uint32_t max() const;
-  uint32_t min() const;
-};
 
 class Probes {
  public:

@@ -65,16 +65,17 @@ std::string Json::quote(const std::string& s) {
 
 static std::string stats_json(const Stats& s) {
   Json j;
-  j.num("count", uint64_t(s.v.size())).num("median", s.median()).num("max", s.max()).num("min", s.min());
+  j.num("count", s.count()).num("median", s.median()).num("max", s.max()).num("min", s.min());
   return j.done();
 }
 
-// stats_json plus the values themselves (the first 20,000) and, if given, the method.
+// stats_json plus the values themselves (the first Stats::kKept, 20,000) and, if given,
+// the method.
 static std::string stats_with_values(const Stats& s, const char* method) {
   std::string js = stats_json(s);
   std::string list = ", \"values\": [";
-  const size_t n = s.v.size() < 20000 ? s.v.size() : 20000;
-  for (size_t i = 0; i < n; i++) list += (i ? "," : "") + std::to_string(s.v[i]);
+  const std::vector<uint32_t>& v = s.first_values();
+  for (size_t i = 0; i < v.size(); i++) list += (i ? "," : "") + std::to_string(v[i]);
   list += "]";
   if (*method) list += std::string(", \"method\": \"") + method + "\"";
   js.insert(js.size() - 1, list);
@@ -147,21 +148,20 @@ std::string make_summary(const RunInfo& r) {
     // Start jitter: the spread of the compare-match-to-step-marker latency (16 cycles/us).
     const Stats& l = p.step_latency();
     j.raw("step_start_latency_cycles", stats_json(l));
-    j.num("step_start_jitter_us", l.v.empty() ? 0.0 : (l.max() - l.min()) / 16.0);
+    j.num("step_start_jitter_us", l.empty() ? 0.0 : (l.max() - l.min()) / 16.0);
   }
   {
     Stats all;
-    for (int k = 0; k < 2; k++)
-      all.v.insert(all.v.end(), p.isr_cycles(k).v.begin(), p.isr_cycles(k).v.end());
+    for (int k = 0; k < 2; k++) all.merge(p.isr_cycles(k));
     // simavr raises the vector's RUNNING irq as it jumps to the vector and lowers it while
     // executing RETI, before RETI's own 4 cycles are counted; the 4-cycle interrupt
     // response comes before. The total an interrupt costs the main program is both added.
     constexpr uint32_t kResponseAndReti = 4 + 4;
-    const bool any = !all.v.empty();
+    const bool any = !all.empty();
     Json e;
     e.num("median", any ? all.median() + kResponseAndReti : 0u);
     e.num("max", any ? all.max() + kResponseAndReti : 0u);
-    e.num("count", uint64_t(all.v.size()));
+    e.num("count", all.count());
     e.num("vector_to_reti_median", all.median()).num("vector_to_reti_max", all.max());
     e.raw("int0", stats_json(p.isr_cycles(0))).raw("int1", stats_json(p.isr_cycles(1)));
     e.str("method", "median/max: 4 (interrupt response) + vector entry to RETI (simavr's "
