@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 from typing import IO, List, Optional, Sequence
 
-from . import logger, runner
+from . import _native, logger, runner
 from .logger import PortError
 
 SIM_BINARY = Path("build/dwt-robot-sim")
@@ -279,6 +279,10 @@ def run_cli(args: argparse.Namespace) -> int:
     simulator = (simulator_arg or repo / SIM_BINARY).resolve()
     elf = (elf_arg or repo / FIRMWARE_ELF).resolve()
     ensure_built(repo, simulator, elf)  # the CLI has checked the paths given explicitly
+    # The binding too, before the simulator starts: open_port would build it (about 80 s
+    # after a change of lib/) while the simulated robot ran ahead, its frames dropped and a
+    # joystick script's timed presses played to a host that was not there yet.
+    _native.lib()
     with tempfile.TemporaryDirectory(prefix="dwt-hil-") as tmp:
         # simulated time budget: generous, the run is stopped by us (SIGTERM) when done;
         # the simulator may run faster than real time, but no longer than it can (a long

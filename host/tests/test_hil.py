@@ -6,6 +6,7 @@ import os
 import stat
 import sys
 from pathlib import Path
+from typing import List
 
 import pytest
 
@@ -231,3 +232,33 @@ def test_hil_joystick_usage_errors(tmp_path: Path, args: list, what: str) -> Non
     (tmp_path / "d.hex").write_text("00\n")
     r = run_dwt(["hil", "--out", str(tmp_path / "x.csv"), *args], cwd=tmp_path)
     assert r.returncode == 2 and what in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_binding_is_built_before_the_simulator_starts(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """After a change of lib/ the binding takes about 80 s to build. Built at the port's
+    open, the simulated robot ran on alone meanwhile: its frames were dropped and a joystick
+    script's timed presses played to nobody. So it comes first, before the simulator."""
+    order: List[str] = []
+
+    class Started(Exception):
+        pass
+
+    def simulator(*_args: object, **_kwargs: object) -> None:
+        order.append("simulator")
+        raise Started
+
+    monkeypatch.setattr(hil, "ensure_built", lambda *_args: None)
+    from dwt import _native
+    monkeypatch.setattr(_native, "lib", lambda: order.append("binding"))
+    monkeypatch.setattr(hil, "Simulator", simulator)
+    from dwt import cli
+    # A joystick run: nothing of the model (the binding) is asked for before the port opens.
+    args = cli.build_parser().parse_args(
+        ["hil", "--joystick-script", str(REPO / "test/data/joystick/circle_button9.txt"),
+         "--joystick-descriptor", str(REPO / "test/data/joystick/freedom24-synthetic.hex"),
+         "--out", str(tmp_path / "x.csv"),
+         "--simulator", str(tmp_path / "sim"), "--elf", str(tmp_path / "firmware.elf")])
+    with pytest.raises(Started):
+        hil.run_cli(args)
+    assert order == ["binding", "simulator"]
