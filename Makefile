@@ -1,5 +1,16 @@
 # Entry points. Every target first makes sure the toolchain is installed (the
 # setup stamp), so each works on a fresh clone and is safe to run twice.
+# `make help` lists the lines below that begin "#   make " (here and in mk/*.mk):
+#   make demo       the firmware in simavr drives the simulated robot round the circle
+#   make test       every test (native, AVR build, pytest, simavr twice); what CI runs
+#   make firmware   the Uno's ELF (pio run -e uno; the default goal)
+#   make setup      install what is missing (Debian packages, .venv, offline PlatformIO)
+#   make test-native  the native C++ tests alone (pio test -e native)
+#   make test-python  pytest host/tests alone
+#   make test-firmware  the Uno build as a step of make test
+#   make bench      speed and memory figures into bench/results.json, bench/stages.json
+#   make clean      remove the build outputs; make distclean also the .venv and .pio-core
+#   make help       this list
 #
 # Extension points for fragments in mk/*.mk (included below; append with +=):
 #   TEST_STEPS   make targets that `make test` runs, in order, after
@@ -45,7 +56,10 @@ ifneq ($(strip $(APT_EXTRA)),$(strip $(file < $(SETUP_STAMP))))
 SETUP_FORCE := FORCE
 endif
 
-.PHONY: setup firmware test test-native test-firmware test-python demo bench clean distclean FORCE
+.PHONY: setup firmware test test-native test-firmware test-python demo bench clean distclean help FORCE
+
+help:
+	@grep -h '^#   make ' Makefile mk/*.mk | sed 's/^#   //'
 
 # ---- setup ------------------------------------------------------------------
 setup: $(SETUP_STAMP)

@@ -6,6 +6,8 @@
 #   make test-sim-sanitized  the same on build/san/dwt-robot-sim (ASan, UBSan)
 #   make bench-sim  flash/RAM/stack/cycle/tick-rate figures into bench/results.json
 #   make bench-stages  the control step's library stages, each timed alone: bench/stages.json
+#   make bench-usb  the USB stack's flash and RAM, the step's start jitter with USB busy
+#   make sim-sanitized  build/san/dwt-robot-sim (ASan, UBSan)
 .PHONY: sim sim-sanitized test-hil test-sim-sanitized bench-sim
 
 APT_EXTRA += libsimavr-dev libelf-dev pkg-config
