@@ -135,7 +135,10 @@ def test_sigterm_to_dwt_hil_stops_the_simulator(tmp_path: Path) -> None:
         stderr = signal_when(proc, lambda: bool(pidfile.exists() and pidfile.read_text() and
                                                 ptyfile.exists() and
                                                 has_open(proc.pid, ptyfile.read_text())),
-                             "dwt hil did not start", sig=signal.SIGTERM)
+                             "dwt hil did not start", sig=signal.SIGTERM,
+                             # dwt hil builds the binding first when lib/ changed (80 s
+                             # seen on a loaded machine), and only then starts the stub
+                             timeout=180)
     finally:
         left = pidfile.exists() and pidfile.read_text()
         if left:
