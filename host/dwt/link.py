@@ -497,6 +497,16 @@ class LinkCounters:
     restarts: int = 0  # robot resets seen (step went back; seq restarted uncounted)
     wrong_version: int = 0   # of the corrupt: sound frames of another schema version
     last_version: int = 0    # the version they carried
+    before_rows: int = 0     # dropped or corrupt before a log's first row (set_aside)
+
+    def set_aside(self) -> None:
+        """At a log's first row: what was dropped or corrupt until then moves to before_rows.
+        A session's rows start after its set-up, and the frames a port kept from before it
+        was opened (the simulated robot's last 2 KiB, a USB-serial chip's buffer) come first,
+        then the gap of those nobody heard: not losses of the log (a clean `dwt run` on the
+        simulator said "597 dropped")."""
+        self.before_rows += self.dropped + self.corrupt
+        self.dropped = self.corrupt = 0
 
     def diagnosis(self) -> str:
         """Why no (or few) frames were decoded, when the counters tell: '' otherwise."""

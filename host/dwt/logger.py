@@ -108,6 +108,8 @@ class LogResult:
                REASON_FINISHED: "",
                REASON_PORT_LOST: f"serial port lost ({self.error}): "}[self.reason]
         restarts = f", {c.restarts} robot restarts" if c.restarts else ""
+        if c.before_rows:
+            restarts += f", {c.before_rows} more before the first row"
         wrote = (f"wrote {self.rows} rows to {self.path}" if self.rows else
                  f"no rows: {self.path} not written (a file already there is left as it was)")
         diagnosis = c.diagnosis()
@@ -278,6 +280,8 @@ class Logger:
                         # the frames already read are still logged, then we end
                         reason, error = REASON_PORT_LOST, _first_line(e)
                 if self.keep is None or self.keep(t):
+                    if w.rows == 0:
+                        self.reader.counters.set_aside()
                     w.write(self.rows.row(t))
                 if error is None and self.until is not None and self.until(t):
                     reason = REASON_FINISHED

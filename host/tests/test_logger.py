@@ -199,6 +199,25 @@ def test_logger_until_keep_and_commands(tmp_path: Path) -> None:
     assert bytes(port.written) == b"\x00" + link.encode_frame(b"\x12")  # resync first
 
 
+def test_losses_before_a_sessions_first_row_are_not_the_logs(tmp_path: Path) -> None:
+    """What a port kept from before it was opened comes first (the simulated robot's last
+    2 KiB of frames, here seq 1000..1016, the first cut off), then the gap of the frames
+    nobody heard, then those of now (seq 2001 on); the session keeps rows from its run on
+    (state 1 from seq 2003). A clean `dwt run` on the simulator said "597 dropped". The
+    gap is told apart; a frame lost inside the run (seq 2006) is still a drop."""
+    old = b"".join(frame(s, state=0) for s in range(1000, 1017))
+    live = b"".join(frame(s, state=0 if s < 2003 else 1) for s in range(2001, 2011) if s != 2006)
+    data = old[len(frame(1000)) // 2:] + live
+    port = FakePort([data[i:i + 64] for i in range(0, len(data), 64)], OSError(5, "EIO"))
+    lg = logger.Logger(link.Reader(port), tmp_path / "r.csv", status=None,
+                       keep=lambda t: t.state == 1, until=lambda t: t.seq == 2010)
+    res = lg.run()
+    assert res.reason == logger.REASON_FINISHED and res.rows == 7   # 2003..2010 but 2006
+    gap = 2001 - 1016 - 1
+    assert (res.counters.dropped, res.counters.corrupt, res.counters.before_rows) == (1, 0, gap)
+    assert f"1 dropped, 0 corrupt, {gap} more before the first row" in res.message()
+
+
 class DeadWritePort(FakePort):
     """Reads still return what was buffered, but writing fails: the port just vanished."""
 
