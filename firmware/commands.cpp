@@ -44,11 +44,14 @@ uint8_t g_last_status = 0;
 
 // Step-side state.
 Source g_source = Source::None;
-// Host motion (Start, Manual) needs a Stop first: set by a command time-out and at boot
-// after a watchdog reset, cleared by a Stop. Otherwise the next keep-alive of a host that
-// stalled, or that did not notice the reset, would set the stopped robot going by itself
-// (the joystick's equivalent is its fresh press of button 1).
-bool g_need_stop = false;
+// Host motion (Start, Manual) needs a Stop first: at every boot, after a command time-out
+// and after a stop by the feedback monitor; cleared by a Stop. Otherwise the next
+// keep-alive of a host that stalled, or that did not notice a reset, would set the stopped
+// robot going by itself (the joystick's equivalent is its fresh press of button 1). At
+// every boot, not only after a watchdog reset: on a stock Uno, Optiboot clears MCUSR
+// before the firmware runs, so a watchdog reset (a hang with interrupts off), a brown-out
+// (stall current sagging the battery) or an external one look like a power-on.
+bool g_need_stop = true;
 // Arrival of the Manual in force. The 200 ms run from there in real time, not from the
 // step that applied it nor in steps (skipped ones would not count).
 uint32_t g_manual_us = 0;

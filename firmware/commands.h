@@ -37,8 +37,8 @@ void forget_source();
 
 uint8_t rx_rejects();
 bool take_bad_frame();  // a refusal happened since the last call
-// Refuse host Start/Manual (Status NotArmed) until a Stop arrives (set at boot after a
-// watchdog reset; a command time-out sets it too).
+// Refuse host Start/Manual (Status NotArmed) until a Stop arrives (so from boot on; a
+// command time-out and a monitor stop set it again).
 void require_stop();
 uint8_t last_status();  // the last dwt::Status a command was refused with (0 = none)
 

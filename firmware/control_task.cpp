@@ -181,7 +181,6 @@ bool init(uint16_t period_us, uint16_t boot_faults) {
   g_status = uint8_t(s);
   set_limits(period_us);
   g_latched = boot_faults;
-  if (boot_faults & kFaultWatchdogReset) commands::require_stop();
   encoders::snapshot(g_last1, g_last2);
   return g_ok;
 }

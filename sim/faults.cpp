@@ -23,6 +23,14 @@ std::vector<uint8_t> manual_frame(float v5) {
   return std::vector<uint8_t>(out, out + n);
 }
 
+std::vector<uint8_t> stop_frame() {
+  dwt::link::StopCommand c{};
+  c.type = dwt::link::kStop;
+  uint8_t out[8];
+  const size_t n = dwt::link::encode_frame(reinterpret_cast<const uint8_t*>(&c), sizeof c, out);
+  return std::vector<uint8_t>(out, out + n);
+}
+
 std::vector<uint8_t> truncated_manual_frame(size_t keep) {
   // v5 0.5 m/s would drive the robot if the frame were accepted: it must not be.
   std::vector<uint8_t> f = manual_frame(0.5f);

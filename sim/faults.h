@@ -23,6 +23,8 @@ namespace sim {
 
 // A whole Manual command frame (mode 0, rho 10, w5 0) as the host would send it.
 std::vector<uint8_t> manual_frame(float v5);
+// A Stop command frame: what a host sends first, as the firmware moves only after one.
+std::vector<uint8_t> stop_frame();
 
 struct FaultOptions {
   double glitch_at = -1;

@@ -45,6 +45,7 @@ class TickTest {
   SerialLink* link_;
   double commands_hz_;
   bool opened_ = false;
+  bool stop_sent_ = false;  // the first command is a Stop, the rest Manual
   double t_start_ = -1, t_end_ = -1, t_rev_ = -1;  // reversal: start of the pause
   double next_ = 0;  // fractional cycle of the next tick
   uint64_t rev_cycle_ = 0, resume_cycle_ = 0, end_cycle_ = 0;

@@ -51,7 +51,11 @@ class SimRobot:
     """One simulator process. Use as a context manager; frames() yields Telemetry."""
 
     def __init__(self, elf: Path, args: Sequence[str] = (), duration: float = 10.0,
-                 trace: bool = False) -> None:
+                 trace: bool = False, arm: bool = True) -> None:
+        # arm: send() puts a Stop before the first motion command (Start, Manual, Chassis),
+        # as every host session begins: the firmware moves only after a Stop from its boot
+        # on (docs/protocol.md). Once: a reboot later is the test's to see.
+        self._unarmed = arm
         self.tmp = tempfile.TemporaryDirectory(prefix="dwt-sim-")
         d = Path(self.tmp.name)
         self.summary_path = d / "summary.json"
@@ -98,6 +102,11 @@ class SimRobot:
         self.decoder = link.StreamDecoder()
 
     def send(self, payload: bytes) -> None:
+        if self._unarmed and payload[:1] in (bytes([link.TYPE_START]), bytes([link.TYPE_MANUAL]),
+                                             bytes([link.TYPE_CHASSIS])):
+            # Applied before a command staged in the same step (firmware/commands.cpp)
+            os.write(self.fd, link.encode_frame(link.stop_command()))
+            self._unarmed = False
         os.write(self.fd, link.encode_frame(payload))
 
     def frames(self, wall_timeout: float = 120.0) -> Iterator[link.Telemetry]:

@@ -217,15 +217,17 @@ def test_bytes_lost_to_the_full_receive_ring_are_flagged(elf: Path) -> None:
 NOT_ARMED = 11  # dwt::Status::NotArmed, in Telemetry.status_page (its low nibble) (the last refused command)
 
 
-@pytest.mark.parametrize("cause", ["command-timeout", "watchdog-reset"])
+@pytest.mark.parametrize("cause", ["command-timeout", "watchdog-reset", "power-on"])
 def test_motion_after_a_loss_of_control_needs_a_stop_first(elf: Path, cause: str) -> None:
     # After the robot stopped because the host fell silent (command time-out) or rebooted
     # on its watchdog, a host that just carries on sending Manual must not set it going
     # again: Manual is refused (NotArmed) until a Stop; after the Stop it is accepted.
+    # From power-on too: on a stock Uno, Optiboot clears MCUSR, so the firmware cannot
+    # tell a watchdog, brown-out or external reset from a power-on.
     args = ["--hang-at", f"{T_CUT:g}"] if cause == "watchdog-reset" else []
-    phase, frames = "driving", []
+    phase, frames = ("refused" if cause == "power-on" else "driving"), []
     stop_step = None
-    with simrobot.SimRobot(elf, args, duration=T_CUT + 2.0) as s:
+    with simrobot.SimRobot(elf, args, duration=T_CUT + 2.0, arm=cause != "power-on") as s:
         for t in s.frames():
             rebooted = bool(frames) and t.step < frames[-1].step
             frames.append(t)
@@ -244,7 +246,8 @@ def test_motion_after_a_loss_of_control_needs_a_stop_first(elf: Path, cause: str
             else:
                 s.send(_manual())
         summ = s.summary()
-    assert _moving([f for f in frames if f.step * 0.05 < T_CUT])
+    if cause != "power-on":
+        assert _moving([f for f in frames if f.step * 0.05 < T_CUT])
     assert stop_step is not None, "Manual was never refused as NotArmed"
     refused = [f for f in frames if f.last_status == NOT_ARMED and f.step <= stop_step]
     assert refused and all(f.state == link.STATE_IDLE and f.pwm1 == 0 for f in refused)
