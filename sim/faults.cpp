@@ -11,6 +11,14 @@ extern "C" {
 
 namespace sim {
 
+template <class Command>
+static std::vector<uint8_t> frame_of(const Command& c) {
+  uint8_t out[64];
+  static_assert(sizeof c + 4 <= sizeof out, "COBS and CRC fit");
+  const size_t n = dwt::link::encode_frame(reinterpret_cast<const uint8_t*>(&c), sizeof c, out);
+  return std::vector<uint8_t>(out, out + n);
+}
+
 std::vector<uint8_t> manual_frame(float v5) {
   dwt::link::ManualCommand c{};
   c.type = dwt::link::kManual;
@@ -18,17 +26,13 @@ std::vector<uint8_t> manual_frame(float v5) {
   c.rho = 10.0f;
   c.v5 = v5;
   c.w5 = 0.0f;
-  uint8_t out[64];
-  const size_t n = dwt::link::encode_frame(reinterpret_cast<const uint8_t*>(&c), sizeof c, out);
-  return std::vector<uint8_t>(out, out + n);
+  return frame_of(c);
 }
 
 std::vector<uint8_t> stop_frame() {
   dwt::link::StopCommand c{};
   c.type = dwt::link::kStop;
-  uint8_t out[8];
-  const size_t n = dwt::link::encode_frame(reinterpret_cast<const uint8_t*>(&c), sizeof c, out);
-  return std::vector<uint8_t>(out, out + n);
+  return frame_of(c);
 }
 
 std::vector<uint8_t> truncated_manual_frame(size_t keep) {

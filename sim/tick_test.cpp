@@ -53,8 +53,7 @@ avr_cycle_count_t TickTest::on_command(avr_t*, avr_cycle_count_t when, void* par
   TickTest& t = *static_cast<TickTest*>(param);
   const uint64_t now = t.b_.abs(when);
   if (now >= t.end_cycle_) return 0;
-  // First a Stop, as a host session does: the firmware moves only after one. Alone: of
-  // commands that arrive within one control step only the last is applied.
+  // First a Stop, as a host session does: the firmware moves only after one.
   t.link_->inject(t.stop_sent_ ? manual_frame(0.2f) : stop_frame());
   t.stop_sent_ = true;
   return t.b_.rel(now + t.b_.cycles_of(1.0 / t.commands_hz_));

@@ -108,13 +108,12 @@ class LogResult:
                REASON_FINISHED: "",
                REASON_PORT_LOST: f"serial port lost ({self.error}): "}[self.reason]
         restarts = f", {c.restarts} robot restarts" if c.restarts else ""
-        if c.before_rows:
-            restarts += f", {c.before_rows} more before the first row"
+        before = f", {c.before_rows} more before the first row" if c.before_rows else ""
         wrote = (f"wrote {self.rows} rows to {self.path}" if self.rows else
                  f"no rows: {self.path} not written (a file already there is left as it was)")
         diagnosis = c.diagnosis()
         return (f"{why}{wrote} ({c.good} frames, {c.dropped} dropped, {c.corrupt} corrupt"
-                f"{restarts}, {self.elapsed:.1f} s)" + (f"; {diagnosis}" if diagnosis else ""))
+                f"{restarts}{before}, {self.elapsed:.1f} s)" + (f"; {diagnosis}" if diagnosis else ""))
 
 
 NO_FRAME_HINT = "is it the robot's port, the firmware flashed, the baud rate right?"

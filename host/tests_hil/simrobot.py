@@ -102,8 +102,8 @@ class SimRobot:
         self.decoder = link.StreamDecoder()
 
     def send(self, payload: bytes) -> None:
-        if self._unarmed and payload[:1] in (bytes([link.TYPE_START]), bytes([link.TYPE_MANUAL]),
-                                             bytes([link.TYPE_CHASSIS])):
+        if self._unarmed and payload[0] in (link.TYPE_START, link.TYPE_MANUAL,
+                                            link.TYPE_CHASSIS):
             # Applied before a command staged in the same step (firmware/commands.cpp)
             os.write(self.fd, link.encode_frame(link.stop_command()))
             self._unarmed = False
