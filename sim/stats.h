@@ -40,7 +40,6 @@ struct Stats {
   uint32_t max() const { return hist_.empty() ? 0 : hist_.rbegin()->first; }
   uint32_t min() const { return hist_.empty() ? 0 : hist_.begin()->first; }
   const std::vector<uint32_t>& first_values() const { return first_; }  // at most kKept
-  size_t distinct() const { return hist_.size(); }
 
  private:
   std::map<uint32_t, uint64_t> hist_;

@@ -297,7 +297,7 @@ def run_checks(reader: link.Reader, motion: bool, out: TextIO = sys.stdout,
         say([Item(FAIL, "link", logger.no_frame(boot_timeout, reader.counters))])
         return items
     # Stop in any case: motors off for the checks at rest, and the firmware's NotArmed
-    # (after a command time-out or a watchdog reset) cleared for the motion test.
+    # (from every boot on, and after a command time-out) cleared for the motion test.
     reader.write_command(link.stop_command())
     if not _settle(reader, first[-1], boot_timeout):
         say([Item(FAIL, "link", "the telemetry stopped after the first frame")])

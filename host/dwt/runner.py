@@ -104,8 +104,8 @@ class SessionDriver:
                 self.phase = "refused"
                 return False
         if self.phase == "boot":
-            # Stop first in any case: the firmware refuses motion (NotArmed) after a command
-            # time-out or a watchdog reset until it has had one.
+            # Stop first in any case: the firmware refuses motion (NotArmed) from every boot
+            # on, and after a command time-out, until it has had one.
             self.send(link.stop_command(), "stop")
             if t.state != link.STATE_IDLE:
                 return False
