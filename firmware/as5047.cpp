@@ -1,11 +1,12 @@
-// AS5047P over the shared hardware SPI: mode 1 (CPOL 0, CPHA 1) for its frames, mode 0
-// again for the MAX3421E after them; fosc/2 = 8 MHz, within its 10 MHz.
+// AS5047P over the shared hardware SPI (spi.h): mode 1 (CPOL 0, CPHA 1) for its frames,
+// mode 0 again for the MAX3421E after them; fosc/2 = 8 MHz, within its 10 MHz.
 #include "as5047.h"
 
 #include <avr/io.h>
 #include <dwt/alpha_sensor.h>
 
 #include "port.h"
+#include "spi.h"
 
 namespace as5047 {
 namespace {
@@ -17,12 +18,7 @@ constexpr uint16_t kReadAngle = read_command(kAngleCom);
 constexpr uint16_t kReadNop = read_command(kNop);
 static_assert(kReadAngle == 0xFFFF && kReadDiaagc == 0xFFFC, "the datasheet's commands");
 
-uint8_t xfer(uint8_t b) {
-  SPDR = b;
-  while (!(SPSR & _BV(SPIF))) {
-  }
-  return SPDR;
-}
+using spi::xfer;
 
 // One 16-bit frame: the command out, the answer to the previous frame's command in. The
 // chip wants 350 ns from CSn falling to the first clock edge (the SPDR write alone comes
@@ -42,6 +38,7 @@ void init(bool enabled) {
   if (enabled) {
     port::write(pins::kAlphaCs, true);  // high before it becomes an output
     port::ddr_reg(pins::kAlphaCs) |= port::mask(pins::kAlphaCs);
+    spi::init();
   } else {
     port::input(pins::kAlphaCs);
   }

@@ -1,31 +1,24 @@
-// MAX3421E over SPI: direct SPCR/SPSR/SPDR access (no Arduino SPI library), mode 0,
-// MSB first, fosc/2 = 8 MHz, so a byte takes 16 CPU cycles and polling SPIF is cheaper
-// than an interrupt.
+// MAX3421E over the hardware SPI (spi.h: no Arduino SPI library), mode 0, MSB first,
+// fosc/2 = 8 MHz.
 #include "max3421e.h"
 
 #include <avr/io.h>
 
 #include "port.h"
+#include "spi.h"
 #include "time_base.h"
 
 namespace max3421e {
 
-// SS, SPI and INT are on port B (the hardware SPI's pins): init_pins() sets their
-// directions with one DDRB write each way. GPX (D8) is never read, and D8 is left to
-// as5047::init (the alpha sensor's CSn once the GPX trace is cut).
-static_assert(pins::kUsbSs.port == 'B' && pins::kSpiMosi.port == 'B' &&
-                  pins::kSpiSck.port == 'B' && pins::kSpiMiso.port == 'B' &&
-                  pins::kUsbInt.port == 'B',
-              "USB shield pins expected on port B");
+// SS and the SPI pins are the hardware SPI's (spi::init sets them up). GPX (D8) is never
+// read, and D8 is left to as5047::init (the alpha sensor's CSn once the GPX trace is cut).
+static_assert(pins::kSpiMosi.port == 'B' && pins::kSpiSck.port == 'B' &&
+                  pins::kSpiMiso.port == 'B',
+              "the hardware SPI's pins are on port B");
 
 uint8_t hirq;
 
-static inline uint8_t xfer(uint8_t b) {
-  SPDR = b;
-  while (!(SPSR & _BV(SPIF))) {
-  }
-  return SPDR;
-}
+using spi::xfer;
 
 // The tick is held back while SS is low (time_base::hold_tick): the step's alpha sensor
 // read must not clock bytes into a MAX3421E access. Each access is short, so that a tick
@@ -42,12 +35,9 @@ __attribute__((always_inline)) static inline void deselect() {
 const uint8_t kBurst = 8;  // 9 bytes with the command: ~13 us a tick may wait
 
 void init_pins() {
-  port::write(pins::kUsbSs, true);  // SS high before it becomes an output: no spurious command
-  DDRB |= port::mask(pins::kUsbSs) | port::mask(pins::kSpiMosi) | port::mask(pins::kSpiSck);
-  DDRB &= uint8_t(~(port::mask(pins::kSpiMiso) | port::mask(pins::kUsbInt)));
+  spi::init();  // SS high before it becomes an output: no spurious command
+  port::input(pins::kUsbInt);
   port::output_low(pins::kUsbReset);  // RES# asserted until the first usb::task()
-  SPCR = _BV(SPE) | _BV(MSTR);  // mode 0, fosc/4 ...
-  SPSR = _BV(SPI2X);            // ... doubled: fosc/2
 }
 
 void reset_pin(bool asserted) { port::write(pins::kUsbReset, !asserted); }

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -22,25 +20,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import simrobot  # noqa: E402
 from bench_sim import JOYSTICK, avr_size, write_results  # noqa: E402
-
-USB_FILES = ("usb_host.cpp", "max3421e.cpp", "joystick.cpp")
-
-
-def build_without_usb(repo: Path, tmp: Path) -> Path:
-    """Builds a copy of the project with the USB files left out; returns its ELF."""
-    repo = repo.resolve()  # pio runs inside the copy: every path it gets must be absolute
-    copy = tmp / "no-usb"
-    shutil.copytree(repo, copy, ignore=shutil.ignore_patterns(
-        ".git", ".venv", ".pio-core", ".pio", "build", "out", "host"))
-    for name in USB_FILES:
-        (copy / "firmware" / name).unlink()
-    env = dict(os.environ, PLATFORMIO_CORE_DIR=str(repo / ".pio-core"))
-    r = subprocess.run([str(repo / ".venv" / "bin" / "pio"), "run", "-e", "uno", "-s", "-d",
-                        str(copy)], env=env, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise RuntimeError(f"the build without USB failed:\n{(r.stdout + r.stderr)[-1500:]}")
-    return copy / ".pio" / "build" / "uno" / "firmware.elf"
-
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -54,7 +33,7 @@ def main() -> int:
         return 1
     flash, ram = avr_size(elf)
     with tempfile.TemporaryDirectory(prefix="bench-usb-") as d:
-        bare_flash, bare_ram = avr_size(build_without_usb(args.repo, Path(d)))
+        bare_flash, bare_ram = avr_size(simrobot.build_without_usb(args.repo, Path(d)))
         summary = Path(d) / "summary.json"
         subprocess.run([str(simrobot.SIM), "--elf", str(elf), "--duration", "5",
                         "--summary", str(summary), *JOYSTICK], cwd=args.repo, check=True,

@@ -7,6 +7,7 @@ import itertools
 import json
 import os
 import select
+import shutil
 import subprocess
 import tempfile
 import time
@@ -45,6 +46,25 @@ def make_elf(target: str, elf: Path) -> Path:
     if r.returncode != 0 or not elf.is_file():
         pytest.fail(f"make {target} failed:\n{(r.stdout + r.stderr)[-1500:]}")
     return elf
+
+
+USB_FILES = ("usb_host.cpp", "max3421e.cpp", "joystick.cpp")
+
+
+def build_without_usb(repo: Path, tmp: Path) -> Path:
+    """Builds a copy of the project with the USB files left out; returns its ELF."""
+    repo = repo.resolve()  # pio runs inside the copy: every path it gets must be absolute
+    copy = tmp / "no-usb"
+    shutil.copytree(repo, copy, ignore=shutil.ignore_patterns(
+        ".git", ".venv", ".pio-core", ".pio", "build", "out", "host"))
+    for name in USB_FILES:
+        (copy / "firmware" / name).unlink()
+    env = dict(os.environ, PLATFORMIO_CORE_DIR=str(repo / ".pio-core"))
+    r = subprocess.run([str(repo / ".venv" / "bin" / "pio"), "run", "-e", "uno", "-s", "-d",
+                        str(copy)], env=env, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"the build without USB failed:\n{(r.stdout + r.stderr)[-1500:]}")
+    return copy / ".pio" / "build" / "uno" / "firmware.elf"
 
 
 class SimRobot:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from dwt import csvlog, link
-from simrobot import SIM, SimRobot
+from simrobot import REPO, SIM, SimRobot, build_without_usb
 from test_chassis import chassis_twist
 from test_reference_inputs import _dwt
 from test_run_real import dwt
@@ -59,6 +59,24 @@ def test_zero_found_and_kept_over_a_power_off(elf: Path, tmp_path: Path) -> None
     with SimRobot(elf, sensor, duration=0.5) as sim:
         again = list(sim.frames(30))
     assert again and all(t.alpha_status == link.ALPHA_OK for t in again)
+
+
+@pytest.mark.usefixtures("elf")  # the session's build: the simulator
+def test_read_by_the_firmware_built_without_the_usb_files(tmp_path: Path) -> None:
+    """A robot without the USB host shield runs the firmware built without the USB files
+    (usb_weak.cpp links instead), and the alpha sensor needs the SPI bus all the same. The
+    sensor's zero reading comes back whole, from the first frame on, with no reset (it
+    hung on its first byte with the SPI off: a watchdog reset every 128 ms, no frame)."""
+    elf = build_without_usb(REPO, tmp_path)
+    eeprom = tmp_path / "eeprom.bin"
+    stored_sensor(eeprom, ZERO)
+    with SimRobot(elf, ["--alpha-sensor", str(ZERO), "--eeprom", str(eeprom)],
+                  duration=1.0) as sim:
+        frames = list(sim.frames(30))
+        summ = sim.summary()
+    assert summ["watchdog_resets"] == 0, summ["reset_times"]
+    assert len(frames) >= 15  # 1 s at 50 ms, the first tick 50 ms after the boot
+    assert all(t.alpha_status == link.ALPHA_OK and t.alpha_angle == ZERO for t in frames)
 
 
 def _parking(elf: Path, tmp: Path, sensed: bool) -> float:
