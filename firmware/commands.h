@@ -38,7 +38,7 @@ void forget_source();
 uint8_t rx_rejects();
 bool take_bad_frame();  // a refusal happened since the last call
 // Refuse host Start/Manual (Status NotArmed) until a Stop arrives (so from boot on; a
-// command time-out and a monitor stop set it again).
+// command time-out, a monitor stop and a hung step set it again).
 void require_stop();
 uint8_t last_status();  // the last dwt::Status a command was refused with (0 = none)
 

@@ -59,8 +59,9 @@ volatile bool g_alpha_sensed = false;  // g_loop.alpha_sensed() after the last s
 uint16_t g_seq = 0;
 int16_t g_last1 = 0, g_last2 = 0;  // 16-bit ISR counts at the previous step
 int32_t g_total1 = 0, g_total2 = 0;
-uint16_t g_latched = 0;            // kFaultWatchdogReset, kFaultCommandTimeout and the
-                                   // feedback monitor's: until a start
+uint16_t g_latched = 0;            // kFaultWatchdogReset, kFaultCommandTimeout, the
+                                   // feedback monitor's and a hung step's kFaultOverrun:
+                                   // until a start
 uint16_t g_pending = 0;            // raised but not yet in a queued frame
 uint16_t g_overruns = 0;
 uint16_t g_cycles = 0;             // of the previous step
@@ -224,10 +225,28 @@ bool idle() { return g_idle; }
 
 bool alpha_sensed() { return g_alpha_sensed; }
 
+// Control is lost: the run stops, `fault` stays in every frame until a Start, and like a
+// command time-out it takes a Stop (host) or a fresh press of button 1 (joystick) to move
+// again. Returns `fault`, for this step's frame.
+namespace {
+uint16_t lose_control(uint16_t fault) {
+  g_latched |= fault;
+  g_loop.stop();
+  commands::forget_source();
+  commands::require_stop();
+  return fault;
+}
+}  // namespace
+
+// The step below let two ticks go by (time_base.cpp): the motors stay off until the next
+// step, which stops the run.
+void hung() { motor::hold_off(); }
+
 void step() {
   GPIOR0 |= pins::kMarkerStep;
   const uint16_t t0 = time_base::ticks();
   motor::sense_poll();
+  const bool was_hung = motor::release();
 
   // Counts since the previous step; 16-bit differences are exact across the wrap.
   int16_t c1, c2;
@@ -288,32 +307,22 @@ void step() {
     g_loop.stop();
     commands::forget_source();
   }
+  if (was_hung) faults |= lose_control(kFaultOverrun);  // no control for two periods
   if (!g_ok) g_loop.stop();
 
   const dwt::LoopOutput out = g_loop.step(d1, d2, kParams.motor.battery);
   bool run = g_ok && g_loop.state() != dwt::LoopState::Idle;
   if (out.alpha_lost) {
-    // The chassis was reversing and the alpha sensor stopped reading: stopped by the loop;
-    // latched, and a Stop (or a fresh press of button 1) before moving again, as below.
-    faults |= kFaultEncoder;
-    g_latched |= kFaultEncoder;
-    commands::forget_source();
-    commands::require_stop();
+    // The chassis was reversing and the alpha sensor stopped reading (the loop stopped).
+    faults |= lose_control(kFaultEncoder);
   }
   if (!run) {
     g_monitor.reset();
   } else if (const uint8_t trip =
                  g_monitor.update(out, kParams.limits.wheel_torque)) {
-    // The feedback cannot be right, or a wheel cannot turn: stop as for bad counts, and
-    // like a command time-out ask for a Stop (host) or a fresh press of button 1
-    // (joystick) before moving again.
+    // The feedback cannot be right, or a wheel cannot turn.
     const bool stalled = trip & (dwt::kTripStalled1 | dwt::kTripStalled2);
-    const uint16_t f = uint16_t((trip & 0x0f) << 11) | (stalled ? kFaultWheelStalled : 0);
-    faults |= f;
-    g_latched |= f;
-    g_loop.stop();
-    commands::forget_source();
-    commands::require_stop();
+    faults |= lose_control(uint16_t((trip & 0x0f) << 11) | (stalled ? kFaultWheelStalled : 0));
     run = false;
   }
   if (run) {

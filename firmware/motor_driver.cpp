@@ -31,6 +31,7 @@ uint8_t g_adc_ch = 0xFF;  // channel being converted, 0xFF = none
 // A NaN duty (never expected: the loop limits it) gives 0, not full drive.
 // The carried remainder (|r| <= 1/2 count) is kept in 1/254 counts: RAM is scarce.
 int8_t g_residual[2] = {0, 0};
+volatile bool g_held = false;  // hold_off() until release()
 int16_t compare_value(float duty, int8_t& residual) {
   float x = duty * float(pins::kPwmTop) + float(residual) * (1.0f / 254.0f);
   if (x != x) x = 0;
@@ -84,6 +85,10 @@ void drive(float duty1, float duty2) {
   const uint8_t c1 = uint8_t(fwd1 ? q1 : -q1), c2 = uint8_t(fwd2 ? q2 : -q2);
   const uint8_t sreg = SREG;
   cli();  // PHASE, compare values and the mirrors change together
+  if (g_held) {
+    SREG = sreg;
+    return;
+  }
   port::write(pins::kMotor1Phase, fwd1);
   port::write(pins::kMotor2Phase, fwd2);
   OCR0A = c1;  // double-buffered: takes effect at the next TOP, glitch-free
@@ -93,6 +98,17 @@ void drive(float duty1, float duty2) {
   g_pwm1 = q1;
   g_pwm2 = q2;
   SREG = sreg;
+}
+
+void hold_off() {
+  safe_stop();
+  g_held = true;
+}
+
+bool release() {
+  const bool was = g_held;  // one byte: no cli needed
+  g_held = false;
+  return was;
 }
 
 int16_t pwm1() { return g_pwm1; }

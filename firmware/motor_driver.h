@@ -20,6 +20,13 @@ void safe_stop();
 // |duty| * 255 on ENABLE, sign on PHASE (high = positive = forward), drivers awake.
 void drive(float duty1, float duty2);
 
+// For an ISR that finds the control step hung (time_base.cpp): stopped as by safe_stop(),
+// and drive() refused until release(), so that the step, should it end after all, cannot
+// set the duty it computed from counts two periods old.
+void hold_off();
+// Ends hold_off(); true if it was on. Called at the start of each control step.
+bool release();
+
 // Signed compare values last applied (-255..255), for telemetry.
 int16_t pwm1();
 int16_t pwm2();

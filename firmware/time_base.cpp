@@ -22,6 +22,7 @@ volatile bool g_overran = false;  // since the last take_overrun(): the fault bi
                                   // depend on the count, which saturates
 volatile uint8_t g_skipped = 0;
 const uint16_t kLateTicks = 200 / 4;  // 200 us
+const uint8_t kHungTicks = 2;          // ticks skipped under one step
 
 uint16_t ocr_for(uint16_t period_us) { return uint16_t(period_us / 4 - 1); }
 void count_overrun() {
@@ -63,7 +64,10 @@ void set_period(uint16_t period_us) {
 }
 
 uint16_t period_us() { return atomic_read(g_period_us); }  // the step may change it
-uint16_t ticks() { return TCNT1; }
+// With interrupts held off: a 16-bit timer read goes through the timer's one TEMP byte
+// (datasheet §15.3), and the Timer1 ISR's own read of TCNT1, nesting between the two
+// byte reads in a step that overran, would replace the high byte.
+uint16_t ticks() { return atomic_read(TCNT1); }
 
 uint32_t now_us() {
   const uint8_t sreg = SREG;
@@ -106,6 +110,10 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK) {
   if (g_busy) {  // the previous step is still running below us
     count_overrun();
     if (g_skipped != 0xFF) ++g_skipped;
+    // Two whole periods over (the longest step measured is under one at 5 ms): hung, or
+    // starved by an interrupt storm. Motors off now rather than at the watchdog's time-out
+    // (64 ms: 13 periods at 5 ms); the step that ends after all finds them held off.
+    if (g_skipped == kHungTicks) control_task::hung();
     return;
   }
   g_busy = true;

@@ -55,4 +55,7 @@ __attribute__((always_inline)) inline void arm_wake() {
 
 namespace control_task {
 void step();  // defined by the control glue; called from the Timer1 ISR
+// Also the glue's: called from the Timer1 ISR, nested in a step that has let two ticks go
+// by (interrupts on). Must be short and safe to run in the middle of the step.
+void hung();
 }

@@ -28,7 +28,8 @@ void start() {
   // step's duration and of loop()'s latency: 51.6 ms measured in simavr
   // (watchdog_feed_max_us, bench/results.json), which test_safety.py holds under 90 % of
   // 64 ms, as the datasheet's time-out is only typical. From a hang to
-  // motors off: <= 64 ms with interrupts on (WDT_vect brakes), <= 128 ms with
+  // motors off: <= 64 ms with interrupts on (WDT_vect brakes; a hung control step is
+  // stopped sooner at short periods, two ticks after its own: time_base.cpp), <= 128 ms with
   // interrupts off (the second time-out resets; the pins go high-Z, the DRV8801
   // pull-downs take ENABLE and nSLEEP low). Was 120 ms (125 ms / 250 ms).
   WDTCSR = _BV(WDCE) | _BV(WDE);

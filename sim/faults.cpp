@@ -8,6 +8,7 @@ extern "C" {
 }
 
 #include "dwt/link.h"
+#include "avr_regs.h"  // last: it defines short register macros
 
 namespace sim {
 
@@ -45,7 +46,7 @@ std::vector<uint8_t> truncated_manual_frame(size_t keep) {
 }
 
 void Faults::start() {
-  events_.reserve(4);  // Event addresses are timer params: no reallocation after this
+  events_.reserve(5);  // Event addresses are timer params: no reallocation after this
   if (o_.glitch_at >= 0 && o_.glitch_count > 0 && enc1_)
     events_.push_back({this, kGlitch, b_.cycles_of(o_.glitch_at), false});
   if (o_.garbage_at >= 0 && o_.garbage_bytes > 0 && link_)
@@ -53,9 +54,12 @@ void Faults::start() {
   if (o_.truncated_at >= 0 && link_)
     events_.push_back({this, kTruncated, b_.cycles_of(o_.truncated_at), false});
   if (o_.hang_at >= 0) events_.push_back({this, kHang, b_.cycles_of(o_.hang_at), false});
+  if (o_.hang_in_step_at >= 0)
+    events_.push_back({this, kHangInStep, b_.cycles_of(o_.hang_in_step_at), false});
   for (Event& e : events_) arm(e);
   b_.rearm.push_back([this] {
     for (Event& e : events_) arm(e);
+    resume_cycle_ = 0;  // the reset ended the hang
   });
 }
 
@@ -91,7 +95,9 @@ void Faults::fire(Event& e) {
       break;
     }
     case kHang:
+    case kHangInStep:
       hang_pending = true;
+      in_step_ = e.kind == kHangInStep;
       break;
     case kTruncated: {
       std::vector<uint8_t> bytes = truncated_manual_frame(8);
@@ -104,16 +110,32 @@ void Faults::fire(Event& e) {
 }
 
 void Faults::apply_hang() {
-  hang_pending = false;
   avr_t* avr = b_.avr;
-  // `rjmp .-2` (0xCFFF) in the last flash word (the bootloader's place, unused here):
-  // a tight loop with the I flag clear, so no ISR and no wdr() runs again.
+  if (in_step_ && !((avr->data[reg::kGpior0] & pins::kMarkerStep) && avr->sreg[S_I])) return;
+  hang_pending = false;
+  // `rjmp .-2` (0xCFFF) in the last flash word (the bootloader's place, unused here): a
+  // tight loop; with the I flag clear (a plain hang) no ISR and no wdr() runs again.
   const uint32_t at = (avr->flashend - 1) & ~1u;
   avr->flash[at] = 0xFF;
   avr->flash[at + 1] = 0xCF;
+  if (in_step_ && o_.hang_in_step_for > 0) {
+    resume_pc_ = avr->pc;
+    loop_pc_ = at;
+    resume_cycle_ = b_.cycle() + b_.cycles_of(o_.hang_in_step_for);
+  }
   avr->pc = at;
-  avr->sreg[S_I] = 0;
-  note("hang", b_.seconds(), 0);
+  if (!in_step_) avr->sreg[S_I] = 0;
+  note(in_step_ ? "hang_in_step" : "hang", b_.seconds(), 0);
+}
+
+// Only from the loop itself, not from an ISR that interrupted it: the ISR returns there.
+// The loop changes no register and no flag, so the step goes on as if never stopped.
+void Faults::resume_if_due() {
+  avr_t* avr = b_.avr;
+  if (b_.cycle() < resume_cycle_ || avr->pc != loop_pc_) return;
+  avr->pc = resume_pc_;
+  resume_cycle_ = 0;
+  note("hang_in_step_end", b_.seconds(), 0);
 }
 
 }  // namespace sim

@@ -8,7 +8,11 @@
 //  - stalled wheel: handled by the plant (PlantOptions), listed here for the summary;
 //  - hang: the CPU gets stuck in a loop with interrupts off, as a software bug would
 //    leave it; only the firmware's own watchdog (modelled by simavr) gets it out. The
-//    main loop applies it between instructions (a timer callback cannot move the PC).
+//    main loop applies it between instructions (a timer callback cannot move the PC);
+//  - hang in the step: the same loop, but entered from the control step's own code (the
+//    first instruction after the time with GPIOR0's step marker set and the I flag on),
+//    with interrupts left on: the step never returns, every ISR still runs; or, with
+//    --hang-in-step-for S, it returns to the step's code after S (a step that overran).
 #pragma once
 #include <stdint.h>
 
@@ -34,6 +38,8 @@ struct FaultOptions {
   int garbage_bytes = 0;
   double truncated_at = -1;
   double hang_at = -1;
+  double hang_in_step_at = -1;
+  double hang_in_step_for = 0;  // 0: for good
   int stall_wheel = 0;
   double stall_at = 0;
   uint32_t seed = 12345;
@@ -53,10 +59,12 @@ class Faults {
   const std::vector<FaultRecord>& injected() const { return done_; }
   void note(const std::string& kind, double t, int64_t amount) { done_.push_back({kind, t, amount}); }
   bool hang_pending = false;  // set by the timer, applied by apply_hang() from the main loop
-  void apply_hang();
+  void apply_hang();          // may wait (hang in the step): then hang_pending stays set
+  bool parked() const { return resume_cycle_ != 0; }  // a hang in the step that will end
+  void resume_if_due();  // from the main loop: back to the step's code once it is time
 
  private:
-  enum Kind { kGlitch, kGarbage, kTruncated, kHang };
+  enum Kind { kGlitch, kGarbage, kTruncated, kHang, kHangInStep };
   struct Event {
     Faults* self;
     Kind kind;
@@ -73,6 +81,9 @@ class Faults {
   SerialLink* link_;
   std::vector<Event> events_;
   std::vector<FaultRecord> done_;
+  bool in_step_ = false;  // the pending hang waits for the control step
+  uint64_t resume_cycle_ = 0;
+  uint32_t resume_pc_ = 0, loop_pc_ = 0;
 };
 
 // The first `keep` bytes of a COBS-encoded Manual command frame (without its 0x00).

@@ -94,7 +94,8 @@ void usage() {
       "  [--trace-hz HZ] [--stall-wheel 1|2 --stall-at S]\n"
       "  [--encoder-glitch-at S --encoder-glitch-count N [--encoder-glitch-spacing-us US]]\n"
       "  [--serial-garbage-at S --serial-garbage-bytes N] [--serial-truncated-at S]\n"
-      "  [--hang-at S] [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
+      "  [--hang-at S] [--hang-in-step-at S [--hang-in-step-for S]]\n"
+      "  [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
       "  [--cut-encoder 1|2 [--cut-encoder-at S]]\n"
       "  [--sense-model instant|filtered] [--backlash DEG]\n"
       "  [--plant-inertia-scale S] [--plant-wheel-radius M]\n"
@@ -184,6 +185,8 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--serial-garbage-bytes") o.faults.garbage_bytes = int(num(0, 1e7, kInteger));
     else if (a == "--serial-truncated-at") o.faults.truncated_at = seconds();
     else if (a == "--hang-at") o.faults.hang_at = seconds();
+    else if (a == "--hang-in-step-at") o.faults.hang_in_step_at = seconds();
+    else if (a == "--hang-in-step-for") o.faults.hang_in_step_for = seconds();
     else if (a == "--miswire-encoder") o.miswire_encoder = wheel();
     else if (a == "--cut-sense") o.cut_sense = wheel();
     else if (a == "--cut-encoder") o.cut_encoder = wheel();
@@ -568,6 +571,7 @@ int main(int argc, char** argv) {
     if (state == cpu_Done || state == cpu_Crashed) break;
     if (probes.reset_pending) after_reset();
     if (faults.hang_pending) faults.apply_hang();
+    if (faults.parked()) faults.resume_if_due();
     // A host opened the pty (--reset-on-open): reset, then held with only the timers
     // running; an open meanwhile starts it again.
     while (open_reset.pending && !g_stop) {

@@ -47,10 +47,15 @@ FAULTS = {
 
 FAULT_COMMAND_TIMEOUT = 1 << 0
 FAULT_BAD_FRAME = 1 << 1
+FAULT_OVERRUN = 1 << 3
 FAULT_ENCODER = 1 << 4
 FAULT_WHEEL_STALLED = 1 << 15
 # The faults on which the firmware itself stops a run, and what each means for the robot.
+# kFaultOverrun only in an Idle frame (stop_faults below).
 STOP_FAULTS = {
+    FAULT_OVERRUN: "a control step ran two periods over (hung, or starved by interrupts: "
+                   "noise at a very high rate on an encoder line); the motors were off "
+                   "from its second period on",
     FAULT_ENCODER: "an implausible count jump (noise on an encoder line), or the alpha sensor "
                    "silent for 0.25 s while the chassis reversed (the log's alpha_status "
                    "says which)",
@@ -354,6 +359,14 @@ def stop_command() -> bytes:
 
 def config_command(period_ms: int) -> bytes:
     return struct.pack("<BH", TYPE_CONFIG, period_ms)
+
+
+def stop_faults(faults: int, state: int) -> int:
+    """The STOP_FAULTS bits of one frame. kFaultOverrun counts only in an Idle frame: a
+    hung step's stop is one (the next step stops the run and keeps the bit until a start),
+    while a step that merely started late, in a run that goes on, stopped nothing."""
+    stop = faults & sum(STOP_FAULTS)
+    return stop if state == STATE_IDLE else stop & ~FAULT_OVERRUN
 
 
 def stop_reasons(faults: int) -> List[str]:

@@ -72,11 +72,11 @@ class SessionDriver:
         a Start, which clears the latched bits, so every bit counts; otherwise the bits set
         in the first frame seen are an earlier run's, and count only once they have been
         cleared (by a start) and come back."""
-        mask = sum(link.STOP_FAULTS)
+        stop = link.stop_faults(t.faults, t.state)
         if self._fault_base is None:
-            self._fault_base = 0 if fresh else t.faults & mask
-        self._fault_base &= t.faults
-        self.stopped_by |= t.faults & mask & ~self._fault_base
+            self._fault_base = 0 if fresh else stop
+        self._fault_base &= stop
+        self.stopped_by |= stop & ~self._fault_base
 
     def began(self) -> bool:
         """The session's own part has begun, so that a restart ends it: here, once the

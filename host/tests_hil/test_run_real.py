@@ -109,6 +109,28 @@ def test_drive_ends_when_the_firmware_restarts(elf: Path, tmp_path: Path) -> Non
     assert frames and all(f.state == link.STATE_IDLE for f in frames)
 
 
+def test_drive_ends_when_a_hung_step_stopped_the_robot(elf: Path, tmp_path: Path) -> None:
+    """At 5 ms the firmware's control step is held up for 20 ms (--hang-in-step-for, with
+    interrupts on): the firmware stops the robot and keeps kFaultOverrun until a start.
+    `dwt drive` must end there (exit 1, said why), not carry on sending set-points to a
+    robot that stands (every Manual refused, NotArmed) and call the script done."""
+    args = ["--realtime", "--hang-in-step-at", "1.5", "--hang-in-step-for", "0.02"]
+    with SimRobot(elf, args, duration=600) as robot:
+        path, out = tmp_path / "s.txt", tmp_path / "d.csv"
+        path.write_text("0 0.2 0\n6 stop\n")
+        robot.release()
+        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(path),
+                 "--period-ms", "5"])
+        _, stderr = p.communicate(timeout=60)
+        summ = robot.stop()
+    assert [f["kind"] for f in summ["faults_injected"]] == ["hang_in_step", "hang_in_step_end"]
+    assert summ["watchdog_resets"] == 0
+    assert p.returncode == 1, stderr
+    assert "the firmware stopped the robot: a control step ran two periods over" in stderr
+    run = csvlog.read_run(out)
+    assert int(run["state"][-1]) == link.STATE_IDLE and int(run["faults"][-1]) & link.FAULT_OVERRUN
+
+
 def test_drive_ends_when_a_stall_of_this_pc_stopped_the_robot(elf: Path, tmp_path: Path) -> None:
     """`dwt drive` frozen for 0.5 s (SIGSTOP, as a PC that stalls): no Manual for longer
     than the firmware's 200 ms, so the robot stops on its command time-out. When dwt drive

@@ -159,6 +159,54 @@ def test_watchdog_reset_stops_within_one_period(elf: Path) -> None:
     assert rebooted[0].pwm1 == 0 and rebooted[0].pwm2 == 0
 
 
+HANG_AT = 2.0       # s (simulated): the control step hangs (--hang-in-step-at)
+STALL_S = 0.020     # s: or is held up that long, 4 periods at 5 ms (--hang-in-step-for)
+OVERRUN = 1 << 3    # kFaultOverrun
+
+
+@pytest.mark.parametrize("held", ["for good", "for 20 ms"])
+def test_a_hung_step_stops_the_motors_within_two_periods(elf: Path, held: str) -> None:
+    """The control step stuck with interrupts on (parked from the step's own code): every
+    ISR runs on, and the Timer1 ISR finds the step two ticks over. At 5 ms the motors must
+    be off two periods after the hang, not at the watchdog's time-out (64 ms, 13 periods;
+    the reset then comes as before). A step that ends after all must not drive with its
+    duty from counts two periods old: the next step stops the run and says overrun until
+    a Start, and the host's Manual is refused until a Stop, as after a time-out."""
+    period = 5e-3
+    args = ["--hang-in-step-at", f"{HANG_AT:g}"]
+    if held != "for good":
+        args += ["--hang-in-step-for", f"{STALL_S:g}"]
+    frames: List[link.Telemetry] = []
+    with simrobot.SimRobot(elf, args, duration=HANG_AT + 0.5, trace=True) as s:
+        s.send(link.config_command(round(period * 1e3)))
+        for t in s.frames():
+            frames.append(t)
+            if t.period_us * 1e-6 == period and t.step * period >= T_DRIVE:
+                s.send(_manual())  # on every frame, before the hang and after it
+        summ = s.summary()
+        trace = s.trace()
+    hang = next(f["t"] for f in summ["faults_injected"] if f["kind"] == "hang_in_step")
+    driven = [f for f in frames if f.period_us * 1e-6 == period]
+    assert _moving(driven)
+    assert any(abs(r["v1_V"]) > 0.1 for r in trace if hang - 0.01 <= r["t_s"] < hang)
+    # The hung step began at the tick before `hang`: the second tick after it stops the
+    # motors; the trace is sampled at 1 kHz.
+    assert _volts_zero_after(trace, hang + 2 * period + 1e-3), "the motors ran on"
+    if held == "for good":
+        assert summ["watchdog_resets"] == 1
+        return
+    assert summ["watchdog_resets"] == 0
+    first = next(i for i, f in enumerate(driven) if f.faults & OVERRUN)
+    assert all(f.overruns == 0 for f in driven[:first]), "overruns before the hang"
+    # The ticks that came while the step was held were skipped, each counted.
+    assert abs(driven[first].overruns - STALL_S / period) <= 1, driven[first].overruns
+    after = driven[first:]
+    assert len(after) > 50
+    assert all(f.state == link.STATE_IDLE and f.pwm1 == 0 and f.pwm2 == 0 for f in after)
+    assert all(f.faults & OVERRUN for f in after), "the overrun was not kept until a Start"
+    assert any(f.last_status == NOT_ARMED for f in after), "Manual was not refused"
+
+
 WDT_TIMEOUT_US = 64000    # WDTO_60MS: 8K cycles of the 128 kHz oscillator (Table 10-3)
 WDT_GUARD = 0.9           # the design's guard band (see the test)
 

@@ -34,7 +34,8 @@ enum Fault : uint16_t {
   kFaultCommandTimeout = 1u << 0,  // manual reference not refreshed within 200 ms
   kFaultBadFrame = 1u << 1,        // a command frame was refused since the last telemetry
   kFaultWatchdogReset = 1u << 2,   // this boot followed a watchdog reset (until next start)
-  kFaultOverrun = 1u << 3,         // this step started late
+  kFaultOverrun = 1u << 3,         // this step started late; latched (until a start) when
+                                   // a step ran two periods over and was stopped
   kFaultEncoder = 1u << 4,         // implausible count jump this step; or the alpha sensor
                                    // had not read for kAlphaFreshTime while the chassis
                                    // reversed (latched until a start); motors stopped
