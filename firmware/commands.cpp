@@ -211,9 +211,12 @@ void apply_host(dwt::FixedControlLoop& loop, Applied& r, uint16_t period_us) {
   }
 }
 
+}  // namespace
+
 // The joystick's rules are all in dwt::JoystickDriver; here only who may drive: the
 // joystick acts while the host is not driving, and its Stop stops only its own motion.
 void apply_joystick(dwt::FixedControlLoop& loop, Applied& r) {
+  if (loop.state() == dwt::LoopState::Idle) g_source = Source::None;  // a run finished
   dwt::JoystickAction a;
   const uint8_t t = joystick::take(a);
   if ((t & joystick::kTakeStop) && g_source == Source::Joystick) stop(loop);
@@ -234,7 +237,6 @@ void apply_joystick(dwt::FixedControlLoop& loop, Applied& r) {
   if (g_source != Source::Joystick) r.started = true;
   g_source = Source::Joystick;
 }
-}  // namespace
 
 void reject() {
   const uint8_t sreg = SREG;
@@ -284,8 +286,6 @@ Applied apply(dwt::FixedControlLoop& loop, uint16_t period_us) {
     g_need_stop = true;
     take_from_joystick(loop);
   }
-  if (loop.state() == dwt::LoopState::Idle) g_source = Source::None;  // a run finished
-  apply_joystick(loop, r);
   return r;
 }
 

@@ -7,7 +7,8 @@
 //  - on_frame() (loop()) checks a decoded frame completely and stages it; a Stop also
 //    acts at once (motors off without waiting for the next step);
 //  - apply() (control step) hands the staged command to the ControlLoop, whose Status may
-//    still refuse it, runs the manual-reference timeout and applies the joystick's action.
+//    still refuse it, and runs the manual-reference timeout; apply_joystick() then applies
+//    the joystick's action.
 // One command is staged per step (the latest wins; a Stop is never lost: it is a flag).
 // A refused frame is counted (rx_rejects) and flagged (kFaultBadFrame); it moves nothing.
 #pragma once
@@ -27,9 +28,12 @@ struct Applied {
   bool started;            // a run was accepted (clears the latched boot/timeout faults)
   uint16_t new_period_us;  // != 0: a Config was accepted; the caller reconfigures
 };
-// At the start of every control step, before ControlLoop::step. The joystick's actions
-// come from joystick::take.
+// At the start of every control step, before ControlLoop::step.
 Applied apply(dwt::FixedControlLoop& loop, uint16_t period_us);
+// Then, once the caller has set a new period (a Config: set_period() stops the loop, so a
+// joystick Start applied before it was cancelled at once, the press lost), the joystick's
+// action from joystick::take. Adds to r.started.
+void apply_joystick(dwt::FixedControlLoop& loop, Applied& r);
 
 // After a fault stopped the robot: forget the motion source (nothing resumes by itself,
 // the joystick not either: it needs a fresh press of button 1).

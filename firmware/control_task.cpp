@@ -284,10 +284,7 @@ void step() {
 
   const joystick::State js = snapshot_joystick();
   const uint16_t period_us = time_base::period_us();
-  const commands::Applied a = commands::apply(g_loop, period_us);
-  faults |= a.faults;
-  if (a.started) g_latched = 0;
-  if (a.faults & kFaultCommandTimeout) g_latched |= kFaultCommandTimeout;
+  commands::Applied a = commands::apply(g_loop, period_us);
   if (a.new_period_us && g_ok) {
     const float period_s = float(a.new_period_us) * 1e-6f;
     const dwt::Status s = g_loop.set_period(period_s);
@@ -301,6 +298,10 @@ void step() {
       g_status = uint8_t(s);
     }
   }
+  commands::apply_joystick(g_loop, a);  // with the new period
+  faults |= a.faults;
+  if (a.started) g_latched = 0;
+  if (a.faults & kFaultCommandTimeout) g_latched |= kFaultCommandTimeout;
 
   if (bad_counts) {  // after the commands: a Start in this step must not run either
     faults |= kFaultEncoder;

@@ -98,6 +98,27 @@ def test_button9_press_and_release(elf: Path) -> None:
     assert run and all(f.state == link.STATE_TRAJECTORY and f.kind == 4 for f in run)
 
 
+def test_button9_starts_the_circle_in_the_step_that_takes_a_config(elf: Path) -> None:
+    """The host changes the period on every frame (Config 40 and 50 ms in turn, each taken
+    while idle) while button 9 is pressed, so the press lands in a step that also takes a
+    Config. The new period is set first and the joystick's Start runs with it; set the
+    other way round, set_period() stopped the circle in the step that started it, and the
+    press was lost."""
+    frames: List[link.Telemetry] = []
+    # --realtime: a Config must answer each frame within its period, in simulated time.
+    with simrobot.SimRobot(elf, [*_joy("freedom24-synthetic", "circle_button9"), "--realtime"],
+                           duration=2.0) as s:
+        for f in s.frames():
+            frames.append(f)
+            if len(frames) < 30:  # to about 1.35 s, past the press (0.8 to 1.0 s)
+                s.send(link.config_command(90 - f.period_us // 1000))
+    periods = {f.period_us for f in frames[:30]}
+    assert periods == {40000, 50000}, periods  # the Configs were taken
+    run = [f for f in frames if f.state == link.STATE_TRAJECTORY]
+    assert run and all(f.kind == 4 for f in run), "the press did not start the circle"
+    assert run[0].step < frames[29].step, "the circle started only after the Configs"
+
+
 # Driving by joystick (lib/dwt JoystickDriver in the firmware): each way of losing the
 # dead man or the link must stop the robot. T_EVENT is when the script (or the unplug)
 # changes; the change reaches the firmware with the next interrupt poll (bInterval 10 ms
