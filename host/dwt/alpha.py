@@ -450,8 +450,7 @@ arguments, 130 when interrupted (a change under way is undone first)."""
 
 def add_parser(sub: "argparse._SubParsersAction", counts: Callable[[str], float],
                positive: Callable[[str], float], baud: Callable[[str], float]) -> None:
-    p = sub.add_parser("alpha", help="show, zero or switch off the alpha sensor (kept in the "
-                       "robot's EEPROM)", description=DESCRIPTION,
+    p = sub.add_parser("alpha", description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
     p.add_argument("--baud", type=baud, default=500000,

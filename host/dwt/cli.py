@@ -139,12 +139,15 @@ def _add_robot_run_options(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="dwt", description=DESCRIPTION,
+                                 usage="%(prog)s [-h] [--version] COMMAND ...",
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--version", action="store_true", help="print the version and exit")
-    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+    # The description lists the subcommands (each with more than its one-line help): not
+    # argparse as well.
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", help=argparse.SUPPRESS, prog="dwt")
 
     p = sub.add_parser(
-        "sim", help="simulate a reference input (report §3.6)",
+        "sim",
         description="Simulate the continuous robot (full dynamics by default, RK4 with the "
                     "library's plant_step at --dt-ms) under the library's torque law, "
                     "discrete at --period-ms with a zero-order hold or --continuous; "
@@ -214,7 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true",
                    help="also print rows, simulated time and wall time to stderr")
 
-    p = sub.add_parser("plot", help="figure of a run CSV, or of two compared",
+    p = sub.add_parser("plot",
                        description="Draw an Appendix-B-style figure of a run CSV (simulated "
                                    "or a firmware log): v5, w5, wheel rates, torques with "
                                    "their limits, paths in the plane and alpha. With "
@@ -234,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="another run CSV to draw on the same panels and compare with")
 
     p = sub.add_parser(
-        "log", help="log telemetry from a serial port",
+        "log",
         description="Read telemetry frames from the robot's serial port and write the CSV "
                     "(first 20 columns computed from the telemetry, then the firmware "
                     "columns). A status line on stderr shows frames/s, dropped (seq gaps) "
@@ -252,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after this many seconds (default: until Ctrl-C)")
 
     p = sub.add_parser(
-        "run", help="run a reference input on the robot over its serial port",
+        "run",
         description="Command the robot at --port (its Uno's USB serial port; the Uno resets "
                     "when the port opens, so the first telemetry frame is awaited): Config "
                     "(the period) and Start (input, controller, rho), log until the run is "
@@ -271,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_baud_option(p)
 
     p = sub.add_parser(
-        "drive", help="drive the robot from the keyboard or a script over its serial port",
+        "drive",
         description="Drive the robot at --port with Manual (v5, w5) references (with "
                     "--chassis: the chassis' (v6, w6)) and log it "
                     "like `dwt log`. From the keyboard (stdin a terminal): up/w faster, "
@@ -325,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_baud_option(p)
 
     p = sub.add_parser(
-        "check", help="bring-up check of the robot's wiring and firmware over its port",
+        "check",
         description="Check a robot over its serial port from its telemetry: the link (frame "
                     "rate, drops, CRC errors), the firmware's start-up status, faults at rest "
                     "and the USB host's state; then, asked for (or --yes), a motion test: "
@@ -350,7 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="how long to wait for them (default 15)")
 
     p = sub.add_parser(
-        "hil", help="run a reference input on the simulated robot",
+        "hil",
         description="Build the firmware and the simulator if missing (make firmware sim), "
                     "start build/dwt-robot-sim on the firmware ELF, send Config and Start "
                     "over its serial pty, log until the run is over (Idle again) plus 1 s, "
@@ -403,7 +406,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "--sim-arg=--realtime")
 
     p = sub.add_parser(
-        "fit", help="fit the motor constants R and K_emf from firmware logs",
+        "fit",
         description="Least squares on the DC motor equation |V - K_emf phid| = R |i| per "
                     "motor (V = pwm/255 x battery, phid the rotor speed from the wheel "
                     "rates and alpha, |i| the logged current magnitude); prints R, K_emf "
@@ -460,8 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .link import ALPHA_COUNTS
     add_alpha_parser(sub, _within(0, ALPHA_COUNTS - 1, int), _positive(float), _baud)
 
-    sub.add_parser("info", help="model parameters and the native binding",
-                   description="Print the library's parameters and the binding's path.")
+    sub.add_parser("info", description="Print the library's parameters and the binding's path.")
     return ap
 
 

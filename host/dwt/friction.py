@@ -230,7 +230,7 @@ def run_cli(args: argparse.Namespace) -> int:
 def add_parser(sub: "argparse._SubParsersAction", number: Callable[[str], float],
                positive: Callable[[str], float], baud: Callable[[str], float]) -> None:
     p = sub.add_parser(
-        "friction", help="show or set the friction compensation the robot applies",
+        "friction",
         description="The firmware adds c sat(phid_d / 5 rad/s) + b phid_d to each motor's "
                     "rotor torque (phid_d: the rotor speed the reference asks for), and "
                     "c_J sat(alphadot_d / 0.05 rad/s) + b_J alphadot_d at the joint between "

@@ -35,6 +35,21 @@ def test_help_explains_each_subcommand() -> None:
     assert "130 when interrupted" in " ".join(run_dwt(["hil", "--help"]).stdout.split())
 
 
+def test_help_lists_every_subcommand_once() -> None:
+    """Each subcommand the parser has gets one line of `dwt --help` that begins with its
+    name (the description's list, not argparse's second one), and the usage names COMMAND."""
+    import argparse
+    from dwt import cli
+    sub = next(a for a in cli.build_parser()._actions
+               if isinstance(a, argparse._SubParsersAction))
+    out = run_dwt(["--help"]).stdout
+    assert out.startswith("usage: dwt [-h] [--version] COMMAND ...")
+    lines = out.splitlines()
+    for name in sub.choices:
+        starts = [ln for ln in lines if ln.strip().split(" ")[0] == name]
+        assert len(starts) == 1, (name, starts)
+
+
 def test_usage_errors_exit_2() -> None:
     assert run_dwt([]).returncode == 2
     assert run_dwt(["sim", "--out", "x.csv"]).returncode == 2                      # no trajectory
