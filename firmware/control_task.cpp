@@ -273,7 +273,7 @@ void step() {
   g_overruns = time_base::overruns();
   // After skipped ticks the counts span several periods: use the mean rate (the pose
   // integration then misses the skipped periods' travel; the overrun is reported).
-  if (const uint8_t skipped = time_base::take_skipped()) {
+  if (const uint8_t skipped = time_base::skipped_before()) {
     d1 = int16_t(d1 / (skipped + 1));
     d2 = int16_t(d2 / (skipped + 1));
   }

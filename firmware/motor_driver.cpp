@@ -3,6 +3,7 @@
 #include <avr/interrupt.h>
 #include <avr/io.h>
 
+#include "atomic.h"
 #include "port.h"
 
 namespace motor {
@@ -105,11 +106,9 @@ void hold_off() {
   g_held = true;
 }
 
-bool release() {
-  const bool was = g_held;  // one byte: no cli needed
-  g_held = false;
-  return was;
-}
+// With interrupts held off: between a plain read and the clear, the nested tick's
+// hold_off() for this very step would be cleared unseen.
+bool release() { return atomic_take(g_held); }
 
 int16_t pwm1() { return g_pwm1; }
 int16_t pwm2() { return g_pwm2; }

@@ -20,7 +20,8 @@ volatile bool g_busy = false;
 volatile uint16_t g_overruns = 0;
 volatile bool g_overran = false;  // since the last take_overrun(): the fault bit does not
                                   // depend on the count, which saturates
-volatile uint8_t g_skipped = 0;
+volatile uint8_t g_skipped = 0;  // ticks skipped under the step that runs
+uint8_t g_skipped_before = 0;     // under the one before it: set as each step starts
 const uint16_t kLateTicks = 200 / 4;  // 200 us
 const uint8_t kHungTicks = 2;          // ticks skipped under one step
 
@@ -86,7 +87,7 @@ uint32_t now_us() {
 
 uint16_t overruns() { return atomic_read(g_overruns); }
 
-uint8_t take_skipped() { return atomic_take(g_skipped); }
+uint8_t skipped_before() { return g_skipped_before; }  // no nested tick writes it
 bool take_overrun() { return atomic_take(g_overran); }
 
 }  // namespace time_base
@@ -117,6 +118,10 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK) {
     return;
   }
   g_busy = true;
+  // Counted per step, from its start: the hang's two ticks are its own, and the ticks the
+  // step before let go by are what its counts span more.
+  g_skipped_before = g_skipped;
+  g_skipped = 0;
   if (entry > kLateTicks) count_overrun();
   run_step();
   cli();

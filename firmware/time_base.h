@@ -23,8 +23,9 @@ uint16_t ticks();  // TCNT1, 4 us units since the current period began
 
 uint16_t overruns();  // periods whose step could not start (the previous one still ran)
                       // or started more than 200 us late; saturates at 65535
-// Ticks skipped since the last call (0 normally); the step uses it to scale counts.
-uint8_t take_skipped();
+// Ticks skipped while the previous step ran (0 normally): the counts the running step
+// takes span that many periods more. Only from within the step.
+uint8_t skipped_before();
 // An overrun was counted since the last call (also once overruns() has saturated).
 bool take_overrun();
 

@@ -361,12 +361,16 @@ def config_command(period_ms: int) -> bytes:
     return struct.pack("<BH", TYPE_CONFIG, period_ms)
 
 
-def stop_faults(faults: int, state: int) -> int:
-    """The STOP_FAULTS bits of one frame. kFaultOverrun counts only in an Idle frame: a
-    hung step's stop is one (the next step stops the run and keeps the bit until a start),
-    while a step that merely started late, in a run that goes on, stopped nothing."""
+def stop_faults(faults: int, state: int, prev_state: Optional[int]) -> int:
+    """The STOP_FAULTS bits of one frame (prev_state: the state of the frame before it,
+    None for the first). kFaultOverrun counts only in the Idle frame right after a running
+    one: the step after a hung one stops the run there (and keeps the bit until a start),
+    while a step that merely started late, in a run that goes on or while idle, stopped
+    nothing."""
     stop = faults & sum(STOP_FAULTS)
-    return stop if state == STATE_IDLE else stop & ~FAULT_OVERRUN
+    if state == STATE_IDLE and prev_state not in (None, STATE_IDLE):
+        return stop
+    return stop & ~FAULT_OVERRUN
 
 
 def stop_reasons(faults: int) -> List[str]:

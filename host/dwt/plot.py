@@ -59,8 +59,8 @@ def stop_events(run: Run) -> List[Tuple[int, List[str]]]:
     if not run.is_firmware_log or "faults" not in run or len(run["faults"]) == 0:
         return []
     state = run["state"].astype(np.int64)
-    faults = np.array([link.stop_faults(int(f), int(s))
-                       for f, s in zip(run["faults"], state)], dtype=np.int64)
+    faults = np.array([link.stop_faults(int(f), int(s), int(state[i - 1]) if i else None)
+                       for i, (f, s) in enumerate(zip(run["faults"], state))], dtype=np.int64)
     return [(i, link.fault_names(int(faults[i] & ~faults[i - 1])))
             for i in range(1, len(faults))
             if faults[i] & ~faults[i - 1] and state[i - 1] != link.STATE_IDLE]

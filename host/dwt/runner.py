@@ -52,6 +52,7 @@ class SessionDriver:
     last_state: Optional[int] = None  # of the last frame seen (for errors)
     stopped_by: int = 0   # link.STOP_FAULTS bits seen while the run was on
     _fault_base: Optional[int] = None  # of those, the ones an earlier run latched
+    _prev_state: Optional[int] = None  # of the last frame note_faults() saw
 
     def send(self, payload: bytes, what: str) -> None:
         self.reader.write_command(payload)
@@ -72,7 +73,8 @@ class SessionDriver:
         a Start, which clears the latched bits, so every bit counts; otherwise the bits set
         in the first frame seen are an earlier run's, and count only once they have been
         cleared (by a start) and come back."""
-        stop = link.stop_faults(t.faults, t.state)
+        stop = link.stop_faults(t.faults, t.state, self._prev_state)
+        self._prev_state = t.state
         if self._fault_base is None:
             self._fault_base = 0 if fresh else stop
         self._fault_base &= stop

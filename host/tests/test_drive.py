@@ -475,15 +475,19 @@ def test_frames_that_never_show_idle_are_not_called_no_frame(tmp_path: Path) -> 
 
 
 def test_an_overrun_ends_the_drive_only_as_a_stop() -> None:
-    """kFaultOverrun in a frame of the running robot is a step that started late, and the
-    drive goes on; in an Idle frame it is the firmware's stop after a hung step."""
+    """kFaultOverrun in a frame of the running robot, or of the idle one, is a step that
+    started late, and the drive goes on; in the Idle frame right after a running one it is
+    the firmware's stop after a hung step."""
     d = ManualDriver(FakeReader(), 5, keys=lambda: b"")  # type: ignore[arg-type]
     d.on_frame(frame(0, period_us=5000))
     d.on_frame(frame(1, period_us=5000))                    # configured: driving
-    d.on_frame(frame(2, link.STATE_MANUAL, period_us=5000))
-    d.on_frame(frame(3, link.STATE_MANUAL, faults=link.FAULT_OVERRUN, period_us=5000))
+    d.on_frame(frame(2, faults=link.FAULT_OVERRUN, period_us=5000))  # late, while idle
+    d.on_frame(frame(3, period_us=5000))
     assert d.phase == "driving" and d.stopped_by == 0
     d.on_frame(frame(4, link.STATE_MANUAL, period_us=5000))
-    d.on_frame(frame(5, link.STATE_IDLE, faults=link.FAULT_OVERRUN, period_us=5000))
+    d.on_frame(frame(5, link.STATE_MANUAL, faults=link.FAULT_OVERRUN, period_us=5000))
+    assert d.phase == "driving" and d.stopped_by == 0
+    d.on_frame(frame(6, link.STATE_MANUAL, period_us=5000))
+    d.on_frame(frame(7, link.STATE_IDLE, faults=link.FAULT_OVERRUN, period_us=5000))
     assert d.phase == "faulted" and d.stopped_by == link.FAULT_OVERRUN
     assert link.stop_reasons(d.stopped_by)[0].startswith("a control step ran two periods over")

@@ -256,16 +256,17 @@ def test_a_stop_on_a_fault_is_marked_where_and_when(tmp_path: Path) -> None:
 
 def test_an_overrun_is_marked_as_a_stop_only_with_idle(tmp_path: Path) -> None:
     """kFaultOverrun (bit 3) in a row of the running robot is a step that started late,
-    and nothing stopped (row 4); a hung step's stop is Idle with the bit kept (row 7 on)."""
+    and nothing stopped (row 4); a hung step's stop is Idle with the bit kept (row 7 on),
+    and one late step while idle after that (row 12, the bit cleared between) is none."""
     from dwt import plot
     p = tmp_path / "overrun.csv"
     cols = logger.LOG_COLUMNS
     with csvlog.CsvWriter(p, cols) as w:
-        for i in range(10):
+        for i in range(14):
             row = [0.0] * len(cols)
             row[cols.index("t_s")] = i * 0.005
             row[cols.index("step")] = i
             row[cols.index("state")] = link.STATE_MANUAL if i < 7 else link.STATE_IDLE
-            row[cols.index("faults")] = link.FAULT_OVERRUN if i == 4 or i >= 7 else 0
+            row[cols.index("faults")] = link.FAULT_OVERRUN if i in (4, 7, 8, 9, 12) else 0
             w.write(row)
     assert plot.stop_events(csvlog.read_run(p)) == [(7, ["overrun"])]

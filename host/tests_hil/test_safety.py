@@ -177,11 +177,14 @@ def test_a_hung_step_stops_the_motors_within_two_periods(elf: Path, held: str) -
     if held != "for good":
         args += ["--hang-in-step-for", f"{STALL_S:g}"]
     frames: List[link.Telemetry] = []
+    configured = False
     with simrobot.SimRobot(elf, args, duration=HANG_AT + 0.5, trace=True) as s:
-        s.send(link.config_command(round(period * 1e3)))
         for t in s.frames():
             frames.append(t)
-            if t.period_us * 1e-6 == period and t.step * period >= T_DRIVE:
+            configured = configured or t.period_us * 1e-6 == period
+            if not configured:  # until a frame shows it: one sent before the boot is lost
+                s.send(link.config_command(round(period * 1e3)))
+            elif t.period_us * 1e-6 == period and t.step * period >= T_DRIVE:
                 s.send(_manual())  # on every frame, before the hang and after it
         summ = s.summary()
         trace = s.trace()
