@@ -46,13 +46,15 @@ std::vector<uint8_t> truncated_manual_frame(size_t keep) {
 }
 
 void Faults::start() {
-  events_.reserve(5);  // Event addresses are timer params: no reallocation after this
+  events_.reserve(6);  // Event addresses are timer params: no reallocation after this
   if (o_.glitch_at >= 0 && o_.glitch_count > 0 && enc1_)
     events_.push_back({this, kGlitch, b_.cycles_of(o_.glitch_at), false});
   if (o_.garbage_at >= 0 && o_.garbage_bytes > 0 && link_)
     events_.push_back({this, kGarbage, b_.cycles_of(o_.garbage_at), false});
   if (o_.truncated_at >= 0 && link_)
     events_.push_back({this, kTruncated, b_.cycles_of(o_.truncated_at), false});
+  if (o_.tx_cut_at >= 0 && link_)
+    events_.push_back({this, kTxCut, b_.cycles_of(o_.tx_cut_at), false});
   if (o_.hang_at >= 0) events_.push_back({this, kHang, b_.cycles_of(o_.hang_at), false});
   if (o_.hang_in_step_at >= 0)
     events_.push_back({this, kHangInStep, b_.cycles_of(o_.hang_in_step_at), false});
@@ -98,6 +100,10 @@ void Faults::fire(Event& e) {
     case kHangInStep:
       hang_pending = true;
       in_step_ = e.kind == kHangInStep;
+      break;
+    case kTxCut:
+      link_->cut_to_host();
+      note("serial_tx_cut", t, 0);
       break;
     case kTruncated: {
       std::vector<uint8_t> bytes = truncated_manual_frame(8);

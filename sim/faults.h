@@ -5,6 +5,7 @@
 //    firmware's ~38-cycle ISR cannot keep up and loses some, as the real one would);
 //  - serial garbage: N random bytes (fixed seed, never 0x00-free) into the AVR's RX;
 //  - truncated frame: a valid Manual command frame cut short, then the 0x00 delimiter;
+//  - TX cut: from then on nothing the AVR sends reaches the host (SerialLink::cut_to_host);
 //  - stalled wheel: handled by the plant (PlantOptions), listed here for the summary;
 //  - hang: the CPU gets stuck in a loop with interrupts off, as a software bug would
 //    leave it; only the firmware's own watchdog (modelled by simavr) gets it out. The
@@ -37,6 +38,7 @@ struct FaultOptions {
   double garbage_at = -1;
   int garbage_bytes = 0;
   double truncated_at = -1;
+  double tx_cut_at = -1;
   double hang_at = -1;
   double hang_in_step_at = -1;
   double hang_in_step_for = 0;  // 0: for good
@@ -64,7 +66,7 @@ class Faults {
   void resume_if_due();  // from the main loop: back to the step's code once it is time
 
  private:
-  enum Kind { kGlitch, kGarbage, kTruncated, kHang, kHangInStep };
+  enum Kind { kGlitch, kGarbage, kTruncated, kTxCut, kHang, kHangInStep };
   struct Event {
     Faults* self;
     Kind kind;

@@ -94,6 +94,7 @@ void usage() {
       "  [--trace-hz HZ] [--stall-wheel 1|2 --stall-at S]\n"
       "  [--encoder-glitch-at S --encoder-glitch-count N [--encoder-glitch-spacing-us US]]\n"
       "  [--serial-garbage-at S --serial-garbage-bytes N] [--serial-truncated-at S]\n"
+      "  [--serial-tx-cut-at S]\n"
       "  [--hang-at S] [--hang-in-step-at S [--hang-in-step-for S]]\n"
       "  [--miswire-encoder 1|2] [--cut-sense 1|2]\n"
       "  [--cut-encoder 1|2 [--cut-encoder-at S]]\n"
@@ -184,6 +185,7 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--serial-garbage-at") o.faults.garbage_at = seconds();
     else if (a == "--serial-garbage-bytes") o.faults.garbage_bytes = int(num(0, 1e7, kInteger));
     else if (a == "--serial-truncated-at") o.faults.truncated_at = seconds();
+    else if (a == "--serial-tx-cut-at") o.faults.tx_cut_at = seconds();
     else if (a == "--hang-at") o.faults.hang_at = seconds();
     else if (a == "--hang-in-step-at") o.faults.hang_in_step_at = seconds();
     else if (a == "--hang-in-step-for") o.faults.hang_in_step_for = seconds();

@@ -120,6 +120,10 @@ void SerialLink::inject(const std::vector<uint8_t>& bytes) {
 void SerialLink::on_output(avr_irq_t*, uint32_t value, void* param) {
   SerialLink& s = *static_cast<SerialLink*>(param);
   s.tx_++;
+  if (s.cut_) {
+    s.cut_bytes_++;
+    return;
+  }
   if (s.hosts_ == 0 && s.to_host_.size() >= kUnheardBytes) {
     s.unheard_++;  // nobody has the port open: the USB-serial chip drops it
     return;

@@ -44,6 +44,10 @@ class SerialLink {
 
   // Fault injection: bytes that reach the AVR's RX as if the host had sent them.
   void inject(const std::vector<uint8_t>& bytes);
+  // Fault injection: the robot's TX line cut (a broken wire, a dead level shifter): from
+  // now on nothing the AVR sends reaches the host, while what the host sends still
+  // arrives.
+  void cut_to_host() { cut_ = true; }
 
   // --reset-on-open (open_reset.h): `f` is called (from a cycle timer) when a host opens
   // the pty that no host had open, and what was kept for a host is dropped then: the
@@ -69,6 +73,7 @@ class SerialLink {
   uint64_t bytes_discarded() const { return discarded_; }  // by discard_unheard()
   uint64_t bytes_stale() const { return stale_sent_; }  // kept at opens (--open-stale-bytes)
   uint64_t bytes_injected() const { return injected_; }
+  uint64_t bytes_cut() const { return cut_bytes_; }  // sent after cut_to_host()
 
  private:
   static void on_output(avr_irq_t* irq, uint32_t value, void* param);
@@ -94,6 +99,8 @@ class SerialLink {
   uint32_t first_opens_ = 0;
   size_t stale_ = 0;
   uint64_t stale_sent_ = 0;
+  bool cut_ = false;
+  uint64_t cut_bytes_ = 0;
   uint64_t poll_cycles_ = 0;
 };
 

@@ -243,6 +243,7 @@ std::string make_summary(const RunInfo& r) {
     Json s;
     s.num("to_host", r.link->bytes_to_host()).num("from_host", r.link->bytes_from_host());
     s.num("dropped", r.link->bytes_dropped()).num("injected", r.link->bytes_injected());
+    s.num("cut", r.link->bytes_cut());
     s.num("unheard", r.link->bytes_unheard());
     s.num("first_opens", uint64_t(r.link->first_opens()));
     s.num("discarded", r.link->bytes_discarded()).num("stale", r.link->bytes_stale());

@@ -5,7 +5,10 @@ host closes a pose loop on the firmware's pose estimate), and logged like `dwt l
 The firmware stops the robot 200 ms after the last Manual it received
 (kFaultCommandTimeout), so the set-point is re-sent every KEEPALIVE_S. Whatever ends the
 session sends Stop: q, the script's end, Ctrl-C, SIGTERM, a lost port or an error. If the
-PC itself dies, that time-out stops the robot.
+PC itself dies, that time-out stops the robot. So does the PC once no good frame has come
+for TELEMETRY_LOST_S while driving (the robot's TX line broken, a line so noisy that every
+frame fails its CRC): it stops re-sending, since a script or path, whose clock runs on the
+frames, would otherwise hold its last set-point for ever, and nothing shows the robot.
 
 With --chassis the set-points are the chassis' (v6, w6). It reverses (v6 < 0) only while
 the alpha sensor reads (`dwt alpha`): the firmware refuses a reversing Chassis otherwise
@@ -37,6 +40,9 @@ KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware w
 # of them while nobody reads it). None within this many seconds (wall time: stale frames
 # come in a burst): the robot does not take it.
 TAKE_S = 5.0
+# Driving, no good frame for this long (wall time; 10 periods at 50 ms): the set-point is
+# no longer sent, and the drive ends with Stop (exit 1).
+TELEMETRY_LOST_S = 0.5
 V_STEP, W_STEP = 0.1, 0.5   # one key press [m/s], [rad/s]
 
 
@@ -219,6 +225,7 @@ class ManualDriver(SessionDriver):
     _step0: int = 0               # the step of the first frame running our Manual
     _driving_since: float = 0.0  # clock() when the set-up was done
     _began: Optional[float] = None
+    _frame_at: float = 0.0        # clock() at the last good frame
     _moved: bool = False  # a frame has shown our Manual running
     _rejects: Optional[int] = None  # rx_rejects as driving began
     _told_forward: bool = False     # the keys were held at v6 = 0, and the user told why
@@ -246,6 +253,7 @@ class ManualDriver(SessionDriver):
 
     def on_frame(self, t: link.Telemetry) -> None:
         self.last = t
+        self._frame_at = self.clock()
         if self.setup(t):
             self.enter("driving")
             self._driving_since = self.clock()
@@ -302,6 +310,8 @@ class ManualDriver(SessionDriver):
                         apply_key(self.setpoint, action, self.v_max, self.w_max))
         if self.phase in ("boot", "config") and now - self._began > self.boot_timeout:
             self.phase = "no-robot"
+        if self.phase == "driving" and now - self._frame_at > TELEMETRY_LOST_S:
+            self.phase = "no-telemetry"
         if self.phase == "driving" and (self.setpoint != self._sent or
                                         now - self._sent_at >= KEEPALIVE_S):
             sp = self.setpoint
@@ -309,7 +319,8 @@ class ManualDriver(SessionDriver):
             self.send(command(self.mode, self.rho, sp.v5, sp.w5), "manual")
             self._sent, self._sent_at = sp, now
         return self.phase in ("done", "refused", "no-robot", "restarted", "timed-out",
-                              "faulted", "no-reverse", "reverse-refused", "not-taken")
+                              "faulted", "no-reverse", "reverse-refused", "not-taken",
+                              "no-telemetry")
 
     def _forward_unless_sensed(self, sp: Setpoint) -> Setpoint:
         """A key's set-point; for the chassis, v6 held at 0 instead of reversing while the
@@ -501,6 +512,12 @@ def run_cli(args: argparse.Namespace) -> int:
         return 1
     if drv.phase == "restarted":
         print(f"dwt drive: error: {RESTARTED}", file=sys.stderr)
+        return 1
+    if drv.phase == "no-telemetry":
+        print(f"dwt drive: error: no good telemetry frame for {TELEMETRY_LOST_S:g} s while "
+              f"driving ({res.counters.corrupt} corrupt so far): the robot's TX line broken, or "
+              "noise on the line; set-points no longer sent and Stop sent, so the robot stops "
+              "on its 200 ms command time-out at the latest", file=sys.stderr)
         return 1
     if drv.phase == "timed-out":
         print("dwt drive: error: the robot stopped on its command time-out (a Manual came "

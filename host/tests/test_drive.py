@@ -17,8 +17,8 @@ import pytest
 from conftest import HOST, StandIn, run_dwt
 from procwait import reap
 from dwt import csvlog, link
-from dwt.drive import (KEEPALIVE_S, TAKE_S, V_STEP, W_STEP, Keys, ManualDriver, Script,
-                       ScriptError, Setpoint, apply_key)
+from dwt.drive import (KEEPALIVE_S, TAKE_S, TELEMETRY_LOST_S, V_STEP, W_STEP, Keys,
+                       ManualDriver, Script, ScriptError, Setpoint, apply_key)
 
 
 def test_script_holds_each_line_until_the_next_and_ends_at_stop() -> None:
@@ -105,6 +105,8 @@ def test_the_set_point_is_sent_on_change_and_kept_alive() -> None:
         now[0] = 0.01 * i
         if i == 33:
             typed.append(b"w")
+        if i % 5 == 0:
+            d.on_frame(frame(2 + i // 5))    # the robot's frames, 50 ms apart
         n = len(r.sent)
         d.on_poll()
         if len(r.sent) > n:
@@ -116,6 +118,34 @@ def test_the_set_point_is_sent_on_change_and_kept_alive() -> None:
     assert pytest.approx(0.33) in sent_at                        # the key: sent at once
     v5 = [link.struct.unpack("<BBfff", p)[3] for p in manuals]
     assert v5[0] == 0 and v5[-1] == pytest.approx(V_STEP)
+
+
+def test_the_drive_ends_when_no_good_frame_comes() -> None:
+    """The robot's frames stop coming (its TX line broken, or every frame corrupt) while a
+    script drives: the script's clock runs on the frames, so its set-point would be held
+    and kept alive for ever with the robot out of sight. Past TELEMETRY_LOST_S without a
+    frame no Manual goes out any more and the drive ends; the firmware's own time-out then
+    stops the robot 200 ms after the last one."""
+    now = [0.0]
+    r = FakeReader()
+    script = Script.parse("0 0.2 0\n60 stop\n", 0.5, 2.5)
+    d = ManualDriver(r, 50, script=script, clock=lambda: now[0])  # type: ignore[arg-type]
+    d.on_frame(frame(0))
+    d.on_frame(frame(1))                                    # configured: driving
+    last_frame, manual_at = 0.0, []
+    for i in range(300):                                    # 3 s in 10 ms polls
+        now[0] = 0.01 * i
+        if i % 5 == 0 and now[0] < 1.0:                     # frames for the first second
+            d.on_frame(frame(2 + i // 5, link.STATE_MANUAL))
+            last_frame = now[0]
+        n = len(r.sent)
+        ended = d.on_poll()
+        manual_at += [now[0]] * sum(p[0] == link.TYPE_MANUAL for p in r.sent[n:])
+        if ended:
+            break
+    assert d.phase == "no-telemetry"
+    assert now[0] - last_frame == pytest.approx(TELEMETRY_LOST_S, abs=0.011)
+    assert manual_at[-1] - last_frame <= TELEMETRY_LOST_S  # none after the loss
 
 
 def test_a_script_runs_from_the_first_frame_of_its_manual_not_on_stale_frames() -> None:

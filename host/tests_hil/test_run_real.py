@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import List, Tuple
 
@@ -109,6 +110,31 @@ def test_drive_ends_when_the_firmware_restarts(elf: Path, tmp_path: Path) -> Non
     assert frames and all(f.state == link.STATE_IDLE for f in frames)
 
 
+def test_drive_ends_when_the_robots_frames_stop_coming(elf: Path, tmp_path: Path) -> None:
+    """The robot's TX line is cut 2 s in (--serial-tx-cut-at: the host's bytes still
+    arrive). `dwt drive --script`, whose clock runs on the frames, held its 0.2 m/s and
+    kept the robot going for as long as it ran; now it stops sending after 0.5 s without
+    a frame and exits 1, and the firmware's 200 ms time-out stops the robot."""
+    cut = 2.0
+    with SimRobot(elf, ["--realtime", "--serial-tx-cut-at", f"{cut:g}"], duration=600,
+                  trace=True) as robot:
+        path, out = tmp_path / "s.txt", tmp_path / "d.csv"
+        path.write_text("0 0.2 0\n20 stop\n")
+        robot.release()
+        p = dwt(["drive", "--port", robot.pty, "--out", str(out), "--script", str(path)])
+        _, stderr = p.communicate(timeout=60)
+        time.sleep(1.5)  # real time: the robot runs on past the time-out (no frame to wait for)
+        summ = robot.stop()
+        trace = robot.trace()
+    assert [f["kind"] for f in summ["faults_injected"]] == ["serial_tx_cut"]
+    assert p.returncode == 1 and "no good telemetry frame for 0.5 s" in stderr, stderr
+    driven = [r for r in trace if r["t_s"] < cut]
+    assert any(abs(r["v1_V"]) > 0.1 for r in driven), "the robot never drove"
+    # 0.5 s of wall time in a real-time run, then the 200 ms time-out: 1 s is a wide margin
+    stopped = [r for r in trace if r["t_s"] >= cut + 1.0]
+    assert stopped and all(abs(r["v1_V"]) < 1e-9 and abs(r["v2_V"]) < 1e-9 for r in stopped)
+
+
 def test_drive_ends_when_a_hung_step_stopped_the_robot(elf: Path, tmp_path: Path) -> None:
     """At 5 ms the firmware's control step is held up for 20 ms (--hang-in-step-for, with
     interrupts on): the firmware stops the robot and keeps kFaultOverrun until a start.
@@ -137,7 +163,6 @@ def test_drive_ends_when_a_stall_of_this_pc_stopped_the_robot(elf: Path, tmp_pat
     runs again it must not set the robot going by itself with its next keep-alive: it ends
     (exit 1, said why), and the robot stays Idle with PWM 0."""
     import signal
-    import time
     with SimRobot(elf, ["--realtime"], duration=600) as robot:
         p, out = start_drive(robot, tmp_path, "0 0.2 0\n6 stop\n")
         deadline = time.monotonic() + 30
