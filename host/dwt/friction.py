@@ -130,16 +130,39 @@ def write(reader: link.Reader, r: link.FrictionRecord, timeout: float = 15.0
     return _settled(reader, timeout, want=as_float32(r), commands=commands)
 
 
+def _number(v: Any) -> float:
+    """A JSON number as a finite float, else NaN: not a bool (float(True) is 1), not
+    Infinity, not an integer too large for a float."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return math.nan
+    try:
+        x = float(v)
+    except OverflowError:
+        return math.nan
+    return x if math.isfinite(x) else math.nan
+
+
 def _c_b(f: Dict[str, Any], what: str, path: Path) -> List[float]:
     """[c, b] of one fit entry, a value below zero (within its errors of none) as 0; NaN
     (which max() would make 0) is no value."""
     try:
-        c, b = float(f["coulomb"]), float(f["viscous"])
-    except (KeyError, TypeError, ValueError):
+        c, b = _number(f["coulomb"]), _number(f["viscous"])
+    except (KeyError, TypeError):
         c = b = math.nan
     if math.isnan(c) or math.isnan(b):
-        raise FitFileError(f"{path}: {what}: no numeric coulomb/viscous")
+        raise FitFileError(f"{path}: {what}: no finite numeric coulomb/viscous")
     return [max(0.0, c), max(0.0, b)]
+
+
+def _by_motor(entries: Any) -> Dict[int, Dict[str, Any]]:
+    """The fit entries by their "motor", which must be a JSON integer (1.5 is no motor)."""
+    out = {}
+    for f in entries:
+        m = f["motor"]
+        if isinstance(m, bool) or not isinstance(m, int):
+            raise ValueError(f"motor {m!r} is not an integer")
+        out[m] = f
+    return out
 
 
 def from_fit_json(path: Path) -> link.FrictionRecord:
@@ -149,13 +172,15 @@ def from_fit_json(path: Path) -> link.FrictionRecord:
     is an error."""
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-        fits = {int(f["motor"]): f for f in data["friction"]}
+        fits = _by_motor(data["friction"])
         joint = data.get("joint_friction")
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError) as e:
         raise FitFileError(f"{path}: not a `dwt fit --json` result with friction ({e})") from None
-    if isinstance(joint, dict) and not joint.get("refused"):
+    if joint is not None and not isinstance(joint, dict):
+        raise FitFileError(f"{path}: joint_friction is not an object: {joint!r:.40}")
+    if joint is not None and not joint.get("refused"):
         try:
-            fits = {int(f["motor"]): f for f in joint["motors"]}
+            fits = _by_motor(joint["motors"])
         except (KeyError, TypeError, ValueError) as e:
             raise FitFileError(f"{path}: joint_friction without its motors ({e})") from None
         joint_values = _c_b(joint, "the joint", path)

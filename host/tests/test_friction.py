@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import struct
 from pathlib import Path
 from typing import List
@@ -162,10 +163,10 @@ def test_values_from_a_fit_with_the_joint(tmp_path: Path) -> None:
     # NaN (json.dumps writes it) is not "below 0": max(0, nan) made it no compensation
     ([{"motor": 1, "coulomb": float("nan"), "viscous": 2e-6, "refused": None},
       {"motor": 2, "coulomb": 0.002, "viscous": 2e-6, "refused": None}],
-     "motor 1: no numeric coulomb/viscous"),
+     "motor 1: no finite numeric coulomb/viscous"),
     ([{"motor": 1, "coulomb": 0.002, "viscous": 2e-6, "refused": None},
       {"motor": 2, "coulomb": 0.002, "viscous": float("nan"), "refused": None}],
-     "motor 2: no numeric coulomb/viscous"),
+     "motor 2: no finite numeric coulomb/viscous"),
 ])
 def test_an_unusable_fit_file_is_an_error(tmp_path: Path, rows: List[dict], why: str) -> None:
     f = _fit_json(tmp_path / "fit.json", rows)
@@ -173,6 +174,36 @@ def test_an_unusable_fit_file_is_an_error(tmp_path: Path, rows: List[dict], why:
         friction.from_fit_json(f)
     r = run_dwt(["friction", "--port", "/dev/null", "--from-fit", str(f)])
     assert r.returncode == 1 and why in r.stderr, r.stderr
+
+
+M2 = '{"motor": 2, "coulomb": 0.002, "viscous": 2e-6}'
+
+
+@pytest.mark.parametrize("text, why", [
+    # Each was a traceback (OverflowError, RecursionError) or got past the file's checks:
+    ('{"friction": [{"motor": 1e400, "coulomb": 0, "viscous": 0}, %s]}' % M2,
+     "motor inf is not an integer"),
+    ('{"friction": [{"motor": 1, "coulomb": 1%s, "viscous": 0}, %s]}' % ("0" * 400, M2),
+     "motor 1: no finite numeric"),
+    ("[" * 100000, "not a `dwt fit --json` result"),
+    # Infinity would be refused as out of range (exit 2) without naming the file; true
+    # would be taken as 1 N m
+    ('{"friction": [{"motor": 1, "coulomb": Infinity, "viscous": 0}, %s]}' % M2,
+     "motor 1: no finite numeric"),
+    ('{"friction": [{"motor": 1, "coulomb": true, "viscous": 0}, %s]}' % M2,
+     "motor 1: no finite numeric"),
+    # was taken as "no joint fit"
+    ('{"friction": [{"motor": 1, "coulomb": 0, "viscous": 0}, %s], "joint_friction": [1]}' % M2,
+     "joint_friction is not an object"),
+])
+def test_a_malformed_fit_file_is_an_error_naming_it(tmp_path: Path, text: str, why: str) -> None:
+    f = tmp_path / "fit.json"
+    f.write_text(text)
+    with pytest.raises(friction.FitFileError, match=re.escape(why)):
+        friction.from_fit_json(f)
+    r = run_dwt(["friction", "--port", "/dev/null", "--from-fit", str(f)])
+    assert r.returncode == 1 and why in r.stderr and str(f) in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize("args, code, why", [
