@@ -302,14 +302,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="timed set-points instead of the keyboard (see above)")
     p.add_argument("--path", type=Path, default=None,
                    help="waypoints to drive through instead of the keyboard (see above)")
-    p.add_argument("--path-speed", type=_positive(float), default=0.3,
-                   help="--path: cruise speed of the straights [m/s] (default 0.3)")
-    p.add_argument("--path-accel", type=_positive(float), default=0.5,
-                   help="--path: their acceleration [m/s^2] (default 0.5)")
-    p.add_argument("--path-turn-rate", type=_positive(float), default=1.5,
-                   help="--path: turn rate on the spot [rad/s] (default 1.5)")
-    p.add_argument("--path-turn-accel", type=_positive(float), default=3.0,
-                   help="--path: angular acceleration of the turns [rad/s^2] (default 3)")
+    # Bounded below: 1e-300 m/s made a drive of 1e300 s. Above: the firmware's limits.
+    p.add_argument("--path-speed", type=_within(0.01, 1.0), default=0.3,
+                   help="--path: cruise speed of the straights [m/s], 0.01..1 (default 0.3)")
+    p.add_argument("--path-accel", type=_within(0.01, 100.0), default=0.5,
+                   help="--path: their acceleration [m/s^2], 0.01..100 (default 0.5)")
+    p.add_argument("--path-turn-rate", type=_within(0.01, 10.0), default=1.5,
+                   help="--path: turn rate on the spot [rad/s], 0.01..10 (default 1.5)")
+    p.add_argument("--path-turn-accel", type=_within(0.01, 1000.0), default=3.0,
+                   help="--path: angular acceleration of the turns [rad/s^2], 0.01..1000 "
+                        "(default 3)")
     _add_controller_option(p)
     p.add_argument("--rho", type=_positive(float), default=10.0,
                    help="closed-loop pole -rho [1/s] (default 10, as the joystick's)")
@@ -788,6 +790,11 @@ def _check_outputs(args: argparse.Namespace) -> None:
             raise UsageError(f"--{name} {p} is a directory; give a file name in it")
         if not p.parent.is_dir():
             raise UsageError(f"--{name} {p}: no directory {p.parent}")
+        # run and hil summarize (and draw) the run from their CSV once it is written: a
+        # special file (/dev/null) took the whole run and then failed the read (exit 1).
+        if name == "out" and args.command in ("run", "hil") and p.exists() and not p.is_file():
+            raise UsageError(f"--out {p} is not a regular file: the run's summary is read "
+                             "back from it")
     for i, (name, p) in enumerate(outputs):
         for other, q in inputs + outputs[i + 1:]:
             if _same_file(p, q):

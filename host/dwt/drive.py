@@ -32,7 +32,8 @@ from . import link, logger, model
 from .alpha import DIRECTION_HINT, WIRING_HINT
 from .path import (END_GRACE_S, END_TOLERANCE_M, PathError, PathFollower, PathLimits,
                    WaypointPath, parse_waypoints)
-from .runner import RESTARTED, SessionDriver, not_set_up, read_script, stop_and_close
+from .runner import (BAD_FRAMES_REFUSED, REFUSED_OR_NOISE, RESTARTED, SessionDriver, not_set_up,
+                     read_script, stop_and_close)
 
 KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware waits 200 ms)
 # A script's or a path's clock starts at the first frame that shows the robot running our
@@ -507,8 +508,8 @@ def run_cli(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 1
     if drv.phase == "refused":
-        print("dwt drive: error: the firmware refused the commands (kFaultBadFrame)",
-              file=sys.stderr)
+        print(f"dwt drive: error: the firmware refused the commands (kFaultBadFrame in "
+              f"{BAD_FRAMES_REFUSED} frames: {REFUSED_OR_NOISE})", file=sys.stderr)
         return 1
     if drv.phase == "restarted":
         print(f"dwt drive: error: {RESTARTED}", file=sys.stderr)

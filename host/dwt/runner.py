@@ -23,6 +23,11 @@ if TYPE_CHECKING:
 
 RESEND_FRAMES = 20      # re-send a command not acknowledged within this many frames
 LINGER_S = 1.0          # robot time logged after the run went back to Idle
+BAD_FRAMES_REFUSED = 3  # frames flagged kFaultBadFrame while a command is awaited: refused
+# kFaultBadFrame says that the firmware threw a frame away, which noise on the line does as
+# well as a command it refuses.
+REFUSED_OR_NOISE = ("a refusal, or noise on the serial line garbling what was sent; "
+                    "`dwt check` tells the link's state")
 RESTARTED = ("the robot restarted (its step count went back: a watchdog or power reset); "
              "the log ends there")
 
@@ -102,7 +107,7 @@ class SessionDriver:
             return False
         if self.phase in self.acked_phases and t.faults & link.FAULT_BAD_FRAME:
             self.refusals += 1
-            if self.refusals >= 3:
+            if self.refusals >= BAD_FRAMES_REFUSED:
                 self.phase = "refused"
                 return False
         if self.phase == "boot":
@@ -305,7 +310,8 @@ def _ended_early(tool: str, o: Outcome, where: str, hint: str) -> Optional[int]:
         return 130  # like any interrupted command; the CSV holds what was logged
     if drv.phase == "refused":
         print(f"dwt {tool}: error: the firmware refused {drv.log[-1] if drv.log else 'a command'} "
-              "(kFaultBadFrame)", file=sys.stderr)
+              f"(kFaultBadFrame in {BAD_FRAMES_REFUSED} frames: {REFUSED_OR_NOISE})",
+              file=sys.stderr)
         return 1
     if drv.phase == "restarted":
         print(f"dwt {tool}: error: {RESTARTED}", file=sys.stderr)

@@ -63,6 +63,18 @@ def test_an_output_in_no_directory_is_a_usage_error_for_every_command(
     assert "Traceback" not in r.stderr and ok.read_text() == "kept\n"
 
 
+@pytest.mark.parametrize("args", [
+    ["run", "--port", "/dev/zero", "--trajectory", "step", "--out", "/dev/null"],
+    ["hil", "--trajectory", "step", "--out", "/dev/null"],
+])
+def test_a_run_whose_csv_cannot_be_read_back_is_refused_before_it_starts(
+        tmp_path: Path, args: List[str]) -> None:
+    # run and hil summarize from their CSV: with --out /dev/null the whole run went by,
+    # and then "empty file", exit 1.
+    r = run_dwt(args, cwd=tmp_path)
+    assert r.returncode == 2 and "--out /dev/null is not a regular file" in r.stderr, r.stderr
+
+
 def test_a_figure_that_fails_leaves_the_earlier_csv(tmp_path: Path) -> None:
     # /proc takes no new files: the figure fails after the simulation, and the CSV of the
     # earlier run at --out must still be there as it was.

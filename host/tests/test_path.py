@@ -94,6 +94,9 @@ def test_drive_refuses_path_with_script_or_chassis_and_bad_files(tmp_path: Path)
     assert r.returncode == 2 and "not with --script or --chassis" in r.stderr
     r = run_dwt(base + ["--path", str(course), "--path-speed", "0.6"], cwd=tmp_path)
     assert r.returncode == 2 and "--path-speed <= --v-max" in r.stderr
+    for opt in ("--path-speed", "--path-accel", "--path-turn-rate", "--path-turn-accel"):
+        r = run_dwt(base + ["--path", str(course), opt, "1e-300"], cwd=tmp_path)  # 1e300 s
+        assert r.returncode == 2 and f"argument {opt}: must be in [0.01," in r.stderr, r.stderr
     r = run_dwt(base + ["--path", str(tmp_path / "missing.txt")], cwd=tmp_path)
     assert r.returncode == 2 and "cannot read" in r.stderr and "missing.txt" in r.stderr
     bad = tmp_path / "bad.txt"
