@@ -42,7 +42,9 @@ KEEPALIVE_S = 0.1           # Manual re-sent at least this often (the firmware w
 # come in a burst): the robot does not take it.
 TAKE_S = 5.0
 # Driving, no good frame for this long (wall time; 10 periods at 50 ms): the set-point is
-# no longer sent, and the drive ends with Stop (exit 1).
+# no longer sent, and the drive ends with Stop (exit 1). Until a frame has shown the robot
+# running our Manual, TAKE_S instead: a set-up done on frames from before the port's open
+# is followed by the reset's silence (a bootloader's 1.5 s), and then done again.
 TELEMETRY_LOST_S = 0.5
 V_STEP, W_STEP = 0.1, 0.5   # one key press [m/s], [rad/s]
 
@@ -311,7 +313,7 @@ class ManualDriver(SessionDriver):
                         apply_key(self.setpoint, action, self.v_max, self.w_max))
         if self.phase in ("boot", "config") and now - self._began > self.boot_timeout:
             self.phase = "no-robot"
-        if self.phase == "driving" and now - self._frame_at > TELEMETRY_LOST_S:
+        if self.phase == "driving" and now - self._frame_at > self.lost_after():
             self.phase = "no-telemetry"
         if self.phase == "driving" and (self.setpoint != self._sent or
                                         now - self._sent_at >= KEEPALIVE_S):
@@ -322,6 +324,10 @@ class ManualDriver(SessionDriver):
         return self.phase in ("done", "refused", "no-robot", "restarted", "timed-out",
                               "faulted", "no-reverse", "reverse-refused", "not-taken",
                               "no-telemetry")
+
+    def lost_after(self) -> float:
+        """The seconds without a good frame that end the drive (TELEMETRY_LOST_S)."""
+        return TELEMETRY_LOST_S if self._moved else TAKE_S
 
     def _forward_unless_sensed(self, sp: Setpoint) -> Setpoint:
         """A key's set-point; for the chassis, v6 held at 0 instead of reversing while the
@@ -515,7 +521,7 @@ def run_cli(args: argparse.Namespace) -> int:
         print(f"dwt drive: error: {RESTARTED}", file=sys.stderr)
         return 1
     if drv.phase == "no-telemetry":
-        print(f"dwt drive: error: no good telemetry frame for {TELEMETRY_LOST_S:g} s while "
+        print(f"dwt drive: error: no good telemetry frame for {drv.lost_after():g} s while "
               f"driving ({res.counters.corrupt} corrupt so far): the robot's TX line broken, or "
               "noise on the line; set-points no longer sent and Stop sent, so the robot stops "
               "on its 200 ms command time-out at the latest", file=sys.stderr)

@@ -148,6 +148,20 @@ def test_the_drive_ends_when_no_good_frame_comes() -> None:
     assert manual_at[-1] - last_frame <= TELEMETRY_LOST_S  # none after the loss
 
 
+def test_before_a_frame_shows_our_manual_a_silence_may_be_a_reset() -> None:
+    """A set-up done on frames from before the port's open is followed by the reset's
+    silence (a bootloader's 1.5 s; test_reset_on_open.py): until a frame shows the robot
+    running our Manual, only TAKE_S without a frame ends the drive."""
+    now = [0.0]
+    d = ManualDriver(FakeReader(), 50, keys=lambda: b"", clock=lambda: now[0])  # type: ignore[arg-type]
+    d.on_frame(frame(0))
+    d.on_frame(frame(1))                                    # configured: driving
+    now[0] = 2.0
+    assert d.on_poll() is False and d.phase == "driving"
+    now[0] = TAKE_S + 0.01
+    assert d.on_poll() is True and d.phase == "no-telemetry"
+
+
 def test_a_script_runs_from_the_first_frame_of_its_manual_not_on_stale_frames() -> None:
     """Frames older than the drive (a simulator's pty kept 5 s of them while nobody read
     it) come in a burst: Idle, the default period. The set-up takes them as done, but the
