@@ -130,15 +130,27 @@ def test_sigterm_to_dwt_hil_stops_the_simulator(tmp_path: Path) -> None:
                              "--out", str(out), "--simulator", str(stub), "--elf", str(elf),
                              "--timeout", "60"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    # Logging: its status line has come (no frame comes, so no CSV). The pty open alone
+    # was too early: a SIGTERM between the open and the logger's start (CI, loaded) got
+    # the plain "interrupted" of any command, not the log's "not written".
+    assert proc.stderr is not None
+    os.set_blocking(proc.stderr.fileno(), False)
+    early: List[str] = []
+
+    def logging() -> bool:
+        assert proc.stderr is not None
+        try:
+            early.append(os.read(proc.stderr.fileno(), 65536).decode(errors="replace"))
+        except BlockingIOError:
+            pass
+        return bool(pidfile.exists() and pidfile.read_text() and ptyfile.exists() and
+                    has_open(proc.pid, ptyfile.read_text()) and "frames/s" in "".join(early))
     try:
-        # Listening: dwt hil has the simulator's pty open (no frame comes, so no CSV).
-        stderr = signal_when(proc, lambda: bool(pidfile.exists() and pidfile.read_text() and
-                                                ptyfile.exists() and
-                                                has_open(proc.pid, ptyfile.read_text())),
-                             "dwt hil did not start", sig=signal.SIGTERM,
+        stderr = signal_when(proc, logging, "dwt hil did not start", sig=signal.SIGTERM,
                              # dwt hil builds the binding first when lib/ changed (80 s
                              # seen on a loaded machine), and only then starts the stub
                              timeout=180)
+        stderr = "".join(early) + stderr
     finally:
         left = pidfile.exists() and pidfile.read_text()
         if left:
