@@ -56,7 +56,7 @@ void setup() {
   time_base::init(time_base::kDefaultPeriodUs);
   // A hung step, a hung loop() or a dead Timer1 stops the feeding below; the reset then
   // comes back through .init3 with the motors off.
-  watchdog::start();
+  watchdog::start(time_base::kDefaultPeriodUs);
   sei();
 }
 
@@ -74,7 +74,7 @@ void loop() {
   const uint8_t n = control_task::steps_low();
   if (n != g_fed_steps) {  // only if a control step completed since the last reset
     g_fed_steps = n;
-    watchdog::feed();
+    watchdog::feed(time_base::period_us());
   }
 
   // Idle sleep (SMCR's reset value: the timers, UART, SPI and ADC run on) until the next

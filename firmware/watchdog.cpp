@@ -14,30 +14,66 @@ namespace {
 // match negligible).
 const uint32_t kMark = 0xD3A7C0DEUL;
 uint32_t g_mark __attribute__((section(".noinit")));
-}  // namespace
 
-void start() {
+// The time-out: the shortest of 16, 32 and 64 ms (2K, 4K, 8K cycles of the ~128 kHz
+// oscillator) of which 90 % covers the longest feeding interval, one period plus
+// kSpreadUs. The 90 %: the datasheet's time-outs are only typical (Table 10-3), and
+// simavr's oscillator is exact. The spread bounds how much later than one period after
+// the last feed the next one can come: the step after it may run longer than the one
+// before (3.5 ms at most, make bench) and loop() may be inside its longest pass (the USB
+// task, 2.5 ms) when it ends. Measured in simavr: at most 1.55 ms over the period, in runs at
+// 50 and at 5 ms (watchdog_feed_late_max_us, bench/results.json). From a hang to motors off: one
+// time-out with interrupts on (WDT_vect brakes; a hung control step is stopped sooner,
+// two ticks after its own: time_base.cpp), two with interrupts off (the second time-out
+// resets; the pins go high-Z, the DRV8801 pull-downs take ENABLE and nSLEEP low): at 5 ms,
+// 16 and 32 ms (they were 64 and 128 ms with one time-out for every period).
+const uint16_t kSpreadUs = 6000;
+constexpr uint16_t longest_period_for(uint16_t timeout_us) {
+  return uint16_t(uint32_t(timeout_us) * 9 / 10 - kSpreadUs);
+}
+static_assert(longest_period_for(64000) >= 50000, "the longest period (time_base.h) fits");
+
+uint8_t g_timeout = 0xFF;  // the WDP bits set now
+
+void set(uint8_t timeout) {
   const uint8_t sreg = SREG;
   cli();
-  wdt_reset();
+  wdt_reset();  // the counter from 0: a shorter time-out must not expire at once
   // Interrupt-and-reset mode: the first time-out runs WDT_vect (below). If interrupts are
   // off for good and the vector cannot run, the next time-out resets anyway (datasheet
   // §10.9.2), so the mode is as safe as plain reset mode.
-  // 64 ms (8K cycles of the ~128 kHz oscillator, WDTO_60MS = WDP1): the shortest
-  // setting above the longest feeding interval, one 50 ms period plus the spread of the
-  // step's duration and of loop()'s latency: 51.6 ms measured in simavr
-  // (watchdog_feed_max_us, bench/results.json), which test_safety.py holds under 90 % of
-  // 64 ms, as the datasheet's time-out is only typical. From a hang to
-  // motors off: <= 64 ms with interrupts on (WDT_vect brakes; a hung control step is
-  // stopped sooner at short periods, two ticks after its own: time_base.cpp), <= 128 ms with
-  // interrupts off (the second time-out resets; the pins go high-Z, the DRV8801
-  // pull-downs take ENABLE and nSLEEP low). Was 120 ms (125 ms / 250 ms).
-  WDTCSR = _BV(WDCE) | _BV(WDE);
-  WDTCSR = _BV(WDIE) | _BV(WDE) | WDTO_60MS;
+  // The timed sequence in assembly: written in C, the OR of a run-time time-out may be
+  // scheduled between the two stores, and the second then comes too late (more than 3
+  // cycles after the first in simavr, which keeps its old 16 ms setting).
+  asm volatile(
+      "sts %[wdtcsr], %[change]\n\t"
+      "sts %[wdtcsr], %[value]\n\t" ::[wdtcsr] "n"(_SFR_MEM_ADDR(WDTCSR)),
+      [change] "r"(uint8_t(_BV(WDCE) | _BV(WDE))),
+      [value] "r"(uint8_t(_BV(WDIE) | _BV(WDE) | timeout)));
+  // Again: the chip compares its counter with the new setting at once, but simavr (1.6)
+  // schedules the time-out at each WDR with the setting of that moment, and would keep a
+  // 16 ms one for the first 50 ms period after 5 ms (test_safety.py found the resets).
+  wdt_reset();
   SREG = sreg;
+  g_timeout = timeout;
 }
 
-void feed() { wdt_reset(); }
+uint8_t timeout_for(uint16_t period_us) {  // the WDP bits (WDTO_*)
+  if (period_us <= longest_period_for(16000)) return WDTO_15MS;
+  if (period_us <= longest_period_for(32000)) return WDTO_30MS;
+  return WDTO_60MS;
+}
+}  // namespace
+
+void start(uint16_t period_us) { set(timeout_for(period_us)); }
+
+// A new period takes its time-out at the first feed after the step that set it: that
+// step's own interval was of the old period, the next one is of the new.
+void feed(uint16_t period_us) {
+  wdt_reset();
+  const uint8_t t = timeout_for(period_us);
+  if (t != g_timeout) set(t);
+}
 
 bool caused_reset() {
   const bool by_mark = g_mark == kMark;
@@ -49,7 +85,7 @@ bool caused_reset() {
 
 // Time-out: motors off (braking), leave the mark, and reset now rather than at the next
 // time-out (a hung loop() with the control step still running would otherwise drive the
-// motors for another 64 ms).
+// motors for another time-out).
 ISR(WDT_vect) {
   motor::safe_stop();
   watchdog::g_mark = watchdog::kMark;

@@ -24,6 +24,7 @@ constexpr uint16_t kEimsk = EIMSK;
 constexpr uint16_t kMcusr = MCUSR;
 constexpr uint16_t kWdtcsr = WDTCSR;
 constexpr uint16_t kTimsk1 = TIMSK1, kTifr1 = TIFR1;
+constexpr uint16_t kTccr1b = TCCR1B, kOcr1aL = OCR1AL, kOcr1aH = OCR1AH;
 constexpr uint8_t kOcie1a = OCIE1A, kOcf1a = OCF1A;
 // SPL/SPH live in avr-libc's <avr/common.h>, not the device header: I/O 0x3D/0x3E.
 constexpr uint16_t kSpl = _SFR_IO8(0x3D), kSph = _SFR_IO8(0x3E);

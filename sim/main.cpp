@@ -630,6 +630,8 @@ int main(int argc, char** argv) {
   r.reset_on_open_s = o.reset_on_open;
   r.watchdog_feed_max_us = double(wdt_fix.feed_max_cycles()) * 1e6 / b.freq();
   r.watchdog_timeout_us = double(wdt_fix.timeout_cycles()) * 1e6 / b.freq();
+  r.watchdog_feed_max_ratio = wdt_fix.feed_max_ratio();
+  r.watchdog_feed_late_max_us = double(wdt_fix.feed_late_max_cycles()) * 1e6 / b.freq();
   const std::string json = sim::make_summary(r);
   if (!o.summary.empty()) {
     if (FILE* f = std::fopen(o.summary.c_str(), "w")) {

@@ -198,6 +198,10 @@ std::string make_summary(const RunInfo& r) {
   // The longest interval between two WDRs, against the time-out set at the end (us).
   j.num("watchdog_feed_max_us", r.watchdog_feed_max_us);
   j.num("watchdog_timeout_us", r.watchdog_timeout_us);
+  // The longest interval over the time-out in force during it, and the most an interval
+  // exceeded the control period (over intervals of one period; us).
+  j.num("watchdog_feed_max_ratio", r.watchdog_feed_max_ratio);
+  j.num("watchdog_feed_late_max_us", r.watchdog_feed_late_max_us);
   {
     std::string list = "[";
     for (double t : p.reset_times()) {

@@ -56,6 +56,7 @@ struct RunInfo {
   uint64_t spi_conflicts = 0;             // SpiBus::conflicts()
   uint32_t watchdog_forced = 0;  // see watchdog.h
   double watchdog_feed_max_us = 0, watchdog_timeout_us = 0;  // see watchdog.h
+  double watchdog_feed_max_ratio = 0, watchdog_feed_late_max_us = 0;
   uint32_t open_resets = 0;     // --reset-on-open: resets by a host's open (open_reset.h)
   double reset_on_open_s = -1;  // its hold; < 0: off
 };

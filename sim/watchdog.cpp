@@ -34,9 +34,19 @@ void WatchdogFix::start() {
 int WatchdogFix::on_ioctl(avr_io_t* io, uint32_t ctl, void* io_param) {
   WatchdogFix& w = *g_feeding;
   if (ctl == AVR_IOCTL_WATCHDOG_RESET) {
-    const uint64_t now = w.b_.cycle();
-    if (w.fed_ && now - w.last_feed_ > w.feed_max_) w.feed_max_ = now - w.last_feed_;
+    const uint64_t now = w.b_.cycle(), period = w.period_cycles();
+    if (w.fed_) {
+      const uint64_t interval = now - w.last_feed_;
+      if (interval > w.feed_max_) w.feed_max_ = interval;
+      // The time-out set now is the one in force since the last feed: the firmware
+      // changes it only right after a feed (with a WDR of its own).
+      const double ratio = double(interval) / double(w.timeout_cycles());
+      if (ratio > w.ratio_max_) w.ratio_max_ = ratio;
+      if (period == w.last_period_ && interval > period && interval - period > w.late_max_)
+        w.late_max_ = interval - period;
+    }
     w.last_feed_ = now;
+    w.last_period_ = period;
     w.fed_ = true;
   }
   return w.ioctl_(io, ctl, io_param);
@@ -47,6 +57,12 @@ uint64_t WatchdogFix::timeout_cycles() const {
   const uint8_t c = b_.data(reg::kWdtcsr);
   const uint8_t wdp = uint8_t((c & 7) | ((c >> WDP3) & 1) << 3);
   return uint64_t((2048.0 * double(1u << (wdp > 9 ? 9 : wdp)) / 128000.0) * b_.freq());
+}
+
+uint64_t WatchdogFix::period_cycles() const {
+  static const uint16_t kPrescale[8] = {0, 1, 8, 64, 256, 1024, 0, 0};  // CS12..10
+  const uint16_t top = uint16_t(b_.data(reg::kOcr1aL) | b_.data(reg::kOcr1aH) << 8);
+  return uint64_t(top + 1u) * kPrescale[b_.data(reg::kTccr1b) & 7];
 }
 
 void WatchdogFix::on_pending(avr_irq_t*, uint32_t value, void* param) {

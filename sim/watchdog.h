@@ -8,7 +8,10 @@
 //
 // It also times the feeding: the longest interval between two WDR instructions (none
 // counted across a reset), seen by wrapping the ioctl through which simavr's core hands
-// WDR to its watchdog. simavr's 128 kHz is exact; the chip's oscillator is only "typical"
+// WDR to its watchdog; that interval over the time-out in force during it (the firmware
+// sets a time-out for its control period right after a feed); and how much longer than
+// the control period (Timer1's, read at each feed) an interval was, over the intervals
+// whose period did not change. simavr's 128 kHz is exact; the chip's oscillator is only "typical"
 // (datasheet Table 10-3), so the firmware must feed well inside the time-out.
 #pragma once
 #include <stdint.h>
@@ -23,6 +26,8 @@ class WatchdogFix {
   void start();
   uint32_t forced() const { return forced_; }  // second time-outs turned into resets
   uint64_t feed_max_cycles() const { return feed_max_; }
+  double feed_max_ratio() const { return ratio_max_; }  // interval / time-out in force
+  uint64_t feed_late_max_cycles() const { return late_max_; }  // interval - period
   uint64_t timeout_cycles() const;  // of the prescaler set now (WDTCSR)
 
  private:
@@ -31,7 +36,9 @@ class WatchdogFix {
   static int on_ioctl(avr_io_t* io, uint32_t ctl, void* io_param);
   Board& b_;
   uint32_t forced_ = 0;
-  uint64_t last_feed_ = 0, feed_max_ = 0;
+  uint64_t period_cycles() const;  // Timer1's compare-A period (CTC)
+  uint64_t last_feed_ = 0, feed_max_ = 0, late_max_ = 0, last_period_ = 0;
+  double ratio_max_ = 0;
   bool fed_ = false;  // last_feed_ is valid (a WDR since the last reset)
   int (*ioctl_)(avr_io_t*, uint32_t, void*) = nullptr;
 };

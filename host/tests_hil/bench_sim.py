@@ -21,7 +21,12 @@ bench/results.json (other benches keep their keys) and printed as a table.
                                   rate, so a bisection would report lucky rates
   hil_realtime_factor             simulated / wall seconds of a `dwt hil` circle run
   watchdog_feed_max_us            longest interval between two WDRs over every run above
-                                  but the tick tests (the time-out is 64 ms typical)"""
+                                  but the tick tests (50 ms: its time-out is 64 ms typical)
+  watchdog_feed_max_ratio         longest interval between two WDRs over the time-out in
+                                  force, over the runs above and parking and the circle
+                                  under computed torque at 5 ms (time-out 16 ms)
+  watchdog_feed_late_max_us       most a WDR-to-WDR interval exceeded the control period
+                                  in those runs (firmware/watchdog.cpp allows 6 ms)"""
 from __future__ import annotations
 
 import argparse
@@ -76,10 +81,11 @@ def write_results(out: Path, res: dict, note: str) -> None:
     print(f"({note}; written to {out})")
 
 
-def hil_run(elf: Path, kind: str, mode: str, tmp: Path) -> dict:
-    csv, summ = tmp / f"{kind}-{mode}.csv", tmp / f"{kind}-{mode}.json"
+def hil_run(elf: Path, kind: str, mode: str, tmp: Path, period_ms: int = 50) -> dict:
+    csv = tmp / f"{kind}-{mode}-{period_ms}.csv"
+    summ = tmp / f"{kind}-{mode}-{period_ms}.json"
     r = subprocess.run([sys.executable, "-m", "dwt", "hil", "--trajectory", kind,
-                        "--controller", mode, "--period-ms", "50", "--out", str(csv),
+                        "--controller", mode, "--period-ms", str(period_ms), "--out", str(csv),
                         "--elf", str(elf), "--simulator", str(simrobot.SIM),
                         "--sim-arg=--summary", f"--sim-arg={summ}"],
                        capture_output=True, text=True, cwd=simrobot.REPO, timeout=900)
@@ -146,7 +152,12 @@ def main() -> int:
 
     flash, ram = avr_size(elf)
     stack = 0
-    feed = 0.0
+    feed = ratio = late = 0.0
+
+    def watched(summ: dict) -> None:
+        nonlocal ratio, late
+        ratio = max(ratio, summ["watchdog_feed_max_ratio"])
+        late = max(late, summ["watchdog_feed_late_max_us"])
     cycles, own = [], []
     rtf = 0.0
     with tempfile.TemporaryDirectory(prefix="bench-sim-") as d:
@@ -155,6 +166,7 @@ def main() -> int:
                 r = hil_run(elf, kind, mode, Path(d))
                 stack = max(stack, r["summary"]["stack_peak_bytes"])
                 feed = max(feed, r["summary"]["watchdog_feed_max_us"])
+                watched(r["summary"])
                 cycles += r["step_cycles"]
                 own += r["step_own_cycles"]
                 if kind == "circle" and mode == "paper":
@@ -163,6 +175,11 @@ def main() -> int:
         for summ in joystick_runs(elf, Path(d)):
             stack = max(stack, summ["stack_peak_bytes"])
             feed = max(feed, summ["watchdog_feed_max_us"])
+            watched(summ)
+        for kind in ("parking", "circle"):
+            r = hil_run(elf, kind, "computed-torque", Path(d), period_ms=5)
+            stack = max(stack, r["summary"]["stack_peak_bytes"])
+            watched(r["summary"])
     tick = simrobot.tick_test(elf, 100e3)
     stack = max(stack, tick["summary"]["stack_peak_bytes"])
     isr = tick["summary"]["encoder_isr_cycles"]["max"]
@@ -180,6 +197,8 @@ def main() -> int:
         "max_lossless_tick_hz": tick_max,
         "hil_realtime_factor": round(rtf, 3),
         "watchdog_feed_max_us": round(feed, 1),
+        "watchdog_feed_max_ratio": round(ratio, 3),
+        "watchdog_feed_late_max_us": round(late, 1),
     }
     write_results(args.out, res, f"ELF {elf}; {len(cycles)} control steps")
     return 0

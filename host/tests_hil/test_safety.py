@@ -133,26 +133,52 @@ def test_truncated_frame_refused(elf: Path) -> None:
     assert frames[-1].rx_rejects >= 1
 
 
-def test_watchdog_reset_stops_within_one_period(elf: Path) -> None:
+WDT_TIMEOUTS_US = (16000, 32000, 64000)  # WDTO_15/30/60MS: 2K/4K/8K cycles at 128 kHz
+WDT_GUARD = 0.9           # the design's guard band (see test_watchdog_is_fed_...)
+WDT_SPREAD_US = 6000      # the design's bound on a feed's lateness over one period
+
+
+def wdt_timeout_us(period_us: int) -> int:
+    """The time-out firmware/watchdog.cpp documents for a period: the shortest of which
+    90 % covers one period plus the spread."""
+    return next(t for t in WDT_TIMEOUTS_US if period_us + WDT_SPREAD_US <= WDT_GUARD * t)
+
+
+def _configured(s: simrobot.SimRobot, t: link.Telemetry, period_ms: int) -> bool:
+    """Sends Config until a frame shows the period (one sent before the boot is lost)."""
+    if t.period_us == period_ms * 1000:
+        return True
+    s.send(link.config_command(period_ms))
+    return False
+
+
+@pytest.mark.parametrize("period_ms", [50, 5])
+def test_watchdog_reset_stops_within_one_period(elf: Path, period_ms: int) -> None:
     # The CPU is parked in a loop with interrupts off at T_CUT (--hang-at): only the
     # firmware's own watchdog gets it out. Until then the PWM registers hold their value,
     # as on the chip; from the reset on, the drive must be off.
+    frames: List[link.Telemetry] = []
     with simrobot.SimRobot(elf, ["--hang-at", f"{T_CUT:g}"], duration=4.5, trace=True) as s:
-        frames, last = _drive_then_cut(s)
+        booted = False
+        for t in s.frames():
+            booted = booted or (bool(frames) and t.step < frames[-1].step)
+            frames.append(t)
+            if not booted and _configured(s, t, period_ms) and t.step * period_ms >= 200:
+                s.send(_manual())  # on every frame until the reset
         summ = s.summary()
         trace = s.trace()
-    assert _moving(frames)
+    assert _moving([f for f in frames if f.period_us == period_ms * 1000])
     assert summ["watchdog_resets"] == 1, summ["reset_times"]
     t_reset = summ["reset_times"][0]
     # Interrupts off for good: the first time-out's WDT_vect cannot run, the second one
     # resets (interrupt-and-system-reset mode, datasheet §10.9.2), so the reset comes at
-    # most two time-outs (2 x 64 ms, WDTO_60MS: Table 10-3) after the last WDR, which was
-    # before the hang. (The 0.25 s here was 2 x 125 ms of the former 120 ms setting.)
-    wdt_reset_max = 2 * WDT_TIMEOUT_US * 1e-6
+    # most two time-outs after the last WDR, which was before the hang: 2 x 64 ms at
+    # 50 ms, 2 x 16 ms at 5 ms (128 ms at every period before the time-out followed it).
+    wdt_reset_max = 2 * wdt_timeout_us(period_ms * 1000) * 1e-6
     assert T_CUT < t_reset <= T_CUT + wdt_reset_max, \
-        f"the watchdog took {(t_reset - T_CUT) * 1e3:.1f} ms (at most 128 ms expected)"
-    period = frames[-1].period_us * 1e-6
-    assert _volts_zero_after(trace, t_reset + period)
+        f"the watchdog took {(t_reset - T_CUT) * 1e3:.1f} ms " \
+        f"(at most {wdt_reset_max * 1e3:.0f} ms expected)"
+    assert _volts_zero_after(trace, t_reset + period_ms * 1e-3)
     # After the reboot: motors off and the first frames say why.
     rebooted = [f for f in frames if f.faults & link_fault("watchdog-reset")]
     assert rebooted, "no telemetry frame reported the watchdog reset"
@@ -168,7 +194,7 @@ OVERRUN = 1 << 3    # kFaultOverrun
 def test_a_hung_step_stops_the_motors_within_two_periods(elf: Path, held: str) -> None:
     """The control step stuck with interrupts on (parked from the step's own code): every
     ISR runs on, and the Timer1 ISR finds the step two ticks over. At 5 ms the motors must
-    be off two periods after the hang, not at the watchdog's time-out (64 ms, 13 periods;
+    be off two periods after the hang, not at the watchdog's time-out (16 ms, 3 periods;
     the reset then comes as before). A step that ends after all must not drive with its
     duty from counts two periods old: the next step stops the run and says overrun until
     a Start, and the host's Manual is refused until a Stop, as after a time-out."""
@@ -210,29 +236,49 @@ def test_a_hung_step_stops_the_motors_within_two_periods(elf: Path, held: str) -
     assert any(f.last_status == NOT_ARMED for f in after), "Manual was not refused"
 
 
-WDT_TIMEOUT_US = 64000    # WDTO_60MS: 8K cycles of the 128 kHz oscillator (Table 10-3)
-WDT_GUARD = 0.9           # the design's guard band (see the test)
-
-
-def test_watchdog_is_fed_well_inside_its_time_out(elf: Path) -> None:
+@pytest.mark.parametrize("period_ms", [50, 10, 5])
+def test_watchdog_is_fed_well_inside_its_time_out(elf: Path, period_ms: int) -> None:
     """The longest interval between two WDRs, with the USB stack polling a joystick that
-    holds button 1 and starts the parking input (the longest control steps): one 50 ms
-    period plus the spread of the step's duration and of loop()'s latency. The datasheet
-    gives the watchdog's time-out as typical only (its oscillator is voltage dependent),
-    so the firmware must feed inside 90 % of the typical 64 ms; simavr's oscillator is
-    exact and would never show a real chip's early time-out."""
+    holds button 1 and starts the parking input (the longest control steps): one period
+    plus the spread of the step's duration and of loop()'s latency. The datasheet gives
+    the watchdog's time-outs as typical only (its oscillator is voltage dependent), so the
+    firmware must feed inside 90 % of the typical time-out it set for the period; simavr's
+    oscillator is exact and would never show a real chip's early time-out."""
     data = Path(__file__).resolve().parents[2] / "test" / "data" / "joystick"
     args = ["--joystick-descriptor", str(data / "freedom24-synthetic.hex"),
             "--joystick-script", str(data / "park_button10.txt")]
     with simrobot.SimRobot(elf, args, duration=6.5) as s:
-        frames = list(s.frames())
+        frames = [t for t in s.frames() if _configured(s, t, period_ms)]
         summ = s.summary()
     parking = [f for f in frames if f.state == link.STATE_TRAJECTORY and f.kind == 5]
-    assert len(parking) * 0.05 >= 4.0, "the joystick did not run the parking input"
+    assert len(parking) * period_ms * 1e-3 >= 4.0, "the joystick did not run the parking input"
     assert summ["watchdog_resets"] == 0
-    assert summ["watchdog_timeout_us"] == WDT_TIMEOUT_US
-    feed = summ["watchdog_feed_max_us"]
-    assert 50000 <= feed <= WDT_GUARD * WDT_TIMEOUT_US, feed
+    assert summ["watchdog_timeout_us"] == wdt_timeout_us(period_ms * 1000)
+    # Every interval, the one at 50 ms before the Config included, against its time-out.
+    assert summ["watchdog_feed_max_ratio"] <= WDT_GUARD, summ["watchdog_feed_max_ratio"]
+    assert 50000 <= summ["watchdog_feed_max_us"] <= WDT_GUARD * 64000
+    assert 0 < summ["watchdog_feed_late_max_us"] <= WDT_SPREAD_US
+
+
+def test_watchdog_follows_the_period_from_step_to_step(elf: Path) -> None:
+    """A new period's time-out is set at the first feed after the step that applied it:
+    from 5 ms to 50 ms the first 50 ms interval must already have 64 ms (16 ms would reset
+    the chip), from 50 to 5 ms the 64 ms must not stay on."""
+    periods = [5, 50, 20, 5, 50]
+    seen: List[int] = []
+    with simrobot.SimRobot(elf, duration=1.0 + 0.5 * len(periods)) as s:
+        elapsed = 0.0  # s, summed over the frames (one per step)
+        for t in s.frames():
+            elapsed += t.period_us * 1e-6
+            k = min(int(elapsed / 0.5), len(periods) - 1)
+            if not seen or seen[-1] != t.period_us // 1000:
+                seen.append(t.period_us // 1000)
+            _configured(s, t, periods[k])
+        summ = s.summary()
+    assert seen[:len(periods) + 1] == [50] + periods, seen
+    assert summ["watchdog_resets"] == 0, summ["reset_times"]
+    assert summ["watchdog_feed_max_ratio"] <= WDT_GUARD, summ["watchdog_feed_max_ratio"]
+    assert summ["watchdog_timeout_us"] == 64000
 
 
 def test_bytes_lost_to_the_full_receive_ring_are_flagged(elf: Path) -> None:
