@@ -113,7 +113,7 @@ ISR(TIMER1_COMPA_vect, ISR_NOBLOCK) {
     if (g_skipped != 0xFF) ++g_skipped;
     // Two whole periods over (the longest step measured is under one at 5 ms): hung, or
     // starved by an interrupt storm. Motors off now rather than at the watchdog's time-out
-    // (16 ms at 5 ms, 64 ms at 50 ms); the step that ends after all finds them held off.
+    // (32 ms at 5 ms, 64 ms at 50 ms); the step that ends after all finds them held off.
     if (g_skipped == kHungTicks) control_task::hung();
     return;
   }

@@ -15,9 +15,8 @@ namespace {
 const uint32_t kMark = 0xD3A7C0DEUL;
 uint32_t g_mark __attribute__((section(".noinit")));
 
-// The time-out: the shortest of 16, 32 and 64 ms (2K, 4K, 8K cycles of the ~128 kHz
-// oscillator) of which 90 % covers the longest feeding interval, one period plus
-// kSpreadUs. The 90 %: the datasheet's time-outs are only typical (Table 10-3), and
+// The time-out: 32 or 64 ms (4K or 8K cycles of the ~128 kHz oscillator), the shorter if
+// 90 % of it covers the longest feeding interval, one period plus kSpreadUs. The 90 %: the datasheet's time-outs are only typical (Table 10-3), and
 // simavr's oscillator is exact. The spread bounds how much later than one period after
 // the last feed the next one can come: the step after it may run longer than the one
 // before (3.5 ms at most, make bench) and loop() may be inside its longest pass (the USB
@@ -26,7 +25,13 @@ uint32_t g_mark __attribute__((section(".noinit")));
 // time-out with interrupts on (WDT_vect brakes; a hung control step is stopped sooner,
 // two ticks after its own: time_base.cpp), two with interrupts off (the second time-out
 // resets; the pins go high-Z, the DRV8801 pull-downs take ENABLE and nSLEEP low): at 5 ms,
-// 16 and 32 ms (they were 64 and 128 ms with one time-out for every period).
+// 32 and 64 ms (they were 64 and 128 ms with one time-out for every period).
+// Not 16 ms, which periods up to 8 ms would allow: a step held up with interrupts on has
+// its motors stopped by the Timer1 ISR two periods over (10 ms at 5 ms), and may then end
+// and stop the run with kFaultOverrun; 16 ms after the last feed left it about 3 ms for
+// that, and a step held 20 ms at 5 ms reset the chip instead (test_safety.py). The
+// watchdog is for a chip or a loop() that hangs; 32 ms still halves their time to motors
+// off at short periods.
 const uint16_t kSpreadUs = 6000;
 constexpr uint16_t longest_period_for(uint16_t timeout_us) {
   return uint16_t(uint32_t(timeout_us) * 9 / 10 - kSpreadUs);
@@ -52,14 +57,13 @@ void set(uint8_t timeout) {
       [value] "r"(uint8_t(_BV(WDIE) | _BV(WDE) | timeout)));
   // Again: the chip compares its counter with the new setting at once, but simavr (1.6)
   // schedules the time-out at each WDR with the setting of that moment, and would keep a
-  // 16 ms one for the first 50 ms period after 5 ms (test_safety.py found the resets).
+  // 32 ms one for the first 50 ms period after 5 ms (test_safety.py found the resets).
   wdt_reset();
   SREG = sreg;
   g_timeout = timeout;
 }
 
 uint8_t timeout_for(uint16_t period_us) {  // the WDP bits (WDTO_*)
-  if (period_us <= longest_period_for(16000)) return WDTO_15MS;
   if (period_us <= longest_period_for(32000)) return WDTO_30MS;
   return WDTO_60MS;
 }

@@ -1,7 +1,7 @@
 // The watchdog, fed by loop() only after a completed control step, so a hung step, a hung
 // loop() or a dead Timer1 resets the chip (and .init3 keeps the motors off after). Its
-// time-out follows the control period: 16 ms up to 8 ms periods, 32 ms up to 22 ms, 64 ms
-// above (watchdog.cpp).
+// time-out follows the control period: 32 ms up to 22 ms periods, 64 ms above
+// (watchdog.cpp).
 #pragma once
 #include <stdint.h>
 

@@ -24,7 +24,7 @@ bench/results.json (other benches keep their keys) and printed as a table.
                                   but the tick tests (50 ms: its time-out is 64 ms typical)
   watchdog_feed_max_ratio         longest interval between two WDRs over the time-out in
                                   force, over the runs above and parking and the circle
-                                  under computed torque at 5 ms (time-out 16 ms)
+                                  under computed torque at 5 ms (time-out 32 ms)
   watchdog_feed_late_max_us       most a WDR-to-WDR interval exceeded the control period
                                   in those runs (firmware/watchdog.cpp allows 6 ms)"""
 from __future__ import annotations

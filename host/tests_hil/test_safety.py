@@ -133,14 +133,14 @@ def test_truncated_frame_refused(elf: Path) -> None:
     assert frames[-1].rx_rejects >= 1
 
 
-WDT_TIMEOUTS_US = (16000, 32000, 64000)  # WDTO_15/30/60MS: 2K/4K/8K cycles at 128 kHz
+WDT_TIMEOUTS_US = (32000, 64000)  # WDTO_30MS/60MS: 4K/8K cycles at 128 kHz (Table 10-3)
 WDT_GUARD = 0.9           # the design's guard band (see test_watchdog_is_fed_...)
 WDT_SPREAD_US = 6000      # the design's bound on a feed's lateness over one period
 
 
 def wdt_timeout_us(period_us: int) -> int:
-    """The time-out firmware/watchdog.cpp documents for a period: the shortest of which
-    90 % covers one period plus the spread."""
+    """The time-out firmware/watchdog.cpp documents for a period: the shorter of 32 and
+    64 ms of which 90 % covers one period plus the spread (not 16 ms: see there)."""
     return next(t for t in WDT_TIMEOUTS_US if period_us + WDT_SPREAD_US <= WDT_GUARD * t)
 
 
@@ -173,7 +173,7 @@ def test_watchdog_reset_stops_within_one_period(elf: Path, period_ms: int) -> No
     # Interrupts off for good: the first time-out's WDT_vect cannot run, the second one
     # resets (interrupt-and-system-reset mode, datasheet §10.9.2), so the reset comes at
     # most two time-outs after the last WDR, which was before the hang: 2 x 64 ms at
-    # 50 ms, 2 x 16 ms at 5 ms (128 ms at every period before the time-out followed it).
+    # 50 ms, 2 x 32 ms at 5 ms (128 ms at every period before the time-out followed it).
     wdt_reset_max = 2 * wdt_timeout_us(period_ms * 1000) * 1e-6
     assert T_CUT < t_reset <= T_CUT + wdt_reset_max, \
         f"the watchdog took {(t_reset - T_CUT) * 1e3:.1f} ms " \
@@ -194,7 +194,7 @@ OVERRUN = 1 << 3    # kFaultOverrun
 def test_a_hung_step_stops_the_motors_within_two_periods(elf: Path, held: str) -> None:
     """The control step stuck with interrupts on (parked from the step's own code): every
     ISR runs on, and the Timer1 ISR finds the step two ticks over. At 5 ms the motors must
-    be off two periods after the hang, not at the watchdog's time-out (16 ms, 3 periods;
+    be off two periods after the hang, not at the watchdog's time-out (32 ms, 6 periods;
     the reset then comes as before). A step that ends after all must not drive with its
     duty from counts two periods old: the next step stops the run and says overrun until
     a Start, and the host's Manual is refused until a Stop, as after a time-out."""
@@ -236,7 +236,7 @@ def test_a_hung_step_stops_the_motors_within_two_periods(elf: Path, held: str) -
     assert any(f.last_status == NOT_ARMED for f in after), "Manual was not refused"
 
 
-@pytest.mark.parametrize("period_ms", [50, 10, 5])
+@pytest.mark.parametrize("period_ms", [50, 20, 5])
 def test_watchdog_is_fed_well_inside_its_time_out(elf: Path, period_ms: int) -> None:
     """The longest interval between two WDRs, with the USB stack polling a joystick that
     holds button 1 and starts the parking input (the longest control steps): one period
@@ -262,7 +262,7 @@ def test_watchdog_is_fed_well_inside_its_time_out(elf: Path, period_ms: int) -> 
 
 def test_watchdog_follows_the_period_from_step_to_step(elf: Path) -> None:
     """A new period's time-out is set at the first feed after the step that applied it:
-    from 5 ms to 50 ms the first 50 ms interval must already have 64 ms (16 ms would reset
+    from 5 ms to 50 ms the first 50 ms interval must already have 64 ms (32 ms would reset
     the chip), from 50 to 5 ms the 64 ms must not stay on."""
     periods = [5, 50, 20, 5, 50]
     seen: List[int] = []
