@@ -16,20 +16,22 @@ const uint32_t kMark = 0xD3A7C0DEUL;
 uint32_t g_mark __attribute__((section(".noinit")));
 
 // The time-out: 32 or 64 ms (4K or 8K cycles of the ~128 kHz oscillator), the shorter if
-// 90 % of it covers the longest feeding interval, one period plus kSpreadUs. The 90 %: the datasheet's time-outs are only typical (Table 10-3), and
-// simavr's oscillator is exact. The spread bounds how much later than one period after
-// the last feed the next one can come: the step after it may run longer than the one
-// before (3.5 ms at most, make bench) and loop() may be inside its longest pass (the USB
-// task, 2.5 ms) when it ends. Measured in simavr: at most 1.57 ms over the period, in runs at
-// 50 and at 5 ms (watchdog_feed_late_max_us, bench/results.json). From a hang to motors off: one
-// time-out with interrupts on (WDT_vect brakes; a hung control step is stopped sooner,
-// two ticks after its own: time_base.cpp), two with interrupts off (the second time-out
-// resets; the pins go high-Z, the DRV8801 pull-downs take ENABLE and nSLEEP low): at 5 ms,
-// 32 and 64 ms (they were 64 and 128 ms with one time-out for every period).
+// 90 % of it covers the longest feeding interval, one period plus kSpreadUs. The 90 %:
+// the datasheet's time-outs are only typical (Table 10-3), and simavr's oscillator is
+// exact. The spread bounds how much later than one period after the last feed the next
+// one can come: the step after it may run longer than the one before (3.5 ms at most,
+// make bench) and loop() may be inside its longest pass (the USB task, 2.5 ms) when it
+// ends. Measured in simavr: at most 1.57 ms over the period, in runs at 50 and at 5 ms
+// (watchdog_feed_late_max_us, bench/results.json).
+// From a hang to motors off: one time-out with interrupts on (WDT_vect brakes; a hung
+// control step is stopped sooner, two ticks after its own: time_base.cpp), two with
+// interrupts off (the second time-out resets; the pins go high-Z, the DRV8801 pull-downs
+// take ENABLE and nSLEEP low): at 5 ms, 32 and 64 ms (they were 64 and 128 ms with one
+// time-out for every period).
 // Not 16 ms, which periods up to 8 ms would allow: a step held up with interrupts on has
 // its motors stopped by the Timer1 ISR two periods over (10 ms at 5 ms), and may then end
 // and stop the run with kFaultOverrun; 16 ms after the last feed left it about 3 ms for
-// that, and a step held 20 ms at 5 ms reset the chip instead (test_safety.py). The
+// that, and a step held 20 ms at 5 ms reset the chip instead (test_run_real.py). The
 // watchdog is for a chip or a loop() that hangs; 32 ms still halves their time to motors
 // off at short periods.
 const uint16_t kSpreadUs = 6000;
@@ -48,16 +50,16 @@ void set(uint8_t timeout) {
   // off for good and the vector cannot run, the next time-out resets anyway (datasheet
   // §10.9.2), so the mode is as safe as plain reset mode.
   // The timed sequence in assembly: written in C, the OR of a run-time time-out may be
-  // scheduled between the two stores, and the second then comes too late (more than 3
-  // cycles after the first in simavr, which keeps its old 16 ms setting).
+  // scheduled between the two stores, and the second then comes too late (4 cycles after
+  // the first: simavr kept the 16 ms that the boot leaves, and reset the chip every 33 ms).
   asm volatile(
       "sts %[wdtcsr], %[change]\n\t"
       "sts %[wdtcsr], %[value]\n\t" ::[wdtcsr] "n"(_SFR_MEM_ADDR(WDTCSR)),
       [change] "r"(uint8_t(_BV(WDCE) | _BV(WDE))),
       [value] "r"(uint8_t(_BV(WDIE) | _BV(WDE) | timeout)));
-  // Again: the chip compares its counter with the new setting at once, but simavr (1.6)
-  // schedules the time-out at each WDR with the setting of that moment, and would keep a
-  // 32 ms one for the first 50 ms period after 5 ms (test_safety.py found the resets).
+  // Again: on the chip the new setting selects the prescaler's output at once, but simavr
+  // (1.6) schedules the time-out at each WDR with the setting of that moment, and kept the
+  // short one for the first 50 ms period after 5 ms (test_safety.py found the resets).
   wdt_reset();
   SREG = sreg;
   g_timeout = timeout;
