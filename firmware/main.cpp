@@ -32,7 +32,10 @@ uint8_t g_fed_steps = 0;
 // pull wiring.o back in and fail to link with "multiple definition of init", on purpose.
 void init() { sei(); }
 
-void setup() {
+// setup() and loop() out of line: inlined into the core's main(), their locals (setup's
+// stored record, loop's USB and command state) shared one frame larger than the 64 bytes
+// that the AVR reaches from Y, and every spill beyond those cost an address adjustment.
+__attribute__((noinline)) void setup() {
   cli();
   motor::init();  // already safe since .init3 (boot.cpp); now Timer0 is taken from the core
   const uint16_t boot_faults =
@@ -60,7 +63,7 @@ void setup() {
   sei();
 }
 
-void loop() {
+__attribute__((noinline)) void loop() {
   uint8_t b;
   while (telemetry::receive(b))
     if (g_decoder.feed(b)) commands::on_frame(g_decoder.payload(), g_decoder.size());
