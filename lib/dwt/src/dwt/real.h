@@ -14,6 +14,9 @@ typedef double real;
 
 // Marks a helper that the step calls from several places: one out-of-line copy costs the
 // AVR a call per use instead of a float-call sequence per use (flash is the scarce resource).
+// Also marks a stage that the step calls once, but whose float temporaries, inlined, would
+// outgrow the AVR's registers and the 64 bytes of frame that it reaches from Y: every
+// spill beyond those costs an address adjustment before and after it.
 #define DWT_OUTLINE __attribute__((noinline))
 
 constexpr real kPi = real(3.14159265358979323846);
