@@ -242,9 +242,21 @@ uint16_t lose_control(uint16_t fault) {
 // step, which stops the run.
 void hung() { motor::hold_off(); }
 
-void step() {
-  GPIOR0 |= pins::kMarkerStep;
-  const uint16_t t0 = time_base::ticks();
+// The step in two halves around the loop's own. The first out of line: in one function
+// with the second, whose LoopOutput takes the first 150 bytes of the frame, its locals were
+// pushed beyond the 64 bytes that the AVR reaches from Y, and every access to one of them
+// cost an address adjustment. The second is left to be inlined into step(): out of line too
+// it saved 26 bytes more but cost the step 100 cycles and the build without USB 120 bytes.
+namespace {
+// What the first half hands to the second.
+struct Staged {
+  int16_t d1, d2;         // the counts for the loop
+  uint16_t faults;        // this step's so far
+  uint16_t alpha_sensor;  // the frame's field
+  joystick::State js;     // for the frame
+};
+
+__attribute__((noinline)) void before_loop(Staged& st) {
   motor::sense_poll();
   const bool was_hung = motor::release();
 
@@ -282,7 +294,7 @@ void step() {
   const bool bad_counts = implausible(d1) || implausible(d2);
   if (bad_counts) d1 = d2 = 0;  // garbage must not reach the pose estimate
 
-  const joystick::State js = snapshot_joystick();
+  st.js = snapshot_joystick();
   const uint16_t period_us = time_base::period_us();
   commands::Applied a = commands::apply(g_loop, period_us);
   if (a.new_period_us && g_ok) {
@@ -311,7 +323,16 @@ void step() {
   if (was_hung) faults |= lose_control(kFaultOverrun);  // no control for two periods
   if (!g_ok) g_loop.stop();
 
-  const dwt::LoopOutput out = g_loop.step(d1, d2, kParams.motor.battery);
+  st.d1 = d1;
+  st.d2 = d2;
+  st.faults = faults;
+  st.alpha_sensor = alpha_sensor;
+}
+
+void after_loop(const Staged& st, const dwt::LoopOutput& out) {
+  uint16_t faults = st.faults;
+  uint16_t alpha_sensor = st.alpha_sensor;
+  const joystick::State& js = st.js;
   bool run = g_ok && g_loop.state() != dwt::LoopState::Idle;
   if (out.alpha_lost) {
     // The chassis was reversing and the alpha sensor stopped reading (the loop stopped).
@@ -352,6 +373,15 @@ void step() {
   }
   ++g_seq;
   ++g_steps;
+}
+}  // namespace
+
+void step() {
+  GPIOR0 |= pins::kMarkerStep;
+  const uint16_t t0 = time_base::ticks();
+  Staged st;
+  before_loop(st);
+  after_loop(st, g_loop.step(st.d1, st.d2, kParams.motor.battery));
 
   const uint16_t t1 = time_base::ticks();
   const uint32_t cycles = uint32_t(uint16_t(t1 - t0)) * time_base::kCyclesPerTick;
