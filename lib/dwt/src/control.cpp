@@ -24,10 +24,12 @@ Vec2 saturate(Vec2 v, real limit) {
 //   Feedforward     a = H^-1 yd_dot,    rho_e = 0,      c = 0       (§4, C neglected)
 //   ComputedTorque  a = H^-1 yd_dot,    rho_e = rho e,  c = C x     (e_dot = -rho e, full model)
 // with e = x_d - x. For Paper, `gain` is K = rho I(alpha) itself (eq. 126): tau = K e.
-// Out of line: a stage of the control step (DWT_OUTLINE).
-DWT_OUTLINE bool torque_law(const Limits& lim, const GeometryRatios& k, ControllerMode mode,
-                            const InertiaForm& gain, real rho, SinCos sa, Vec2 thd,
-                            const Reference& ref, TorqueCommand& cmd) {
+// Out of line: a stage of the control step (DWT_OUTLINE); next to the float routines
+// (DWT_NEAR_FLOAT).
+DWT_NEAR_FLOAT DWT_OUTLINE bool torque_law(const Limits& lim, const GeometryRatios& k,
+                                           ControllerMode mode, const InertiaForm& gain,
+                                           real rho, SinCos sa, Vec2 thd, const Reference& ref,
+                                           TorqueCommand& cmd) {
   cmd.xd = k.wheel_rates(ref.yd);
   saturate_in_place(cmd.xd, lim.wheel_rate);
   cmd.tau = cmd.thdd = {0, 0};

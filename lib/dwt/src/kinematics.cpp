@@ -51,7 +51,8 @@ Vec2 carrier_reference(const ChassisSetpoint& c, real inv_l0, SinCos sa, real k)
 // control loop folds dt / 2 into its output map once. fine = false (the reference pose,
 // whose turn rate stays low): tan(h)/h ~ 1 + h^2/3 at every h, relative chord error
 // 2 h^4 / 15 (3e-7 at 2 rad/s and 50 ms).
-void carrier_step(Pose& p, SinCos& heading, real hs, real h, bool fine) {
+// Next to the float routines (DWT_NEAR_FLOAT).
+DWT_NEAR_FLOAT void carrier_step(Pose& p, SinCos& heading, real hs, real h, bool fine) {
   const real th_new = p.th5 + (h + h);
   const SinCos next = sincos_fast(th_new);
   const real z = h * h;
@@ -101,7 +102,8 @@ Mat2 motor_speed_matrix(const Params& p, real sin_alpha) {
   return MotorMap(p, 1).matrix(sin_alpha);
 }
 
-DWT_OUTLINE Vec2 MotorMap::motor_speeds(real sin_alpha, Vec2 thd) const {
+// Next to the float routines (DWT_NEAR_FLOAT).
+DWT_NEAR_FLOAT DWT_OUTLINE Vec2 MotorMap::motor_speeds(real sin_alpha, Vec2 thd) const {
   const real e = sin_alpha * (thd.a + thd.b);
   return {m0.m11 * thd.a + m0.m12 * thd.b + e * m1.a, m0.m21 * thd.a + m0.m22 * thd.b + e * m1.b};
 }

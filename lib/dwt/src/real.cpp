@@ -69,7 +69,8 @@ bool below_2e30(real x) { return x > -1073741824.0 && x < 1073741824.0; }
 // wrap-around is the reduction mod 2 pi and the truncation to a unit adds less than
 // 2.4e-5 rad, so |error| < 6e-5 in all (with the interpolation's 1.9e-5 and the table's
 // and the interpolation's rounding, 7.6e-6 and 1.5e-5).
-SinCos sincos_table(real angle) {
+// Next to the float routines (DWT_NEAR_FLOAT).
+DWT_NEAR_FLOAT SinCos sincos_table(real angle) {
   const real per_unit = real(512.0 * 512.0 / 6.283185307179586);
   real x = angle * per_unit;
   if (!below_2e30(x)) {  // beyond 4000 turns: reduce first

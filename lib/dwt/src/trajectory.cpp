@@ -29,8 +29,9 @@ Status Trajectory::configure(const TrajectorySpec& spec) {
 // sin/cos of pi u and of pi w carry it all: c' = 2 sin^2, c'' = 4 pi sin cos and
 // c''' = 4 pi^2 (2 cos^2 - 1) of the same angle. The constants of a run (2/T, 4 pi/T^2,
 // dy^2, 2 dx^2, -dx dy) are folded in by configure().
-// Out of line: a stage of the control step (DWT_OUTLINE).
-DWT_OUTLINE Reference Trajectory::parking(real u, bool derivative) const {
+// Out of line: a stage of the control step (DWT_OUTLINE); next to the float routines
+// (DWT_NEAR_FLOAT).
+DWT_NEAR_FLOAT DWT_OUTLINE Reference Trajectory::parking(real u, bool derivative) const {
   const SinCos pu = sincos_fast(kPi * u);
   const real scu = pu.s * pu.c;
   const real w = u - scu * real(1 / 3.14159265358979323846);

@@ -18,6 +18,17 @@ typedef double real;
 // outgrow the AVR's registers and the 64 bytes of frame that it reaches from Y: every
 // spill beyond those costs an address adjustment before and after it.
 #define DWT_OUTLINE __attribute__((noinline))
+// Places one of the control step's float-heavy functions after the rest of the code, next
+// to avr-libc's float routines: the linker script puts the .text.* input sections after
+// .text, which holds all of LTO's output, and the libraries' .text.* come after ours.
+// Within 4 KB of a routine, relaxation turns a call of it into an rcall, 2 bytes shorter
+// (and a cycle faster). Kept to the functions with the most float calls per byte: past
+// about 3.3 KB the section's first functions lose the reach.
+#if defined(__AVR__)
+#define DWT_NEAR_FLOAT __attribute__((section(".text.dwt_float")))
+#else
+#define DWT_NEAR_FLOAT
+#endif
 
 constexpr real kPi = real(3.14159265358979323846);
 constexpr real kTwoPi = real(6.28318530717958647692);
