@@ -9,6 +9,8 @@
 #include <stddef.h>
 #include <string.h>
 
+#include <new>
+
 #include <dwt/alpha_sensor.h>
 
 #include "as5047.h"
@@ -39,13 +41,22 @@ static_assert(offsetof(dwt::Pose, y5) == 4 && offsetof(dwt::Pose, th5) == 8 &&
                   offsetof(dwt::Pose, alpha) == 12 && sizeof(dwt::Vec2) == 8,
               "Pose and Vec2 layouts");
 
-// The report's defaults (params.h), checked by the compiler; the loop is constant-
-// initialized from them, so the firmware carries no code that validates or derives them.
+// The report's defaults (params.h), checked by the compiler; the loop's constants are
+// folded from them, so the firmware carries no code that validates or derives them.
 // Battery: there is no sense pin, so the nominal 22.2 V is used.
 // params.h's Params, as the loop's constants are (dwt::FixedConstants: folded into the code).
 constexpr dwt::Params kParams{};
 static_assert(dwt::validate(kParams) == dwt::Status::Ok, "the default Params are valid");
-dwt::FixedControlLoop g_loop;
+// The loop in .bss, constructed by init() before anything uses it: a FixedControlLoop
+// global is constant-initialized, which put it in .data, whose 300-byte image took as much
+// flash; zeroing it at boot and storing its few nonzero defaults takes less code.
+union LoopStorage {
+  constexpr LoopStorage() : bytes{} {}  // all zero: .bss
+  uint8_t bytes[sizeof(dwt::FixedControlLoop)];
+  dwt::FixedControlLoop loop;
+};
+LoopStorage g_storage;
+dwt::FixedControlLoop& g_loop = g_storage.loop;
 dwt::FeedbackMonitor g_monitor(kParams);
 static_assert(dwt::kTripSilent1 == kFaultSilent1 >> 11 && dwt::kTripSilent2 == kFaultSilent2 >> 11 &&
                   dwt::kTripReversed1 == kFaultReversed1 >> 11 &&
@@ -175,6 +186,7 @@ joystick::State snapshot_joystick() {
 }  // namespace
 
 bool init(uint16_t period_us, uint16_t boot_faults) {
+  new (&g_storage.loop) dwt::FixedControlLoop();  // value-initialized: zeroed, then defaulted
   const float period_s = float(period_us) * 1e-6f;
   const dwt::Status s = g_loop.set_period(period_s);
   g_monitor.set_period(period_s);

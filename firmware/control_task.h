@@ -5,9 +5,9 @@
 
 namespace control_task {
 
-// Gives the FixedControlLoop (constant-initialized, params.h's Params, which a
-// static_assert validates) its period. False: refused, the robot stays in the safe state
-// for good (telemetry still runs and reports the Status).
+// Constructs the FixedControlLoop (params.h's Params, which a static_assert validates) and
+// gives it its period; before anything else uses it. False: refused, the robot stays in the
+// safe state for good (telemetry still runs and reports the Status).
 bool init(uint16_t period_us, uint16_t boot_faults);
 
 void step();          // from the Timer1 ISR only
