@@ -61,7 +61,14 @@ bool mode_ok(uint8_t m) { return m < dwt::kControllerModeCount; }
 bool rho_ok(float rho, uint16_t period_us) {
   return rho >= dwt::kRhoMin && rho * (float(period_us) * 1e-6f) < 1.0f;
 }
-bool within(float x, float limit) { return x >= -limit && x <= limit; }
+// |x| <= limit (limit >= 0), false for NaN: the magnitude's bits against the limit's (IEEE
+// order), without the two float compare calls of x >= -limit && x <= limit.
+bool within(float x, float limit) {
+  uint32_t bits, top;
+  memcpy(&bits, &x, 4);
+  memcpy(&top, &limit, 4);
+  return (bits & 0x7fffffffUL) <= top;
+}
 
 // The record an AlphaSensor command asks for.
 AlphaSensorRecord alpha_record_of(const uint8_t* p) {
