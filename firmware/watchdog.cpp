@@ -21,7 +21,7 @@ uint32_t g_mark __attribute__((section(".noinit")));
 // exact. The spread bounds how much later than one period after the last feed the next
 // one can come: the step after it may run longer than the one before (3.5 ms at most,
 // make bench) and loop() may be inside its longest pass (the USB task, 2.5 ms) when it
-// ends. Measured in simavr: at most 1.57 ms over the period, in runs at 50 and at 5 ms
+// ends. Measured in simavr: at most 1.56 ms over the period, in runs at 50 and at 5 ms
 // (watchdog_feed_late_max_us, bench/results.json).
 // From a hang to motors off: one time-out with interrupts on (WDT_vect brakes; a hung
 // control step is stopped sooner, two ticks after its own: time_base.cpp), two with
