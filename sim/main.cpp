@@ -76,7 +76,7 @@ struct Options {
   // The robot against the one the firmware is tuned for (report §5): its inertia as a
   // multiple of the report's, its wheel radius [m] (NaN: params.h's).
   double plant_inertia_scale = 1, plant_wheel_radius = NAN;
-  dwt::JointFriction joint;  // friction at the alpha joint (dynamics.h)
+  dwt::PlantFriction friction;  // at the alpha joint and the wheel axles (dynamics.h)
   std::string eeprom;  // --eeprom FILE: the EEPROM kept between runs (eeprom_file.h)
   // --alpha-sensor ZERO: an AS5047P on alpha (as5047p.h); its zero, reversal, magnet loss.
   bool alpha_sensor = false;
@@ -102,6 +102,9 @@ void usage() {
       "  [--plant-inertia-scale S] [--plant-wheel-radius M]\n"
       "  [--plant-torque-map report|virtual-work] [--eeprom FILE]\n"
       "  [--joint-viscous NMS_PER_RAD] [--joint-coulomb NM]\n"
+      "  [--front-axle-viscous NMS_PER_RAD] [--front-axle-coulomb NM]\n"
+      "  [--rear-axle-viscous NMS_PER_RAD] [--rear-axle-coulomb NM]\n"
+      "  [--rear-track M] [--rear-wheel-radius M]\n"
       "  [--seed N] [--tick-test HZ [--tick-test-phase-us US] [--tick-test-commands-hz HZ]]\n"
       "  [--log N]\n"
       "  [--battery V] [--motor-resistance OHM] [--motor-k-tau NM_PER_A]\n"
@@ -227,8 +230,18 @@ bool parse(int argc, char** argv, Options& o) {
     else if (a == "--eeprom") o.eeprom = val();
     // Friction at the carrier-chassis joint: bounded like the motors' (a plant's, not the
     // firmware's: the firmware does not know of it).
-    else if (a == "--joint-viscous") o.joint.viscous = num(0, 100);
-    else if (a == "--joint-coulomb") o.joint.coulomb = num(0, 100);
+    else if (a == "--joint-viscous") o.friction.joint.viscous = num(0, 100);
+    else if (a == "--joint-coulomb") o.friction.joint.coulomb = num(0, 100);
+    // The axles' (dynamics.h AxleFriction), bounded alike; the rear wheels' unknown track and
+    // radius within a factor of 2 of the assumed l6 = l5 and r6 = r.
+    else if (a == "--front-axle-viscous") o.friction.front.viscous = num(0, 100);
+    else if (a == "--front-axle-coulomb") o.friction.front.coulomb = num(0, 100);
+    else if (a == "--rear-axle-viscous") o.friction.rear.viscous = num(0, 100);
+    else if (a == "--rear-axle-coulomb") o.friction.rear.coulomb = num(0, 100);
+    else if (a == "--rear-track")
+      o.friction.rear_track = num(dwt::kAssumedRearTrack / 2, 2 * dwt::kAssumedRearTrack);
+    else if (a == "--rear-wheel-radius")
+      o.friction.rear_radius = num(dwt::kAssumedRearRadius / 2, 2 * dwt::kAssumedRearRadius);
     else if (a == "--no-usb-chip") o.joy.chip_present = false;
     else if (a == "--joystick-descriptor") o.joy.descriptor_file = val();
     else if (a == "--joystick-script") o.joy.script_file = val();
@@ -505,7 +518,7 @@ int main(int argc, char** argv) {
   po.backlash = o.backlash_deg * M_PI / 180.0;
   po.inertia_scale = o.plant_inertia_scale;
   po.virtual_work = o.virtual_work;
-  po.joint = o.joint;
+  po.friction = o.friction;
   if (o.tick_test_hz > 0) {
     // The plant still runs (motor currents for the ADC) but its encoders are cut off.
     plant.reset(new sim::Plant(b, params, po, nullptr, nullptr));

@@ -110,7 +110,7 @@ void Plant::step(uint64_t c0) {
     (o_.stall_wheel == 1 ? s_.thd1 : s_.thd2) = 0;
   }
   dwt::plant_step(p_.geometry, dwt::Dynamics::Full, s_, tau_, dt,
-                  stalled_ ? uint8_t(o_.stall_wheel) : uint8_t(0), o_.inertia_scale, o_.joint);
+                  stalled_ ? uint8_t(o_.stall_wheel) : uint8_t(0), o_.inertia_scale, o_.friction);
 
   const dwt::Vec2 wm1 = dwt::motor_speeds(p_, std::sin(s_.alpha), {s_.thd1, s_.thd2});
   // Rotor angles: in contact the trapezoid of the rotor speed at both ends of the step;

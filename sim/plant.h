@@ -42,7 +42,8 @@ struct PlantOptions {
   // M(alpha)^T, the alpha_dot terms of eqs. 41 and 72 included) instead of eqs. 91-92,
   // which the controller assumes: a robot that obeys the energy balance.
   bool virtual_work = false;
-  dwt::JointFriction joint;  // friction at the alpha joint (dwt::plant_step; none by default)
+  // Friction at the alpha joint and the wheel axles (dwt::plant_step; none by default).
+  dwt::PlantFriction friction;
 };
 
 // What the backlash did over the run (summary): per motor the Backlash's own figures,
@@ -72,7 +73,7 @@ class Plant {
   const Backlash& backlash(int k) const { return k == 0 ? bl1_ : bl2_; }
   double inertia_scale() const { return o_.inertia_scale; }
   bool virtual_work() const { return o_.virtual_work; }
-  const dwt::JointFriction& joint() const { return o_.joint; }
+  const dwt::PlantFriction& friction() const { return o_.friction; }
   double wheel_radius() const { return p_.geometry.r; }  // [m], the robot's
   const BacklashFigures& wheel_error() const { return werr_; }
 

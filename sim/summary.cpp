@@ -229,7 +229,11 @@ std::string make_summary(const RunInfo& r) {
     q.num("energy_in_J", pl.energy_in()).boolean("stalled", pl.stalled());
     q.num("inertia_scale", pl.inertia_scale()).num("wheel_radius_m", pl.wheel_radius());
     q.str("torque_map", pl.virtual_work() ? "virtual-work" : "report");
-    q.num("joint_viscous", pl.joint().viscous).num("joint_coulomb", pl.joint().coulomb);
+    const dwt::PlantFriction& f = pl.friction();
+    q.num("joint_viscous", f.joint.viscous).num("joint_coulomb", f.joint.coulomb);
+    q.num("front_axle_viscous", f.front.viscous).num("front_axle_coulomb", f.front.coulomb);
+    q.num("rear_axle_viscous", f.rear.viscous).num("rear_axle_coulomb", f.rear.coulomb);
+    q.num("rear_track_m", f.rear_track).num("rear_wheel_radius_m", f.rear_radius);
     j.raw("plant", q.done());
     j.raw("backlash", backlash_json(pl, r.backlash_deg));
   } else {

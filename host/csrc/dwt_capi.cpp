@@ -338,6 +338,12 @@ struct dwt_sim_config {
   // loop 1: nonzero makes the robot's motors act on the wheels by virtual work
   // (dwt::wheel_torques_virtual_work, MotorRig::virtual_work) instead of eqs. 91-92.
   int32_t plant_virtual_work;
+  // Friction at the wheel axles (dynamics.h AxleFriction), either loop: the front wheels'
+  // on the planet-carrier, the rear wheels' on the chassis, and the rear wheels' track and
+  // radius [m] that the rear's needs (PlantFriction's rear_track, rear_radius).
+  double front_axle_viscous, front_axle_coulomb;
+  double rear_axle_viscous, rear_axle_coulomb;
+  double rear_track, rear_wheel_radius;
 };
 
 struct dwt_sim_stats {
@@ -364,6 +370,27 @@ DWT_CAPI int32_t dwt_sim_rows(const dwt_sim_config* c) {
 }
 
 namespace {
+
+// The plant's friction as the config gives it (either loop).
+dwt::PlantFriction plant_friction(const dwt_sim_config* c) {
+  dwt::PlantFriction f;
+  f.joint = {c->joint_viscous, c->joint_coulomb};
+  f.front = {c->front_axle_viscous, c->front_axle_coulomb};
+  f.rear = {c->rear_axle_viscous, c->rear_axle_coulomb};
+  f.rear_track = c->rear_track;
+  f.rear_radius = c->rear_wheel_radius;
+  return f;
+}
+
+// Friction b, c >= 0 and finite; the rear wheels' track and radius > 0 and finite.
+bool plant_friction_ok(const dwt_sim_config* c) {
+  const double at_least_0[] = {c->joint_viscous,      c->joint_coulomb,     c->front_axle_viscous,
+                               c->front_axle_coulomb, c->rear_axle_viscous, c->rear_axle_coulomb};
+  for (const double v : at_least_0)
+    if (!(v >= 0) || !isfinite(v)) return false;
+  return c->rear_track > 0 && isfinite(c->rear_track) && c->rear_wheel_radius > 0 &&
+         isfinite(c->rear_wheel_radius);
+}
 
 // One output row: the time, the reference (y_d, desired wheel rates, reference pose), the
 // robot's true state (its y = H thd, wheel rates, pose, chassis pose) and the wheel torques.
@@ -443,7 +470,7 @@ int simulate_loop(const dwt_sim_config* c, double* out, dwt_sim_stats* stats) {
   rig.p.motor.viscous = c->motor_viscous;
   rig.inertia_scale = c->plant_inertia_scale;
   rig.dynamics = (dwt::Dynamics)c->dynamics;
-  rig.joint = {c->joint_viscous, c->joint_coulomb};
+  rig.friction = plant_friction(c);
   rig.virtual_work = c->plant_virtual_work != 0;
   rig.plant.x5 = c->x5;
   rig.plant.y5 = c->y5;
@@ -507,9 +534,7 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
   if (!(c->plant_inertia_scale > 0) || !(c->plant_wheel_radius > 0) ||
       !isfinite(c->plant_inertia_scale) || !isfinite(c->plant_wheel_radius))
     return -7;
-  if (!(c->joint_viscous >= 0) || !(c->joint_coulomb >= 0) || !isfinite(c->joint_viscous) ||
-      !isfinite(c->joint_coulomb))
-    return -10;
+  if (!plant_friction_ok(c)) return -10;
   if (c->alpha_sensor != 0 && c->loop != 1) return -11;  // the torque law takes the true alpha
   if (c->loop == 1) {
     if (!(c->motor_coulomb >= 0) || !(c->motor_viscous >= 0) || !isfinite(c->motor_coulomb) ||
@@ -524,7 +549,7 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
   g.r = c->plant_wheel_radius;
   const dwt::ControllerMode mode = (dwt::ControllerMode)c->mode;
   const dwt::Dynamics dyn = (dwt::Dynamics)c->dynamics;
-  const dwt::JointFriction joint = {c->joint_viscous, c->joint_coulomb};
+  const dwt::PlantFriction friction = plant_friction(c);
 
   dwt::Trajectory tr;
   const dwt::Status st = tr.configure(dwt::default_spec((dwt::TrajectoryKind)c->kind));
@@ -555,7 +580,7 @@ DWT_CAPI int dwt_simulate(const dwt_sim_config* c, double* out, int32_t max_rows
     if (k == c->n_steps) break;
 
     run.torque(held.tau);
-    dwt::plant_step(g, dyn, s, held.tau, c->dt, 0, c->plant_inertia_scale, joint);
+    dwt::plant_step(g, dyn, s, held.tau, c->dt, 0, c->plant_inertia_scale, friction);
     const dwt::Reference mid = tr.at(t + 0.5 * c->dt);
     dwt::integrate_carrier(ref_pose, mid.yd, c->dt);
     run.path(s, ref_pose);

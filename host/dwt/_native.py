@@ -54,6 +54,12 @@ class SimConfig(ctypes.Structure):
         ("comp_joint_viscous", ctypes.c_double),
         ("alpha_sensor", ctypes.c_int32),
         ("plant_virtual_work", ctypes.c_int32),
+        ("front_axle_viscous", ctypes.c_double),
+        ("front_axle_coulomb", ctypes.c_double),
+        ("rear_axle_viscous", ctypes.c_double),
+        ("rear_axle_coulomb", ctypes.c_double),
+        ("rear_track", ctypes.c_double),
+        ("rear_wheel_radius", ctypes.c_double),
     ]
 
 

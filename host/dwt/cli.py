@@ -190,6 +190,23 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--joint-coulomb", type=_within(0, 100), default=0.0, metavar="C",
                    help="Coulomb friction c [N m] at that joint: c tanh(alpha_dot / 0.01 "
                    "rad/s) (default 0)")
+    m.add_argument("--front-axle-viscous", type=_within(0, 100), default=0.0, metavar="B",
+                   help="viscous friction b [N m s/rad] at each front wheel's axle in the "
+                   "planet-carrier (report §5), on the wheel's rate (default 0)")
+    m.add_argument("--front-axle-coulomb", type=_within(0, 100), default=0.0, metavar="C",
+                   help="Coulomb friction c [N m] there: c tanh(thd / 0.05 rad/s) (default 0)")
+    m.add_argument("--rear-axle-viscous", type=_within(0, 100), default=0.0, metavar="B",
+                   help="viscous friction b [N m s/rad] at each rear wheel's axle in the "
+                   "chassis (report §5), on the rear wheel's rate (default 0)")
+    m.add_argument("--rear-axle-coulomb", type=_within(0, 100), default=0.0, metavar="C",
+                   help="Coulomb friction c [N m] there: c tanh(rate / 0.05 rad/s) (default 0)")
+    # sim.REAR_TRACK_RANGE, REAR_WHEEL_RADIUS_RANGE (sim.py is imported only when it runs)
+    m.add_argument("--rear-track", type=_within(0.1, 0.4), default=0.200,
+                   metavar="M", help="the rear wheels' track l6 [m] for the rear axles' "
+                   "friction; not in the report: assumed = l5, 0.200 m (0.1..0.4)")
+    m.add_argument("--rear-wheel-radius", type=_within(0.02, 0.08),
+                   default=0.040, metavar="M", help="the rear wheels' radius r6 [m] for the "
+                   "rear axles' friction; not in the report: assumed = r, 0.040 m (0.02..0.08)")
     f = p.add_argument_group(
         "the firmware's loop (lib ControlLoop, as the Uno runs it) instead of the torque law")
     f.add_argument("--loop", choices=("torque", "firmware"), default="torque",
@@ -514,6 +531,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
                           motor_coulomb=args.motor_coulomb, motor_viscous=args.motor_viscous,
                           compensation=tuple(args.compensate_friction or (0.0, 0.0)),
                           joint_viscous=args.joint_viscous, joint_coulomb=args.joint_coulomb,
+                          front_axle_viscous=args.front_axle_viscous,
+                          front_axle_coulomb=args.front_axle_coulomb,
+                          rear_axle_viscous=args.rear_axle_viscous,
+                          rear_axle_coulomb=args.rear_axle_coulomb,
+                          rear_track=args.rear_track, rear_wheel_radius=args.rear_wheel_radius,
                           joint_compensation=tuple(args.compensate_joint or (0.0, 0.0)),
                           alpha_sensor=args.alpha_sensor,
                           plant_torque_map=args.plant_torque_map)

@@ -58,6 +58,16 @@ class SimOptions:
     # The firmware loop's compensation of it (c, b), as `dwt friction --joint` sets the
     # robot's (control.h joint_compensation).
     joint_compensation: Tuple[float, float] = (0.0, 0.0)
+    # Friction at the wheel axles (either loop): -(b w + c tanh(w / 0.05 rad/s)) on each
+    # wheel, w its rate about its axle: the front wheels' in the planet-carrier, the rear
+    # wheels' in the chassis (dynamics.h AxleFriction). The rear wheels' track and radius
+    # are not in the report: assumed l6 = l5, r6 = r unless given.
+    front_axle_viscous: float = 0.0      # b [N m s/rad]
+    front_axle_coulomb: float = 0.0      # c [N m]
+    rear_axle_viscous: float = 0.0
+    rear_axle_coulomb: float = 0.0
+    rear_track: float = 0.200            # l6 [m], ASSUMED (dynamics.h kAssumedRearTrack)
+    rear_wheel_radius: float = 0.040     # r6 [m], ASSUMED (dynamics.h kAssumedRearRadius)
     # The firmware loop given the alpha sensor's reading of the true alpha at every control
     # step (as `dwt alpha` sets the robot's up), instead of dead-reckoning it (eq. 103).
     alpha_sensor: bool = False
@@ -109,6 +119,12 @@ class SimResult:
             plant += f" plant-r={o.plant_wheel_radius * 1000:g} mm"
         if o.joint_viscous or o.joint_coulomb:
             plant += f" joint-friction c={o.joint_coulomb:g} b={o.joint_viscous:g}"
+        if o.front_axle_viscous or o.front_axle_coulomb:
+            plant += (f" front-axle-friction c={o.front_axle_coulomb:g} "
+                      f"b={o.front_axle_viscous:g}")
+        if o.rear_axle_viscous or o.rear_axle_coulomb:
+            plant += (f" rear-axle-friction c={o.rear_axle_coulomb:g} b={o.rear_axle_viscous:g}"
+                      f" l6={o.rear_track * 1000:g} mm r6={o.rear_wheel_radius * 1000:g} mm")
         if o.loop == "firmware":
             plant += " firmware-loop"
             if o.motor_coulomb or o.motor_viscous:
@@ -127,6 +143,9 @@ class SimResult:
 
 LOOPS = {"torque": 0, "firmware": 1}
 MOTOR_FRICTION_MAX = 100.0   # the simulated robot's bound on its --motor-*/--joint-* friction
+# The rear wheels' track and radius: within a factor of 2 of the assumed (the simulator's).
+REAR_TRACK_RANGE = (0.100, 0.400)          # [m]
+REAR_WHEEL_RADIUS_RANGE = (0.020, 0.080)   # [m]
 
 
 def _check_loop(opts: SimOptions) -> None:
@@ -136,10 +155,17 @@ def _check_loop(opts: SimOptions) -> None:
     if opts.plant_torque_map not in model.TORQUE_MAPS:
         raise SimError(f"unknown torque map {opts.plant_torque_map!r} "
                        f"({' or '.join(model.TORQUE_MAPS)})")
-    for name, v in (("joint viscous friction", opts.joint_viscous),
-                    ("joint Coulomb friction", opts.joint_coulomb)):
-        if not (math.isfinite(v) and 0 <= v <= MOTOR_FRICTION_MAX):
-            raise SimError(f"{name} must be in [0, {MOTOR_FRICTION_MAX:g}], not {v:g}")
+    for name, v, (lo, hi) in (
+            ("joint viscous friction", opts.joint_viscous, (0, MOTOR_FRICTION_MAX)),
+            ("joint Coulomb friction", opts.joint_coulomb, (0, MOTOR_FRICTION_MAX)),
+            ("front axle viscous friction", opts.front_axle_viscous, (0, MOTOR_FRICTION_MAX)),
+            ("front axle Coulomb friction", opts.front_axle_coulomb, (0, MOTOR_FRICTION_MAX)),
+            ("rear axle viscous friction", opts.rear_axle_viscous, (0, MOTOR_FRICTION_MAX)),
+            ("rear axle Coulomb friction", opts.rear_axle_coulomb, (0, MOTOR_FRICTION_MAX)),
+            ("the rear track", opts.rear_track, REAR_TRACK_RANGE),
+            ("the rear wheel radius", opts.rear_wheel_radius, REAR_WHEEL_RADIUS_RANGE)):
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise SimError(f"{name} must be in [{lo:g}, {hi:g}], not {v:g}")
     if opts.loop == "torque":
         if (opts.motor_coulomb or opts.motor_viscous or any(opts.compensation) or
                 any(opts.joint_compensation)):
@@ -266,7 +292,10 @@ def simulate(opts: SimOptions) -> SimResult:
         comp_viscous=opts.compensation[1], joint_viscous=opts.joint_viscous,
         joint_coulomb=opts.joint_coulomb, comp_joint_coulomb=opts.joint_compensation[0],
         comp_joint_viscous=opts.joint_compensation[1], alpha_sensor=int(opts.alpha_sensor),
-        plant_virtual_work=int(opts.plant_torque_map == "virtual-work"))
+        plant_virtual_work=int(opts.plant_torque_map == "virtual-work"),
+        front_axle_viscous=opts.front_axle_viscous, front_axle_coulomb=opts.front_axle_coulomb,
+        rear_axle_viscous=opts.rear_axle_viscous, rear_axle_coulomb=opts.rear_axle_coulomb,
+        rear_track=opts.rear_track, rear_wheel_radius=opts.rear_wheel_radius)
     rows = int(lib.dwt_sim_rows(cfg))
     if rows != n_rows:   # the config did not reach the library as meant
         raise SimError(f"the library counts {rows} rows for {n_rows}: config not taken as given")

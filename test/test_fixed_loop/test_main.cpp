@@ -32,7 +32,7 @@ int steps_alike(int n, double period, Setup setup) {
   setup(fixed);
   MotorRig rig_s, rig_f;
   rig_s.p.motor.coulomb = rig_f.p.motor.coulomb = 0.002;
-  rig_s.joint = rig_f.joint = {0.02, 0.005};
+  rig_s.friction.joint = rig_f.friction.joint = {0.02, 0.005};
   for (int i = 0; i < n; ++i) {
     const auto cs = rig_s.advance(period), cf = rig_f.advance(period);
     const LoopOutput a = stored.step(cs.first, cs.second, rig_s.p.motor.battery);

@@ -191,7 +191,7 @@ Path park(const JointFriction& joint, Friction compensation) {
   REQUIRE(loop.set_friction(kJointFriction, compensation) == Status::Ok);
   REQUIRE(loop.start(TrajectoryKind::Parking, ControllerMode::ComputedTorque, 10) == Status::Ok);
   MotorRig rig;
-  rig.joint = joint;
+  rig.friction.joint = joint;
   Path out;
   for (int i = 0; i < 400 && loop.state() != LoopState::Idle; ++i) {
     const auto c = rig.advance(0.05);

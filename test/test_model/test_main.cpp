@@ -115,6 +115,32 @@ double rounding_power(const Geometry& g, const PlantState& s) {
   return dot(thd, coriolis(s.alpha, thd) * thd) -
          0.5 * dot(thd, (alpha_dot * inertia_derivative(s.alpha)) * thd);
 }
+
+// A robot coasting (tau = 0) from thd = (10, -5) rad/s at alpha for 2 s of 0.1 ms steps under
+// friction f, with `loss(state)` the power [W] that f takes out, integrated by the trapezoid
+// alongside (and the rounding's power, above): its kinetic energy from e0 to e, `lost` the
+// friction's work, `worst` the largest |E - (e0 - lost + injected)| on the way [J].
+struct Coast { double e0, e, lost, worst; };
+template <class Loss>
+Coast coast(const Geometry& g, const PlantFriction& f, double alpha, double scale, Loss loss) {
+  PlantState s;
+  s.thd1 = 10;
+  s.thd2 = -5;
+  s.alpha = alpha;
+  const double e0 = kinetic_energy(s, scale), dt = 1e-4;
+  double lost = 0, injected = 0, worst = 0, e = e0;
+  for (int i = 0; i < 20000; ++i) {
+    const double l0 = loss(s), r0 = rounding_power(g, s);
+    plant_step(g, Dynamics::Full, s, {0, 0}, dt, 0, scale, f);
+    lost += 0.5 * dt * (l0 + loss(s));
+    injected -= 0.5 * dt * scale * (r0 + rounding_power(g, s));
+    e = kinetic_energy(s, scale);
+    worst = std::fmax(worst, std::fabs(e - (e0 - lost + injected)));
+  }
+  MESSAGE("kinetic energy " << e0 << " -> " << e << " J, lost to friction " << lost
+                            << " J, worst imbalance " << worst << " J");
+  return {e0, e, lost, worst};
+}
 }  // namespace
 
 // The integrator conserves energy to 1e-6 once the power injected by the 6-figure rounding
@@ -209,30 +235,118 @@ TEST_CASE("joint friction: generalized wheel torques J^T tau_joint, energy lost 
   CHECK(zero.a == 0.0);
   CHECK(zero.b == 0.0);
 
+  PlantFriction f;
+  f.joint = j;
   for (const double scale : {1.0, 1.7}) {
     CAPTURE(scale);
-    PlantState s;
-    s.thd1 = 10;
-    s.thd2 = -5;
-    s.alpha = 0.3;
-    const double e0 = kinetic_energy(s, scale), dt = 1e-4;
-    auto loss = [&](const PlantState& x) {  // power the joint takes out [W]
+    const Coast c = coast(g, f, 0.3, scale, [&](const PlantState& x) {  // [W]
       const double r = alpha_rate(g, std::sin(x.alpha), {x.thd1, x.thd2});
       return (j.viscous * r + j.coulomb * std::tanh(r / 0.01)) * r;
-    };
-    double lost = 0, injected = 0, worst = 0, e = e0;
-    for (int i = 0; i < 20000; ++i) {  // 2 s
-      const double l0 = loss(s), r0 = rounding_power(g, s);
-      plant_step(g, Dynamics::Full, s, {0, 0}, dt, 0, scale, j);
-      lost += 0.5 * dt * (l0 + loss(s));
-      injected -= 0.5 * dt * scale * (r0 + rounding_power(g, s));
-      e = kinetic_energy(s, scale);
-      worst = std::fmax(worst, std::fabs(e - (e0 - lost + injected)));
+    });
+    CHECK(c.lost > 0.2 * c.e0);  // the joint did take a good part of it
+    CHECK(c.worst < 1e-6 * c.e0);
+  }
+}
+
+namespace {
+// The rear wheels' rates from the chassis' twist as chassis_twist's comment gives it
+// (v6 = (r/2) cos a (thd1 + thd2), w6 = (r/(2 l0)) sin a (thd1 + thd2)), written out again:
+// rear wheel 1, on wheel 1's side (the right: th5 grows with thd2 - thd1), at v6 - w6 l6/2.
+Vec2 rear_rates(const Geometry& g, const PlantFriction& f, double alpha, Vec2 thd) {
+  const double sum = thd.a + thd.b;
+  const double v6 = g.r / 2 * std::cos(alpha) * sum;
+  const double w6 = g.r / (2 * g.l0) * std::sin(alpha) * sum;
+  const double half = w6 * f.rear_track / 2;
+  return {(v6 - half) / f.rear_radius, (v6 + half) / f.rear_radius};
+}
+double resist(const AxleFriction& a, double w) {
+  return -(a.viscous * w + a.coulomb * std::tanh(w / 0.05));  // 0.05 rad/s: kAxleSmoothing
+}
+
+// The power the axles take out [W]: sum over the four wheels of -tau w.
+double axle_loss(const Geometry& g, const PlantFriction& f, const PlantState& x) {
+  const Vec2 rr = rear_rates(g, f, x.alpha, {x.thd1, x.thd2});
+  return -(resist(f.front, x.thd1) * x.thd1 + resist(f.front, x.thd2) * x.thd2 +
+           resist(f.rear, rr.a) * rr.a + resist(f.rear, rr.b) * rr.b);
+}
+}  // namespace
+
+// Friction at the wheel axles (dynamics.h AxleFriction): the front wheels' acts on their own
+// rates; the rear wheels' on the wheels as sum_k J_k^T tau_k, J_k the gradient of the rear
+// wheel k's rate in thd, here by central differences of rear_rates and checked by virtual
+// work (the generalized torques' work on any dthd is the rear torques' work on dphid).
+TEST_CASE("axle friction: front torques on the wheels' own rates, rear ones J_k^T tau_k") {
+  const Geometry g;
+  PlantFriction f;
+  f.front = {2e-3, 1e-3};
+  f.rear = {3e-3, 2e-3};
+  f.rear_track = 0.26;   // not the defaults, so that l6 and r6 enter the check
+  f.rear_radius = 0.03;
+  const Vec2 thd = {6.0, -2.5};
+  const Vec2 q_front = front_axle_friction_torques(f.front, thd);
+  const double want_a = -(2e-3 * 6.0 + 1e-3 * std::tanh(6.0 / 0.05));
+  const double want_b = -(2e-3 * -2.5 + 1e-3 * std::tanh(-2.5 / 0.05));
+  CHECK(q_front.a == doctest::Approx(want_a).epsilon(1e-12));
+  CHECK(q_front.b == doctest::Approx(want_b).epsilon(1e-12));
+  for (const double alpha : {0.0, 0.4, -1.1, 2.0}) {
+    CAPTURE(alpha);
+    const Vec2 rr = rear_rates(g, f, alpha, thd);
+    const double h = 1e-6;
+    const Vec2 d1 = (1 / (2 * h)) * (rear_rates(g, f, alpha, {thd.a + h, thd.b}) -
+                                     rear_rates(g, f, alpha, {thd.a - h, thd.b}));
+    const Vec2 d2 = (1 / (2 * h)) * (rear_rates(g, f, alpha, {thd.a, thd.b + h}) -
+                                     rear_rates(g, f, alpha, {thd.a, thd.b - h}));
+    const double t1 = resist(f.rear, rr.a), t2 = resist(f.rear, rr.b);  // rear wheels 1, 2
+    const Vec2 want = {d1.a * t1 + d1.b * t2, d2.a * t1 + d2.b * t2};   // J_1^T t1 + J_2^T t2
+    const Vec2 q = rear_axle_friction_torques(g, f, sincos_of(alpha), thd);
+    CHECK(q.a == doctest::Approx(want.a).epsilon(1e-8));
+    CHECK(q.b == doctest::Approx(want.b).epsilon(1e-8));
+    const Vec2 dthd = {0.7, -1.3};
+    const Vec2 drr = rear_rates(g, f, alpha, thd + dthd) - rr;  // linear in thd
+    CHECK(dot(q, dthd) == doctest::Approx(t1 * drr.a + t2 * drr.b).epsilon(1e-10));
+    const Vec2 all = plant_friction_torques(g, f, sincos_of(alpha), thd);
+    CHECK(all.a == doctest::Approx(q.a + q_front.a).epsilon(1e-12));
+    CHECK(all.b == doctest::Approx(q.b + q_front.b).epsilon(1e-12));
+  }
+  // Driving straight at alpha = 0 every rear wheel rolls at v6 / r6 = (r / r6) (thd1 + thd2) / 2.
+  const Vec2 gains = rear_wheel_gains(g, f, sincos_of(0.0));
+  CHECK(gains.a == doctest::Approx(0.040 / 0.03 / 2).epsilon(1e-12));
+  CHECK(gains.b == doctest::Approx(0.040 / 0.03 / 2).epsilon(1e-12));
+  const Vec2 none = plant_friction_torques(g, PlantFriction(), sincos_of(0.4), thd);
+  CHECK(none.a == 0.0);
+  CHECK(none.b == 0.0);
+}
+
+// A coasting robot loses, as kinetic energy, exactly the axles' work (the integral of
+// axle_loss), the front's and the rear's alone and together, at alpha 0 and away from it (the
+// rear's sin alpha term), and with the joint's too.
+TEST_CASE("axle friction: a coasting robot loses exactly the axles' work as kinetic energy") {
+  const Geometry g;
+  const AxleFriction front = {2e-3, 1e-3}, rear = {3e-3, 1.5e-3};
+  struct Case { const char* name; bool front, rear, joint; };
+  const Case cases[] = {{"front", true, false, false},
+                        {"rear", false, true, false},
+                        {"both", true, true, false},
+                        {"both and the joint", true, true, true}};
+  for (const Case& k : cases) {
+    for (const double alpha : {0.0, 1.0}) {
+      for (const double scale : {1.0, 1.7}) {
+        CAPTURE(k.name);
+        CAPTURE(alpha);
+        CAPTURE(scale);
+        PlantFriction f;
+        if (k.front) f.front = front;
+        if (k.rear) f.rear = rear;
+        if (k.joint) f.joint = {2e-3, 1e-3};
+        const Coast c = coast(g, f, alpha, scale, [&](const PlantState& x) {
+          const double r = alpha_rate(g, std::sin(x.alpha), {x.thd1, x.thd2});
+          const double joint = f.joint.viscous * r + f.joint.coulomb * std::tanh(r / 0.01);
+          return axle_loss(g, f, x) + joint * r;
+        });
+        CHECK(c.lost > 0.2 * c.e0);  // the friction did take a good part of it
+        CHECK(c.worst < 1e-6 * c.e0);
+      }
     }
-    MESSAGE("kinetic energy " << e0 << " -> " << e << " J, lost to the joint " << lost
-                              << " J, worst imbalance " << worst << " J");
-    CHECK(lost > 0.2 * e0);  // the joint did take a good part of it
-    CHECK(worst < 1e-6 * e0);
   }
 }
 

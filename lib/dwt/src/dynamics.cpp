@@ -102,12 +102,12 @@ Vec2 blocked_dynamics(Dynamics d, SinCos sa, Vec2 thd, Vec2 tau, uint8_t blocked
 }
 
 // Time derivative of the whole plant state (wheel angles, rates and the pose, eq. 9, 103);
-// the joint friction's torques scaled like tau (plant_step).
+// the friction's torques scaled like tau (plant_step).
 PlantState derivative(const Geometry& g, Dynamics d, const PlantState& s, Vec2 tau_in,
-                      uint8_t blocked, const JointFriction& joint, real joint_scale) {
+                      uint8_t blocked, const PlantFriction& f, real friction_scale) {
   const Vec2 thd = {s.thd1, s.thd2};
   const SinCos sa = sincos_of(s.alpha);
-  const Vec2 tau = tau_in + joint_scale * joint_friction_torques(g, joint, sa.s, thd);
+  const Vec2 tau = tau_in + friction_scale * plant_friction_torques(g, f, sa, thd);
   const Vec2 thdd = blocked == 1 || blocked == 2 ? blocked_dynamics(d, sa, thd, tau, blocked)
                                                  : forward_dynamics(d, sa, thd, tau);
   const real v5 = (g.r / 2) * (thd.a + thd.b);
@@ -122,6 +122,10 @@ PlantState derivative(const Geometry& g, Dynamics d, const PlantState& s, Vec2 t
   k.alpha = alpha_rate(g, sa.s, thd);
   return k;
 }
+
+// -(b w + c tanh(w / eps)): a friction torque against the rate w, smoothed over eps.
+real resisting(real b, real c, real eps, real w) { return -(b * w + c * real(tanh(w / eps))); }
+bool present(const AxleFriction& f) { return f.viscous != 0 || f.coulomb != 0; }
 
 // s + h k, component-wise.
 PlantState axpy(const PlantState& s, real h, const PlantState& k) {
@@ -144,18 +148,44 @@ Vec2 joint_friction_torques(const Geometry& g, const JointFriction& j, real sin_
   // alpha_dot is linear in thd (eq. 103): J's columns are the rates of unit wheel rates.
   const Vec2 jac = {alpha_rate(g, sin_alpha, {1, 0}), alpha_rate(g, sin_alpha, {0, 1})};
   const real rate = dot(jac, thd);
-  const real tau_joint = -(j.viscous * rate + j.coulomb * real(tanh(rate / kJointSmoothing)));
-  return tau_joint * jac;
+  return resisting(j.viscous, j.coulomb, kJointSmoothing, rate) * jac;
+}
+
+Vec2 rear_wheel_gains(const Geometry& g, const PlantFriction& f, SinCos sa) {
+  const real k = g.r / (2 * f.rear_radius), turn = (f.rear_track / (2 * g.l0)) * sa.s;
+  return {k * (sa.c - turn), k * (sa.c + turn)};
+}
+
+Vec2 front_axle_friction_torques(const AxleFriction& f, Vec2 thd) {
+  return {resisting(f.viscous, f.coulomb, kAxleSmoothing, thd.a),
+          resisting(f.viscous, f.coulomb, kAxleSmoothing, thd.b)};
+}
+
+Vec2 rear_axle_friction_torques(const Geometry& g, const PlantFriction& f, SinCos sa, Vec2 thd) {
+  // J_k = j_k [1, 1], so sum_k J_k^T tau_k = (j_1 tau_1 + j_2 tau_2) [1, 1].
+  const Vec2 j = rear_wheel_gains(g, f, sa);
+  const real sum = thd.a + thd.b;
+  const real q = j.a * resisting(f.rear.viscous, f.rear.coulomb, kAxleSmoothing, j.a * sum) +
+                 j.b * resisting(f.rear.viscous, f.rear.coulomb, kAxleSmoothing, j.b * sum);
+  return {q, q};
+}
+
+Vec2 plant_friction_torques(const Geometry& g, const PlantFriction& f, SinCos sa, Vec2 thd) {
+  Vec2 q = joint_friction_torques(g, f.joint, sa.s, thd);
+  // Skipped when absent: the frictionless plant stays bit for bit what it was.
+  if (present(f.front)) q = q + front_axle_friction_torques(f.front, thd);
+  if (present(f.rear)) q = q + rear_axle_friction_torques(g, f, sa, thd);
+  return q;
 }
 
 void plant_step(const Geometry& g, Dynamics d, PlantState& s, Vec2 tau_in, real dt,
-                uint8_t blocked, real inertia_scale, const JointFriction& joint) {
+                uint8_t blocked, real inertia_scale, const PlantFriction& friction) {
   const real k = 1 / inertia_scale;  // the scaled robot, see dynamics.h
   const Vec2 tau = k * tau_in;
-  const PlantState k1 = derivative(g, d, s, tau, blocked, joint, k);
-  const PlantState k2 = derivative(g, d, axpy(s, dt / 2, k1), tau, blocked, joint, k);
-  const PlantState k3 = derivative(g, d, axpy(s, dt / 2, k2), tau, blocked, joint, k);
-  const PlantState k4 = derivative(g, d, axpy(s, dt, k3), tau, blocked, joint, k);
+  const PlantState k1 = derivative(g, d, s, tau, blocked, friction, k);
+  const PlantState k2 = derivative(g, d, axpy(s, dt / 2, k1), tau, blocked, friction, k);
+  const PlantState k3 = derivative(g, d, axpy(s, dt / 2, k2), tau, blocked, friction, k);
+  const PlantState k4 = derivative(g, d, axpy(s, dt, k3), tau, blocked, friction, k);
   PlantState sum = axpy(k1, 2, k2);
   sum = axpy(sum, 2, k3);
   sum = axpy(sum, 1, k4);

@@ -57,6 +57,42 @@ const real kJointSmoothing = real(0.01);  // [rad/s]
 // J^T tau_joint [N m] at the wheels, for wheel rates thd at sin(alpha).
 Vec2 joint_friction_torques(const Geometry& g, const JointFriction& j, real sin_alpha, Vec2 thd);
 
+// Friction at the wheel axles, the report's §5's other two sources: a torque
+// -(b w + c tanh(w / kAxleSmoothing)) on each wheel, w its rate relative to the body that
+// holds its axle. Front: wheels 1 and 2 turn about axles in the planet-carrier, so w = thd_j
+// and the torque acts on thd_j as it is. Rear: the chassis' two wheels roll with it
+// (chassis_twist, kinematics.h): rear wheel k (1 on wheel 1's side) turns at
+//   phid_k = (v6 -/+ w6 l6/2) / r6 = (r / (2 r6)) (cos a -/+ (l6 / (2 l0)) sin a) (thd1 + thd2),
+// linear in thd, so its torque tau_k acts on the wheels as J_k^T tau_k, J_k = d phid_k / d thd,
+// and its power tau_k phid_k is theirs. No compensation in the firmware, no fit: plant only.
+struct AxleFriction {
+  real viscous = 0;  // b [N m s/rad] at each axle of the pair
+  real coulomb = 0;  // c [N m]
+};
+// 1 rad/s of rotor speed, kCoulombSmoothing, seen at the wheel through the 19.2 gearhead:
+// the wheels' friction turns its sign over the same speeds as the rotors' (0.2 % of the
+// 25 rad/s wheel-rate limit), and RK4 at 1 ms stays far from the tanh's stiffness.
+const real kAxleSmoothing = real(0.05);  // [rad/s]
+// The rear wheels' geometry is not in the report (model-facts.md: l6 is not recoverable;
+// nothing gives r6): assumed, as the front's, until measured. Only the rear friction uses it.
+const real kAssumedRearTrack = real(0.200);   // l6 [m], = l5
+const real kAssumedRearRadius = real(0.040);  // r6 [m], = r
+// Every friction of the plant (none by default): the joint's and the axles'.
+struct PlantFriction {
+  JointFriction joint;
+  AxleFriction front, rear;
+  real rear_track = kAssumedRearTrack;    // l6 [m]
+  real rear_radius = kAssumedRearRadius;  // r6 [m]
+};
+// phid_k / (thd1 + thd2) of the two rear wheels, at sin/cos(alpha).
+Vec2 rear_wheel_gains(const Geometry& g, const PlantFriction& f, SinCos sa);
+// The axles' generalized torques [N m] at the wheels: the front's tau_j, the rear's
+// sum_k J_k^T tau_k.
+Vec2 front_axle_friction_torques(const AxleFriction& f, Vec2 thd);
+Vec2 rear_axle_friction_torques(const Geometry& g, const PlantFriction& f, SinCos sa, Vec2 thd);
+// All of them: joint + front + rear.
+Vec2 plant_friction_torques(const Geometry& g, const PlantFriction& f, SinCos sa, Vec2 thd);
+
 // One RK4 step of length dt with the wheel torques held. `tau` are wheel torques [N m].
 // blocked = 1 or 2: that wheel is held (a stall; its rate must already be 0): the
 // constraint torque lambda on it keeps thdd_k = 0 in I thdd + C thd = tau + lambda e_k,
@@ -64,10 +100,10 @@ Vec2 joint_friction_torques(const Geometry& g, const JointFriction& j, real sin_
 // inertia_scale > 0: a robot whose inertia is that multiple of the report's (a payload,
 // or a study of the controller against a plant it was not tuned for, report §5). C is
 // derived from I, so it scales alike: s I thdd + s C thd = tau, i.e. tau / s on the
-// report's robot. joint: friction at the alpha joint (none by default), acting within the
+// report's robot. friction: the joint's and the axles' (none by default), acting within the
 // step as the state moves.
 void plant_step(const Geometry& g, Dynamics d, PlantState& s, Vec2 tau, real dt,
-                uint8_t blocked = 0, real inertia_scale = 1, const JointFriction& joint = {});
+                uint8_t blocked = 0, real inertia_scale = 1, const PlantFriction& friction = {});
 
 // 1/2 thd^T (inertia_scale I(alpha)) thd [J]
 real kinetic_energy(const PlantState& s, real inertia_scale = 1);

@@ -25,7 +25,7 @@ struct MotorRig {
   double inertia_scale = 1;  // plant_step's: a robot heavier or lighter than the report's
   Dynamics dynamics = Dynamics::Full;
   bool virtual_work = false;  // motor torques to the wheels by M(alpha)^T, not eqs. 91-92
-  JointFriction joint;  // friction at the alpha joint (dynamics.h): none by default
+  PlantFriction friction;  // at the alpha joint and the wheel axles (dynamics.h): none by default
   // Encoder faults: reversed = N counts the wrong way (UP/DN swapped); cut = N sends no
   // counts (its cable unplugged). blocked = wheel N held on the floor (plant_step's
   // blocked). 0: none.
@@ -48,7 +48,7 @@ struct MotorRig {
       const Vec2 tau = virtual_work ? wheel_torques_virtual_work(p, s0, tau_m)
                                     : wheel_torques(p.gears, tau_m);
       if (blocked) (blocked == 1 ? plant.thd1 : plant.thd2) = 0;
-      plant_step(p.geometry, dynamics, plant, tau, dt, uint8_t(blocked), inertia_scale, joint);
+      plant_step(p.geometry, dynamics, plant, tau, dt, uint8_t(blocked), inertia_scale, friction);
       mean_tau = mean_tau + (1.0 / n) * tau;
       const Vec2 mid = 0.5 * (before + Vec2{plant.thd1, plant.thd2});
       const Vec2 wm = motor_speeds(p, std::sin(0.5 * (a0 + plant.alpha)), mid);
