@@ -5,6 +5,7 @@ back), and from the option rules; tests_hil/test_sim_loop.py compares it with th
 from __future__ import annotations
 
 import math
+import re
 from typing import List
 
 import numpy as np
@@ -93,6 +94,64 @@ def test_joint_friction_costs_tracking_and_none_changes_nothing(loop: str) -> No
     assert rms[2] > 3 * plain.summary.rms_path_error
 
 
+@pytest.mark.parametrize("loop", ["torque", "firmware"])
+def test_axle_friction_costs_tracking_and_none_changes_nothing(loop: str) -> None:
+    """Friction at the wheel axles (dynamics.h AxleFriction; its energy balance is in
+    test/test_model), which neither law knows of, the front's and the rear's alike."""
+    def circle(**kw: float) -> sim.SimResult:
+        return sim.simulate(sim.SimOptions("circle", controller="computed-torque", loop=loop,
+                                           **kw))  # type: ignore[arg-type]
+    plain = circle()
+    zero = circle(front_axle_viscous=0.0, front_axle_coulomb=0.0, rear_axle_viscous=0.0,
+                  rear_axle_coulomb=0.0, rear_track=0.3, rear_wheel_radius=0.03)
+    assert np.array_equal(zero.data, plain.data)   # l6, r6 act only through the rear's friction
+    for axle in ("front", "rear"):
+        rms = [circle(**{f"{axle}_axle_viscous": b}).summary.rms_path_error
+               for b in (2e-4, 1e-3)]
+        assert plain.summary.rms_path_error < rms[0] < rms[1], axle
+
+
+def straight(**kw: float) -> sim.SimResult:
+    """2 m straight ahead (+y) under the torque law's feed-forward alone (no feedback):
+    the torques a frictionless robot needs, so any friction leaves the robot short."""
+    return sim.simulate(sim.SimOptions("straight", controller="feedforward",
+                                       **kw))  # type: ignore[arg-type]
+
+
+def test_rear_axle_friction_leaves_a_straight_run_behind_and_a_smaller_wheel_more_so() -> None:
+    """Only the rear wheels' viscous friction: the run ends behind the frictionless one
+    (which ends at the 2 m of B.2), more so with more of it; and a rear wheel of half the
+    radius turns twice as fast, so the same b costs 4 times the torque at the wheels (J_k
+    doubles, J_k^T b J_k fourfold): it ends further behind still."""
+    y = lambda r: float(r.column("y5_m")[-1])   # noqa: E731
+    none = y(straight())
+    assert none == pytest.approx(2.0, abs=1e-3)
+    some, more = y(straight(rear_axle_viscous=2e-4)), y(straight(rear_axle_viscous=1e-3))
+    small_wheel = y(straight(rear_axle_viscous=2e-4, rear_wheel_radius=0.020))
+    assert more < some < none - 0.05
+    assert small_wheel < some - 0.05
+
+
+@pytest.mark.parametrize("kw, why", [
+    (dict(front_axle_viscous=-1.0), "front axle viscous friction must be in [0, 100]"),
+    (dict(rear_axle_coulomb=math.nan), "rear axle Coulomb friction must be in [0, 100]"),
+    (dict(rear_track=0.5), "the rear track must be in [0.1, 0.4]"),
+    (dict(rear_wheel_radius=0.0), "the rear wheel radius must be in [0.02, 0.08]"),
+])
+def test_the_library_call_refuses_axle_options_out_of_range(kw: dict, why: str) -> None:
+    with pytest.raises(sim.SimError, match=re.escape(why)):
+        sim.simulate(sim.SimOptions("circle", **kw))
+
+
+def test_the_summary_line_names_the_axle_friction(tmp_path) -> None:  # type: ignore
+    r = run_dwt(["sim", "--trajectory", "circle", "--out", str(tmp_path / "c.csv"),
+                 "--front-axle-viscous", "0.001", "--rear-axle-coulomb", "0.002",
+                 "--rear-track", "0.25"])
+    assert r.returncode == 0, r.stderr
+    assert "front-axle-friction c=0 b=0.001" in r.stdout, r.stdout
+    assert "rear-axle-friction c=0.002 b=0 l6=250 mm r6=40 mm" in r.stdout, r.stdout
+
+
 COUNT = 2 * math.pi / 16384   # one count of the alpha sensor (AS5047P: 14 bits a turn)
 
 
@@ -138,6 +197,12 @@ def test_the_alpha_sensor_from_the_command_line(tmp_path) -> None:  # type: igno
     (["--loop", "firmware", "--compensate-friction", "0.005", "0"], "outside what the loop"),
     (["--loop", "firmware", "--period-ms", "200", "--rho", "2"], "1..100 ms"),
     (["--joint-viscous", "101"], "--joint-viscous: must be in [0, 100]"),
+    (["--front-axle-viscous", "-1"], "--front-axle-viscous: must be in [0, 100]"),
+    (["--front-axle-coulomb", "nan"], "--front-axle-coulomb: must be finite"),
+    (["--rear-axle-viscous", "101"], "--rear-axle-viscous: must be in [0, 100]"),
+    (["--rear-axle-coulomb", "-0.1"], "--rear-axle-coulomb: must be in [0, 100]"),
+    (["--rear-track", "0.05"], "--rear-track: must be in [0.1, 0.4]"),
+    (["--rear-wheel-radius", "0.1"], "--rear-wheel-radius: must be in [0.02, 0.08]"),
     (["--compensate-joint", "0.001", "0"], "need the firmware loop"),
     (["--loop", "firmware", "--compensate-joint", "0.1", "0"], "joint's compensation"),
 ])
