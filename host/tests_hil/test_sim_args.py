@@ -69,6 +69,10 @@ BAD = [
     ("--plant-inertia-scale", ["4.5"]), ("--plant-wheel-radius", ["0.029"]),
     ("--plant-wheel-radius", ["40"]),  # millimetres where metres are asked
     ("--joint-viscous", ["-1"]), ("--joint-coulomb", ["101"]), ("--joint-coulomb", ["nan"]),
+    ("--front-axle-viscous", ["-1"]), ("--front-axle-coulomb", ["nan"]),
+    ("--rear-axle-viscous", ["101"]), ("--rear-axle-coulomb", ["abc"]),
+    ("--rear-track", ["0.099"]), ("--rear-track", ["200"]),  # millimetres where metres are asked
+    ("--rear-wheel-radius", ["0.081"]), ("--rear-wheel-radius", ["nan"]),
     ("--eeprom", ["/nonexistent-dir/eeprom.bin"]),  # cannot be created
     ("--joystick-nak-rate", ["abc"]), ("--joystick-nak-rate", ["1"]),
     ("--joystick-plug", ["inf"]), ("--joystick-unplug", ["1e20"]),
@@ -94,6 +98,26 @@ BAD = [
 @pytest.mark.parametrize("option,rest", BAD, ids=[f"{o} {' '.join(r)}" for o, r in BAD])
 def test_bad_value_is_refused(elf: Path, option: str, rest: List[str]) -> None:
     _refused(_sim(elf, [option, *rest]), option)
+
+
+def test_the_axle_friction_options_reach_the_summary(elf: Path) -> None:
+    """Each one lands in the summary's plant; without them no friction, and the rear
+    wheels' assumed track and radius (l6 = l5 = 0.2 m, r6 = r = 0.04 m: dynamics.h)."""
+    import json
+    given = [("--front-axle-viscous", "front_axle_viscous", 0.001),
+             ("--front-axle-coulomb", "front_axle_coulomb", 0.002),
+             ("--rear-axle-viscous", "rear_axle_viscous", 0.003),
+             ("--rear-axle-coulomb", "rear_axle_coulomb", 0.004),
+             ("--rear-track", "rear_track_m", 0.3),
+             ("--rear-wheel-radius", "rear_wheel_radius_m", 0.05)]
+    defaults = {key: 0.0 for _, key, _ in given}
+    defaults.update(rear_track_m=0.2, rear_wheel_radius_m=0.04)
+    with_them = [x for option, _, v in given for x in (option, f"{v:g}")]
+    for args, want in ((with_them, {key: v for _, key, v in given}), ([], defaults)):
+        r = _sim(elf, args)
+        assert r.returncode == 0, r.stderr[-1000:]
+        plant = json.loads(r.stdout.strip().splitlines()[-1])["plant"]
+        assert {k: plant[k] for k in want} == pytest.approx(want), args
 
 
 @pytest.mark.parametrize("args,hold", [(["--reset-on-open"], 1.5),
