@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 
 #include "dwt/dynamics.h"
 #include "dwt/kinematics.h"
@@ -331,7 +332,8 @@ TEST_CASE("axle friction: a coasting robot loses exactly the axles' work as kine
   for (const Case& k : cases) {
     for (const double alpha : {0.0, 1.0}) {
       for (const double scale : {1.0, 1.7}) {
-        CAPTURE(k.name);
+        const std::string name = k.name;
+        CAPTURE(name);
         CAPTURE(alpha);
         CAPTURE(scale);
         PlantFriction f;
