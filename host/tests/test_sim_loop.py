@@ -132,6 +132,18 @@ def test_rear_axle_friction_leaves_a_straight_run_behind_and_a_smaller_wheel_mor
     assert small_wheel < some - 0.05
 
 
+def test_a_wider_rear_track_costs_more_where_alpha_is_held_off_zero() -> None:
+    """Rear wheel rates K (cos a -/+ (l6 / (2 l0)) sin a) (thd1 + thd2): their viscous power
+    2 b K^2 (cos^2 a + (l6 / (2 l0))^2 sin^2 a) (thd1 + thd2)^2 grows with l6 wherever
+    alpha is off 0, as on the circle; neither law knows of it, so the path error grows."""
+    def circle(track: float) -> float:
+        return sim.simulate(sim.SimOptions(
+            "circle", controller="computed-torque", loop="firmware", rear_axle_viscous=2e-4,
+            rear_track=track)).summary.rms_path_error
+    narrow, wide = circle(0.1), circle(0.4)
+    assert wide > narrow + 0.001
+
+
 @pytest.mark.parametrize("kw, why", [
     (dict(front_axle_viscous=-1.0), "front axle viscous friction must be in [0, 100]"),
     (dict(rear_axle_coulomb=math.nan), "rear axle Coulomb friction must be in [0, 100]"),
