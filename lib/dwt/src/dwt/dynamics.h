@@ -57,7 +57,7 @@ const real kJointSmoothing = real(0.01);  // [rad/s]
 // J^T tau_joint [N m] at the wheels, for wheel rates thd at sin(alpha).
 Vec2 joint_friction_torques(const Geometry& g, const JointFriction& j, real sin_alpha, Vec2 thd);
 
-// Friction at the wheel axles, the report's §5's other two sources: a torque
+// Friction at the wheel axles, the other two sources the report's §5 names: a torque
 // -(b w + c tanh(w / kAxleSmoothing)) on each wheel, w its rate relative to the body that
 // holds its axle. Front: wheels 1 and 2 turn about axles in the planet-carrier, so w = thd_j
 // and the torque acts on thd_j as it is. Rear: the chassis' two wheels roll with it
@@ -71,7 +71,8 @@ struct AxleFriction {
 };
 // 1 rad/s of rotor speed, kCoulombSmoothing, seen at the wheel through the 19.2 gearhead:
 // the wheels' friction turns its sign over the same speeds as the rotors' (0.2 % of the
-// 25 rad/s wheel-rate limit), and RK4 at 1 ms stays far from the tanh's stiffness.
+// 25 rad/s wheel-rate limit). Near 0 the tanh acts as a viscous b = c / eps = 20 c: for
+// c = 1 mN m, 0.02 N m s/rad on I ~ 1e-3 kg m^2, 20 /s, which RK4 at 1 ms takes easily.
 const real kAxleSmoothing = real(0.05);  // [rad/s]
 // The rear wheels' geometry is not in the report (model-facts.md: l6 is not recoverable;
 // nothing gives r6): assumed, as the front's, until measured. Only the rear friction uses it.
