@@ -252,7 +252,8 @@ TEST_CASE("joint friction: generalized wheel torques J^T tau_joint, energy lost 
 namespace {
 // The rear wheels' rates from the chassis' twist as chassis_twist's comment gives it
 // (v6 = (r/2) cos a (thd1 + thd2), w6 = (r/(2 l0)) sin a (thd1 + thd2)), written out again:
-// rear wheel 1, on wheel 1's side (the right: th5 grows with thd2 - thd1), at v6 - w6 l6/2.
+// rear wheel 1, on wheel 1's side (the left, design.md: th5 grows with thd2 - thd1, so it
+// is the inner wheel of a left turn), at v6 - w6 l6/2.
 Vec2 rear_rates(const Geometry& g, const PlantFriction& f, double alpha, Vec2 thd) {
   const double sum = thd.a + thd.b;
   const double v6 = g.r / 2 * std::cos(alpha) * sum;

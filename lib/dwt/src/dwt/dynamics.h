@@ -61,7 +61,7 @@ Vec2 joint_friction_torques(const Geometry& g, const JointFriction& j, real sin_
 // -(b w + c tanh(w / kAxleSmoothing)) on each wheel, w its rate relative to the body that
 // holds its axle. Front: wheels 1 and 2 turn about axles in the planet-carrier, so w = thd_j
 // and the torque acts on thd_j as it is. Rear: the chassis' two wheels roll with it
-// (chassis_twist, kinematics.h): rear wheel k (1 on wheel 1's side) turns at
+// (chassis_twist, kinematics.h): rear wheel k (1 on wheel 1's, the left, side) turns at
 //   phid_k = (v6 -/+ w6 l6/2) / r6 = (r / (2 r6)) (cos a -/+ (l6 / (2 l0)) sin a) (thd1 + thd2),
 // linear in thd, so its torque tau_k acts on the wheels as J_k^T tau_k, J_k = d phid_k / d thd,
 // and its power tau_k phid_k is theirs. No compensation in the firmware, no fit: plant only.
